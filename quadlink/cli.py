@@ -1,0 +1,56 @@
+"""The ``quadlink`` command: one entry point, one subcommand per program.
+
+Subcommands are imported lazily so ``quadlink --help`` is instant and a subcommand's
+heavy imports (numba, textual, zenoh) cost only the user who runs it. Every subcommand
+module exposes ``main(argv) -> int``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+
+#: name -> (module path, one-line help). The module must define ``main(argv) -> int``.
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "paper": ("sitl.paper", "reproduce the paper's Section IV regulation results"),
+    "sitl": ("sitl.cli", "run the simulated PX4-style vehicle over MAVLink/UDP"),
+}
+
+
+def _usage() -> str:
+    width = max(len(name) for name in SUBCOMMANDS)
+    lines = [
+        "usage: quadlink <command> [options]",
+        "",
+        "commands:",
+        *(f"  {name:<{width}}  {help_}" for name, (_, help_) in SUBCOMMANDS.items()),
+        "",
+        "Run 'quadlink <command> --help' for a command's options.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in {"-h", "--help", "help"}:
+        print(_usage())
+        return 0
+    if args[0] == "--version":
+        from quadlink import __version__
+
+        print(f"quadlink {__version__}")
+        return 0
+    name, rest = args[0], args[1:]
+    if name not in SUBCOMMANDS:
+        print(f"quadlink: unknown command {name!r}; try 'quadlink --help'", file=sys.stderr)
+        return 2
+    module = importlib.import_module(SUBCOMMANDS[name][0])
+    try:
+        return int(module.main(rest))
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

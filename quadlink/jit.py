@@ -1,0 +1,47 @@
+"""The one place numeric kernels are compiled (numba), with an on-disk cache that cannot go stale.
+
+numba's own cache invalidates a function when its file changes, but not when a kernel it
+calls in another file changes, so a cached closed loop could keep running an old mixer.
+Keying the cache folder on a digest of every kernel source file closes that hole: any
+edit, or a new release, compiles afresh into a new folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numba
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: Packages whose modules define or call kernels.
+_KERNEL_PACKAGES = ("quadlink", "sitl")
+
+
+def _source_digest() -> str:
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256(numba.__version__.encode())
+    for package in _KERNEL_PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "quadlink" / f"numba-{_source_digest()}"
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    # Set before any @kernel runs: numba reads CACHE_DIR when a function is decorated.
+    numba.config.CACHE_DIR = str(_cache_dir())
+
+
+def kernel(function: F) -> F:
+    """Compile ``function`` in nopython mode, cached on disk across processes."""
+    return numba.njit(cache=True)(function)  # type: ignore[no-any-return]

@@ -1,0 +1,153 @@
+"""The paper's Lagrange model (eq. 2.28-2.37) and its fixed-step integrators.
+
+Pure, compiled functions of explicit arrays: no clocks, no I/O. The state is the 12-
+vector of eq. 2.34 in the paper frame (NWU world, FLU body, z up); the input is four
+rotor speeds; the parameter vector is ``QuadParams.as_array()``.
+
+Two readings of the equations are kept (``literal``):
+- corrected (False): the thrust line is the true third column of R (eq. 2.4), and the
+  friction moments of eq. 2.18 oppose the motion, -k phi' |phi'|;
+- as printed (True): the y force row of eq. 2.29 with s(theta) c(psi), and -k phi'^2,
+  which speeds a negative rate up instead of slowing it.
+Everything else is the same in both: body gyroscopic moments (eq. 2.15), propeller
+gyroscopic moments with Omega_r (eq. 2.16-2.17) and translational drag (eq. 2.26).
+
+The ground is a plane at z = 0 that the vehicle rests on: it cannot pass below it, and
+while pressed onto it, sticking friction holds it in place horizontally. Attitude is
+left free (a point contact under the centre of mass, no tipping model).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from quadlink.jit import kernel
+
+from quadlink.frames import thrust_direction
+from quadlink.model import (
+    PARAM_G,
+    PARAM_IXX,
+    PARAM_IYY,
+    PARAM_IZZ,
+    PARAM_JR,
+    PARAM_K1,
+    PARAM_K2,
+    PARAM_K3,
+    PARAM_K4,
+    PARAM_K5,
+    PARAM_K6,
+    PARAM_MASS,
+    PHI,
+    PSI,
+    THETA,
+    VX,
+    VY,
+    VZ,
+    Z,
+)
+from sitl.mixer import controls_kernel
+
+EULER = 0
+RK4 = 1
+INTEGRATORS = {"euler": EULER, "rk4": RK4}
+
+
+@kernel
+def derivatives_from_controls(
+    x: np.ndarray, controls: np.ndarray, omega_r: float, p: np.ndarray, literal: bool,
+    out: np.ndarray,
+) -> None:  # fmt: skip
+    """X' = f(X, U) of eq. 2.37 for virtual controls U1..U4 and residual speed Omega_r."""
+    m = p[PARAM_MASS]
+    ixx, iyy, izz = p[PARAM_IXX], p[PARAM_IYY], p[PARAM_IZZ]
+    jr = p[PARAM_JR]
+    phi_rate, theta_rate, psi_rate = x[7], x[9], x[11]
+    ux, uy, uz = thrust_direction(x[PHI], x[THETA], x[PSI], literal)
+    thrust_per_mass = controls[0] / m
+    out[0] = x[VX]
+    out[1] = ux * thrust_per_mass - p[PARAM_K1] / m * x[VX]  # eq. 2.28
+    out[2] = x[VY]
+    out[3] = uy * thrust_per_mass - p[PARAM_K2] / m * x[VY]  # eq. 2.29
+    out[4] = x[VZ]
+    out[5] = uz * thrust_per_mass - p[PARAM_K3] / m * x[VZ] - p[PARAM_G]  # eq. 2.30
+    if literal:
+        friction_phi = phi_rate * phi_rate
+        friction_theta = theta_rate * theta_rate
+        friction_psi = psi_rate * psi_rate
+    else:
+        friction_phi = phi_rate * abs(phi_rate)
+        friction_theta = theta_rate * abs(theta_rate)
+        friction_psi = psi_rate * abs(psi_rate)
+    out[6] = phi_rate
+    out[7] = (  # eq. 2.31
+        controls[1] - jr * omega_r * theta_rate - (izz - iyy) * theta_rate * psi_rate
+        - p[PARAM_K4] * friction_phi
+    ) / ixx  # fmt: skip
+    out[8] = theta_rate
+    out[9] = (  # eq. 2.32
+        controls[2] + jr * omega_r * phi_rate - (ixx - izz) * phi_rate * psi_rate
+        - p[PARAM_K5] * friction_theta
+    ) / iyy  # fmt: skip
+    out[10] = psi_rate
+    out[11] = (  # eq. 2.33
+        controls[3] - (iyy - ixx) * theta_rate * phi_rate - p[PARAM_K6] * friction_psi
+    ) / izz
+
+
+@kernel
+def derivatives(
+    x: np.ndarray, speeds: np.ndarray, p: np.ndarray, literal: bool, out: np.ndarray
+) -> None:
+    """X' = f(X, w) for rotor speeds w (rad/s); the model's input as a vehicle sees it."""
+    controls = np.empty(4)
+    omega_r = controls_kernel(speeds, p, controls)
+    derivatives_from_controls(x, controls, omega_r, p, literal, out)
+
+
+@kernel
+def apply_ground(x: np.ndarray) -> bool:
+    """Project the state onto z >= 0; returns True while resting on the ground."""
+    if x[Z] > 0.0 or (x[Z] == 0.0 and x[VZ] > 0.0):
+        return False
+    x[Z] = 0.0
+    if x[VZ] < 0.0:
+        x[VZ] = 0.0
+    x[VX] = 0.0
+    x[VY] = 0.0
+    return True
+
+
+@kernel
+def step(
+    x: np.ndarray, speeds: np.ndarray, p: np.ndarray, dt_s: float, integrator: int,
+    literal: bool, ground: bool,
+) -> bool:  # fmt: skip
+    """Advance ``x`` in place by dt with rotor speeds held; returns 'on the ground'.
+
+    ``integrator`` is EULER (the paper's ode1) or RK4 (classic fourth order).
+    """
+    controls = np.empty(4)
+    omega_r = controls_kernel(speeds, p, controls)
+    k1 = np.empty(12)
+    derivatives_from_controls(x, controls, omega_r, p, literal, k1)
+    if integrator == EULER:
+        for i in range(12):
+            x[i] += dt_s * k1[i]
+    else:
+        k2 = np.empty(12)
+        k3 = np.empty(12)
+        k4 = np.empty(12)
+        tmp = np.empty(12)
+        for i in range(12):
+            tmp[i] = x[i] + 0.5 * dt_s * k1[i]
+        derivatives_from_controls(tmp, controls, omega_r, p, literal, k2)
+        for i in range(12):
+            tmp[i] = x[i] + 0.5 * dt_s * k2[i]
+        derivatives_from_controls(tmp, controls, omega_r, p, literal, k3)
+        for i in range(12):
+            tmp[i] = x[i] + dt_s * k3[i]
+        derivatives_from_controls(tmp, controls, omega_r, p, literal, k4)
+        for i in range(12):
+            x[i] += dt_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    if ground:
+        return apply_ground(x)
+    return False

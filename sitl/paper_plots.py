@@ -1,0 +1,81 @@
+"""PNG figures in the layout of the paper's Fig. 4-11 (responses, then control signals).
+
+Kept apart from ``sitl.paper`` so matplotlib is imported only when figures are asked for.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from sitl.paper import VariantResult
+
+#: (file stem, title, what to plot, y label, time window in s or None for the whole run)
+FIGURES = (
+    ("fig04_altitude", "Fig. 4  Altitude regulation", ("state", 4), "z [m]", None),
+    ("fig05_phi", "Fig. 5  Pitch (phi) regulation", ("state", 6), "phi [rad]", 10.0),
+    ("fig06_theta", "Fig. 6  Roll (theta) regulation", ("state", 8), "theta [rad]", 10.0),
+    ("fig07_psi", "Fig. 7  Yaw (psi) regulation", ("state", 10), "psi [rad]", 10.0),
+    ("fig08_u1", "Fig. 8  Altitude control signal U1", ("control", 0), "U1 [N]", None),
+    ("fig09_u2", "Fig. 9  Pitch control signal U2", ("control", 1), "U2 [N m]", 10.0),
+    ("fig10_u3", "Fig. 10  Roll control signal U3", ("control", 2), "U3 [N m]", 10.0),
+    ("fig11_u4", "Fig. 11  Yaw control signal U4", ("control", 3), "U4 [N m]", 10.0),
+)
+#: Points per curve: enough to show chattering envelopes, few enough to draw fast.
+MAX_POINTS = 20_000
+
+
+def _decimate(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keep min and max of each bucket so chattering stays visible after thinning."""
+    if t.size <= MAX_POINTS:
+        return t, y
+    buckets = MAX_POINTS // 2
+    edges = np.linspace(0, t.size, buckets + 1, dtype=int)
+    tt, yy = [], []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        seg = y[lo:hi]
+        i_min, i_max = lo + int(seg.argmin()), lo + int(seg.argmax())
+        for i in sorted((i_min, i_max)):
+            tt.append(t[i])
+            yy.append(y[i])
+    return np.asarray(tt), np.asarray(yy)
+
+
+def write_figures(results: Sequence[VariantResult], out_dir: Path) -> list[Path]:
+    """Write one PNG per paper figure, every variant overlaid; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for stem, title, (kind, index), ylabel, window in FIGURES:
+        fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
+        for r in results:
+            traj = r.trajectory
+            if kind == "state":
+                t, y = traj.time_s, traj.states[:, index]
+            else:
+                t, y = traj.time_s[:-1], traj.commanded[:, index]
+            if window is not None:
+                keep = t <= window
+                t, y = t[keep], y[keep]
+            ax.plot(*_decimate(t, y), label=r.variant.name, linewidth=1.0)
+        ax.set_title(title)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        if kind == "control" and index == 0:
+            ax.set_ylim(-10.0, 55.0)  # the paper's 0-50 N region; literal's -165 N spike clips
+        fig.tight_layout()
+        path = out_dir / f"{stem}.png"
+        fig.savefig(path)
+        plt.close(fig)
+        written.append(path)
+    return written

@@ -1,0 +1,85 @@
+"""The quadrotor plant as a plain object: state, parameters, and a step you call.
+
+No clocks, no threads: the caller passes ``dt_s``. The equations live in
+``sitl.dynamics`` and the rotor mixing in ``sitl.mixer``; this class only holds the
+state and the options together.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from quadlink.model import PAPER_PARAMS, QuadParams, initial_state
+from sitl import dynamics
+from sitl.mixer import mix_kernel
+
+Integrator = Literal["euler", "rk4"]
+
+
+@dataclass(frozen=True, slots=True)
+class ModelOptions:
+    """Which reading of the paper's model to simulate."""
+
+    literal_equations: bool = False
+    """True: eq. 2.29 and 2.18 as printed (see sitl.dynamics); False: corrected."""
+    rotor_saturation: bool = True
+    """Clamp rotor speeds to [0, w_max]; False lets the mixer run rotors in reverse."""
+    ground_plane: bool = True
+    """A ground at z = 0 the vehicle rests on."""
+    integrator: Integrator = "euler"
+    """'euler' (the paper's ode1) or 'rk4'."""
+
+    def __post_init__(self) -> None:
+        if self.integrator not in dynamics.INTEGRATORS:
+            raise ValueError(f"integrator must be 'euler' or 'rk4', got {self.integrator!r}")
+
+
+class Quadrotor:
+    """One simulated quadrotor."""
+
+    __slots__ = ("params", "options", "state", "rotor_speeds_rad_s", "on_ground",
+                 "_p", "_integrator")  # fmt: skip
+
+    def __init__(
+        self,
+        params: QuadParams = PAPER_PARAMS,
+        options: ModelOptions = ModelOptions(),
+        state: np.ndarray | tuple[float, ...] | None = None,
+    ) -> None:
+        self.params = params
+        self.options = options
+        self.state = initial_state(None if state is None else tuple(state))
+        """The 12-state vector of eq. 2.34, paper frame (NWU, z up)."""
+        self.rotor_speeds_rad_s = np.zeros(4)
+        """Rotor speeds applied during the last step."""
+        self.on_ground = bool(options.ground_plane and self.state[4] <= 0.0)
+        """Resting on the ground plane after the last step."""
+        self._p = params.as_array()
+        self._integrator = dynamics.INTEGRATORS[options.integrator]
+
+    def step(self, rotor_speeds_rad_s: np.ndarray, dt_s: float) -> None:
+        """Advance by ``dt_s`` seconds with these rotor speeds held."""
+        self.rotor_speeds_rad_s[:] = rotor_speeds_rad_s
+        self.on_ground = dynamics.step(
+            self.state, self.rotor_speeds_rad_s, self._p, dt_s, self._integrator,
+            self.options.literal_equations, self.options.ground_plane,
+        )  # fmt: skip
+
+    def apply_controls(self, controls: np.ndarray, dt_s: float) -> bool:
+        """Mix U1..U4 to rotor speeds and step; returns whether U was realisable."""
+        feasible = mix_kernel(
+            np.asarray(controls, dtype=np.float64), self._p, self.options.rotor_saturation,
+            self.rotor_speeds_rad_s,
+        )  # fmt: skip
+        self.step(self.rotor_speeds_rad_s, dt_s)
+        return bool(feasible)
+
+    def derivatives(self) -> np.ndarray:
+        """X' at the current state and rotor speeds (accelerations for an IMU model)."""
+        out = np.empty(12)
+        dynamics.derivatives(self.state, self.rotor_speeds_rad_s, self._p,
+                             self.options.literal_equations, out)  # fmt: skip
+        return out
