@@ -55,8 +55,11 @@ def write_figures(results: Sequence[VariantResult], out_dir: Path) -> list[Path]
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     for stem, title, (kind, index), ylabel, window in FIGURES:
-        fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
-        for r in results:
+        # One panel per variant, stacked on a shared time axis: chattering bands of one
+        # reading would hide the others' curves if overlaid.
+        fig, axes = plt.subplots(len(results), 1, sharex=True, squeeze=False,
+                                 figsize=(7.0, 1.2 + 1.6 * len(results)), dpi=110)  # fmt: skip
+        for ax, r in zip(axes[:, 0], results, strict=True):
             traj = r.trajectory
             if kind == "state":
                 t, y = traj.time_s, traj.states[:, index]
@@ -65,14 +68,12 @@ def write_figures(results: Sequence[VariantResult], out_dir: Path) -> list[Path]
             if window is not None:
                 keep = t <= window
                 t, y = t[keep], y[keep]
-            ax.plot(*_decimate(t, y), label=r.variant.name, linewidth=1.0)
-        ax.set_title(title)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-        if kind == "control" and index == 0:
-            ax.set_ylim(-10.0, 55.0)  # the paper's 0-50 N region; literal's -165 N spike clips
+            ax.plot(*_decimate(t, y), linewidth=0.8)
+            ax.set_ylabel(ylabel, fontsize=8)
+            ax.set_title(r.variant.name, fontsize=8, loc="right")
+            ax.grid(True, alpha=0.3)
+        axes[0, 0].set_title(title, loc="left")
+        axes[-1, 0].set_xlabel("time [s]")
         fig.tight_layout()
         path = out_dir / f"{stem}.png"
         fig.savefig(path)
