@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def settling_time(time_s: np.ndarray, values: np.ndarray, target: float, band: float) -> float | None:
+def settling_time(
+    time_s: np.ndarray, values: np.ndarray, target: float, band: float
+) -> float | None:
     """First time after which ``values`` stays within ``band`` of ``target`` to the end.
 
     None if the last sample is outside the band: a run that never settles must not
@@ -30,7 +32,9 @@ def settling_time_relative(
     return settling_time(time_s, values, target, fraction * initial_error)
 
 
-def total_variation_rate(time_s: np.ndarray, signal: np.ndarray, after_s: float | None) -> float | None:
+def total_variation_rate(
+    time_s: np.ndarray, signal: np.ndarray, after_s: float | None
+) -> float | None:
     """Sum of |dU| per second over t >= ``after_s``: how much a settled control still moves.
 
     A smooth settled control scores near 0; chattering scores its amplitude times its

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from quadlink.jit import kernel
 
 
@@ -54,9 +55,9 @@ def rotation_matrix_as_printed(phi: float, theta: float, psi: float) -> np.ndarr
 
 
 @kernel
-def thrust_direction(phi: float, theta: float, psi: float, as_printed: bool) -> tuple[
-    float, float, float
-]:
+def thrust_direction(
+    phi: float, theta: float, psi: float, as_printed: bool
+) -> tuple[float, float, float]:
     """World direction of the body z axis, R[:, 2]: the thrust line of eq. 2.26.
 
     ``as_printed`` uses the force rows of eq. 2.28-2.30 as the paper prints them: the x
@@ -74,9 +75,7 @@ def thrust_direction(phi: float, theta: float, psi: float, as_printed: bool) -> 
 
 
 @kernel
-def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[
-    float, float, float, float
-]:
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """Z-Y-X Euler angles to a unit quaternion (w, x, y, z), same frames in and out."""
     cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
     cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)

@@ -9,9 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from quadlink.jit import kernel
 
 from quadlink.control.hosmc import hosmc_step
+from quadlink.jit import kernel
 from sitl.dynamics import step
 from sitl.mixer import controls_kernel, mix_kernel
 

@@ -20,9 +20,9 @@ left free (a point contact under the centre of mass, no tipping model).
 from __future__ import annotations
 
 import numpy as np
-from quadlink.jit import kernel
 
 from quadlink.frames import thrust_direction
+from quadlink.jit import kernel
 from quadlink.model import (
     PARAM_G,
     PARAM_IXX,

@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from quadlink.jit import kernel
 
+from quadlink.jit import kernel
 from quadlink.model import PARAM_ARM, PARAM_B, PARAM_D, PARAM_WMAX, QuadParams
 
 #: Relative slack before a clamped rotor counts as infeasible (float round-off only).
@@ -95,9 +95,7 @@ def controls_kernel(speeds: np.ndarray, p: np.ndarray, controls_out: np.ndarray)
     return speeds[0] - speeds[1] + speeds[2] - speeds[3]
 
 
-def mix(
-    controls: np.ndarray, params: QuadParams, saturate: bool = True
-) -> tuple[np.ndarray, bool]:
+def mix(controls: np.ndarray, params: QuadParams, saturate: bool = True) -> tuple[np.ndarray, bool]:
     """Rotor speeds for U1..U4 and whether the vehicle can produce them unclamped."""
     speeds = np.empty(4)
     feasible = mix_kernel(np.asarray(controls, dtype=np.float64), params.as_array(), saturate,

@@ -86,9 +86,7 @@ VARIANTS: dict[str, PaperVariant] = {
 }
 
 
-def initial_integrals(
-    variant: PaperVariant, state: np.ndarray, params: QuadParams
-) -> np.ndarray:
+def initial_integrals(variant: PaperVariant, state: np.ndarray, params: QuadParams) -> np.ndarray:
     """The integral terms u(0) of the four loops for this variant's reading."""
     integrals = np.zeros(4)
     if variant.integral_start == "zero":
@@ -185,11 +183,11 @@ def format_table(results: Sequence[VariantResult]) -> str:
                          _fmt(reported) if reported is not None else ""))  # fmt: skip
     for u in CONTROL_NAMES:
         rep = REPORTED["peak_abs"].get(u)
-        rows.append((f"peak |{u}|", [_fmt(r.metrics["peak_abs"][u]) for r in results],
-                     _fmt(rep) if rep is not None else ("0..50 N" if u == "U1" else "")))  # fmt: skip
+        paper = _fmt(rep) if rep is not None else ("0..50 N" if u == "U1" else "")
+        rows.append((f"peak |{u}|", [_fmt(r.metrics["peak_abs"][u]) for r in results], paper))
     for u in CONTROL_NAMES:
-        rows.append((f"chatter TV/s {u}", [_fmt(r.metrics["chatter_tv_per_s"][u]) for r in results],
-                     ""))  # fmt: skip
+        cells = [_fmt(r.metrics["chatter_tv_per_s"][u]) for r in results]
+        rows.append((f"chatter TV/s {u}", cells, ""))
     rows.append(("rotors realisable", [_fmt(r.metrics["rotor_feasible"]) for r in results], ""))
     rows.append(("min z [m]", [_fmt(r.metrics["min_z_m"]) for r in results], ""))
     rows.append(("steps/s", [f"{r.metrics['steps_per_s']:,.0f}" for r in results], ""))
@@ -212,9 +210,7 @@ def format_table(results: Sequence[VariantResult]) -> str:
 
 def to_json(results: Sequence[VariantResult]) -> dict[str, Any]:
     return {
-        "variants": {
-            r.variant.name: {"summary": r.variant.summary, **r.metrics} for r in results
-        },
+        "variants": {r.variant.name: {"summary": r.variant.summary, **r.metrics} for r in results},
         "reported": REPORTED,
     }
 

@@ -47,11 +47,13 @@ def test_euler_quaternion_round_trip(phi: float, theta: float, psi: float) -> No
 
 def test_quaternion_matches_rotation_matrix() -> None:
     w, x, y, z = frames.euler_to_quaternion(0.3, -0.4, 1.1)
-    from_q = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    from_q = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     assert np.allclose(from_q, frames.rotation_matrix(0.3, -0.4, 1.1), atol=1e-12)
 
 

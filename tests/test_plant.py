@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from quadlink.model import P, PAPER_PARAMS, PHI, PSI, Q, R, THETA, VX, VZ, Z, initial_state
+from quadlink.model import PAPER_PARAMS, PHI, PSI, THETA, VX, VZ, P, Q, R, Z, initial_state
 from sitl import dynamics
 from sitl.mixer import controls_from_rotor_speeds, mix
 from sitl.plant import ModelOptions, Quadrotor
@@ -18,8 +18,10 @@ NO_GROUND = ModelOptions(ground_plane=False)
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
 def test_hover_rotor_speed_holds_altitude(integrator: str) -> None:
-    quad = Quadrotor(options=ModelOptions(integrator=integrator),  # type: ignore[arg-type]
-                     state=initial_state((0, 0, 0, 0, 3.0, 0, 0, 0, 0, 0, 0, 0)))
+    quad = Quadrotor(
+        options=ModelOptions(integrator=integrator),  # type: ignore[arg-type]
+        state=initial_state((0, 0, 0, 0, 3.0, 0, 0, 0, 0, 0, 0, 0)),
+    )
     hover = np.full(4, PAPER_PARAMS.hover_rotor_speed_rad_s)
     for _ in range(10_000):
         quad.step(hover, DT)
@@ -30,8 +32,11 @@ def test_hover_rotor_speed_holds_altitude(integrator: str) -> None:
 
 def test_free_fall_at_g_with_rotors_off() -> None:
     params = PAPER_PARAMS.with_(trans_drag_n_s_m=(0.0, 0.0, 0.0))
-    quad = Quadrotor(params, ModelOptions(integrator="rk4", ground_plane=False),
-                     state=initial_state((0, 0, 0, 0, 100.0, 0, 0, 0, 0, 0, 0, 0)))
+    quad = Quadrotor(
+        params,
+        ModelOptions(integrator="rk4", ground_plane=False),
+        state=initial_state((0, 0, 0, 0, 100.0, 0, 0, 0, 0, 0, 0, 0)),
+    )
     for _ in range(2000):
         quad.step(np.zeros(4), DT)
     t = 2.0
@@ -40,8 +45,10 @@ def test_free_fall_at_g_with_rotors_off() -> None:
 
 
 def test_drag_gives_terminal_velocity_m_g_over_k3() -> None:
-    quad = Quadrotor(options=ModelOptions(integrator="rk4", ground_plane=False),
-                     state=initial_state((0, 0, 0, 0, 1000.0, 0, 0, 0, 0, 0, 0, 0)))
+    quad = Quadrotor(
+        options=ModelOptions(integrator="rk4", ground_plane=False),
+        state=initial_state((0, 0, 0, 0, 1000.0, 0, 0, 0, 0, 0, 0, 0)),
+    )
     for _ in range(30_000):
         quad.step(np.zeros(4), DT)
     terminal = PAPER_PARAMS.hover_thrust_n / PAPER_PARAMS.trans_drag_n_s_m[2]
@@ -49,16 +56,19 @@ def test_drag_gives_terminal_velocity_m_g_over_k3() -> None:
 
 
 def test_translational_drag_decays_velocity_at_k_over_m() -> None:
-    quad = Quadrotor(options=ModelOptions(integrator="rk4", ground_plane=False),
-                     state=initial_state((0, 2.0, 0, 0, 50.0, 0, 0, 0, 0, 0, 0, 0)))
+    quad = Quadrotor(
+        options=ModelOptions(integrator="rk4", ground_plane=False),
+        state=initial_state((0, 2.0, 0, 0, 50.0, 0, 0, 0, 0, 0, 0, 0)),
+    )
     for _ in range(1000):
         quad.step(np.zeros(4), DT)
     rate = PAPER_PARAMS.trans_drag_n_s_m[0] / PAPER_PARAMS.mass_kg
     assert quad.state[VX] == pytest.approx(2.0 * math.exp(-rate * 1.0), rel=1e-8)
 
 
-def _rates_derivative(rates: tuple[float, float, float], literal: bool,
-                      omega_r: float = 0.0, params=PAPER_PARAMS) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _rates_derivative(
+    rates: tuple[float, float, float], literal: bool, omega_r: float = 0.0, params=PAPER_PARAMS
+) -> np.ndarray:  # type: ignore[no-untyped-def]
     x = initial_state((0, 0, 0, 0, 10, 0, 0, rates[0], 0, rates[1], 0, rates[2]))
     out = np.empty(12)
     dynamics.derivatives_from_controls(x, np.zeros(4), omega_r, params.as_array(), literal, out)
@@ -83,8 +93,9 @@ def test_printed_friction_speeds_up_negative_rates() -> None:
 
 def test_gyroscopic_moments_conserve_rotational_energy() -> None:
     """Eq. 2.15-2.16 are cross products: they turn the rate vector, never add energy."""
-    params = PAPER_PARAMS.with_(rot_friction_n_m_s2=(0.0, 0.0, 0.0),
-                                iyy_kg_m2=0.007)  # unequal inertia so eq. 2.15 is non-zero
+    params = PAPER_PARAMS.with_(
+        rot_friction_n_m_s2=(0.0, 0.0, 0.0), iyy_kg_m2=0.007
+    )  # unequal inertia so eq. 2.15 is non-zero
     inertia = np.array([params.ixx_kg_m2, params.iyy_kg_m2, params.izz_kg_m2])
     rates = np.array([1.3, -0.7, 2.1])
     for omega_r in (0.0, 350.0, -800.0):
@@ -124,8 +135,14 @@ def test_vehicle_lifts_off_the_ground_with_enough_thrust() -> None:
 def test_mixer_round_trips_realisable_commands() -> None:
     rng = np.random.default_rng(7)
     for _ in range(200):
-        controls = np.array([rng.uniform(2.0, 9.0), rng.uniform(-0.2, 0.2),
-                             rng.uniform(-0.2, 0.2), rng.uniform(-0.01, 0.01)])
+        controls = np.array(
+            [
+                rng.uniform(2.0, 9.0),
+                rng.uniform(-0.2, 0.2),
+                rng.uniform(-0.2, 0.2),
+                rng.uniform(-0.01, 0.01),
+            ]
+        )
         speeds, feasible = mix(controls, PAPER_PARAMS)
         assert feasible
         assert np.allclose(controls_from_rotor_speeds(speeds, PAPER_PARAMS), controls, rtol=1e-9)

@@ -13,12 +13,12 @@ first step instead of waiting for the integral term to learn the weight.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-from quadlink.jit import kernel
 
 from quadlink.control.supertwisting import SaturationOn, SuperTwistingGains, super_twisting_step
+from quadlink.jit import kernel
 from quadlink.model import PHI, PSI, STATE_SIZE, THETA, Z
 
 #: State index of each channel's controlled coordinate; its rate is the next index.
@@ -33,15 +33,11 @@ class HosmcGains:
     """Gains of the four loops; defaults are the paper's Table I (c = 3 everywhere)."""
 
     z: SuperTwistingGains = field(default_factory=lambda: SuperTwistingGains(lam=38.0, alpha=1.0))
-    phi: SuperTwistingGains = field(
-        default_factory=lambda: SuperTwistingGains(lam=0.5, alpha=1.0)
-    )
+    phi: SuperTwistingGains = field(default_factory=lambda: SuperTwistingGains(lam=0.5, alpha=1.0))
     theta: SuperTwistingGains = field(
         default_factory=lambda: SuperTwistingGains(lam=1.0, alpha=1.0)
     )
-    psi: SuperTwistingGains = field(
-        default_factory=lambda: SuperTwistingGains(lam=1.0, alpha=1.0)
-    )
+    psi: SuperTwistingGains = field(default_factory=lambda: SuperTwistingGains(lam=1.0, alpha=1.0))
 
     def channels(self) -> tuple[SuperTwistingGains, ...]:
         return (self.z, self.phi, self.theta, self.psi)
@@ -57,11 +53,10 @@ class HosmcGains:
             dtype=np.float64,
         )  # fmt: skip
 
-    def with_saturation(self, u_max: tuple[float, float, float, float],
-                        saturation_on: SaturationOn) -> HosmcGains:
+    def with_saturation(
+        self, u_max: tuple[float, float, float, float], saturation_on: SaturationOn
+    ) -> HosmcGains:
         """The same gains with U_M per channel (z, phi, theta, psi) and a saturation reading."""
-        from dataclasses import replace
-
         return HosmcGains(*(
             replace(g, u_max=limit, saturation_on=saturation_on)
             for g, limit in zip(self.channels(), u_max, strict=True)

@@ -195,4 +195,6 @@ def check_gains(
     q_ok = 0.0 < q < 1.0 and u_max > 0.0 and 0.0 < k_min <= k_max
     alpha_ok = q_ok and k_min * alpha > c_bound
     lam_min = lambda_bound(c_bound, k_min, k_max, q, alpha) if q_ok else math.inf
-    return GainCheck(alpha_ok=alpha_ok, lam_ok=alpha_ok and lam > lam_min, lam_min=lam_min, q_ok=q_ok)
+    return GainCheck(
+        alpha_ok=alpha_ok, lam_ok=alpha_ok and lam > lam_min, lam_min=lam_min, q_ok=q_ok
+    )
