@@ -1,0 +1,104 @@
+"""The offboard control law flown in-process against the plant and the vehicle's inner loop."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadlink.control.hosmc import PAPER_GAINS, Hosmc
+from quadlink.frames import euler_ned_to_nwu, euler_nwu_to_ned, vector_nwu_to_ned
+from quadlink.model import PAPER_PARAMS, PHI, PSI, THETA, initial_state
+from quadlink.offboard import scenarios
+from quadlink.offboard.controller import Estimate, OffboardController, VehicleModel
+from sitl.plant import Quadrotor
+
+PHYSICS_DT = 0.001
+STEPS_PER_SETPOINT = 10  # 100 Hz setpoints over 1 kHz physics, as over MAVLink
+
+
+def _estimate(state: np.ndarray) -> Estimate:
+    n, e, d = vector_nwu_to_ned(state[0], state[2], state[4])
+    vn, ve, vd = vector_nwu_to_ned(state[1], state[3], state[5])
+    roll, pitch, yaw = euler_nwu_to_ned(state[PHI], state[THETA], state[PSI])
+    return Estimate(n, e, d, vn, ve, vd, roll, pitch, yaw)
+
+
+def _fly(scenario: scenarios.Scenario, seconds: float, ctrl: OffboardController,
+         start: tuple[float, ...] | None = None) -> list[np.ndarray]:  # fmt: skip
+    """What the SITL does in OFFBOARD: the inner HOSMC tracks the attitude setpoint and
+    the normalised thrust sets U1."""
+    quad = Quadrotor(state=initial_state(start))
+    inner = Hosmc(PAPER_GAINS)
+    reference = np.zeros(12)
+    trace = []
+    dt = PHYSICS_DT * STEPS_PER_SETPOINT
+    for k in range(int(seconds / dt)):
+        sp = ctrl.update(_estimate(quad.state), scenario.target(k * dt), dt)
+        reference[PHI], reference[THETA], reference[PSI] = euler_ned_to_nwu(
+            sp.roll_rad, sp.pitch_rad, sp.yaw_rad
+        )
+        for _ in range(STEPS_PER_SETPOINT):
+            controls = inner.update(quad.state, reference, PHYSICS_DT)
+            controls[0] = sp.thrust_norm * PAPER_PARAMS.max_thrust_n
+            quad.apply_controls(controls, PHYSICS_DT)
+        trace.append(quad.state.copy())
+    return trace
+
+
+def test_hover_takes_off_and_holds_altitude() -> None:
+    trace = _fly(scenarios.hover(2.5), 30.0, OffboardController())
+    heights = np.array([s[4] for s in trace])
+    settled = heights[len(heights) // 3 :]
+    assert np.all(np.abs(settled - 2.5) < 0.05)
+    assert abs(trace[-1][0]) < 0.05 and abs(trace[-1][2]) < 0.05
+
+
+def test_moves_to_a_waypoint_and_turns_to_its_heading(tmp_path: Path) -> None:
+    path = tmp_path / "wp.json"
+    path.write_text(json.dumps([{"north_m": 3.0, "east_m": -2.0, "altitude_m": 3.0,
+                                 "yaw_deg": 90.0, "hold_s": 10.0}]))  # fmt: skip
+    scenario = scenarios.waypoints(scenarios.load_waypoints(path))
+    trace = _fly(scenario, 18.0, OffboardController(), start=(0, 0, 0, 0, 3.0) + (0,) * 7)
+    end = trace[-1]
+    north, east, down = vector_nwu_to_ned(end[0], end[2], end[4])
+    assert (north, east, -down) == pytest.approx((3.0, -2.0, 3.0), abs=0.1)
+    assert euler_nwu_to_ned(end[PHI], end[THETA], end[PSI])[2] == pytest.approx(
+        math.pi / 2, abs=0.02
+    )
+
+
+def test_bumpless_start_first_thrust_is_hover() -> None:
+    ctrl = OffboardController(z_start="bumpless")
+    est = Estimate(0, 0, -6.0, 0, 0, -1.0, 0.174, 0.174, 0.174)  # eq. 3.17, NED
+    sp = ctrl.update(est, scenarios.paper().target(0.0), 0.01)
+    assert sp.thrust_n == pytest.approx(PAPER_PARAMS.hover_thrust_n)
+    assert sp.sigma_z == pytest.approx(19.0)
+    assert (sp.roll_rad, sp.pitch_rad, sp.yaw_rad) == (0.0, 0.0, 0.0)
+
+
+def test_thrust_is_normalised_by_the_documented_maximum() -> None:
+    vehicle = VehicleModel(max_thrust_n=20.0)
+    sp = OffboardController(vehicle).update(Estimate(0, 0, -2.5, 0, 0, 0, 0, 0, 0),
+                                            scenarios.hover(2.5).target(0.0), 0.01)  # fmt: skip
+    assert sp.thrust_norm == pytest.approx(vehicle.hover_thrust_n / 20.0)
+    w, x, y, z = sp.quaternion
+    assert w == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("not json", "not JSON"),
+    ('{"north_m": 1}', "JSON list"),
+    ('[{"north_m": 1, "east_m": 0}]', "waypoint 0"),
+    ('[{"north_m": 1, "east_m": 0, "altitude_m": -4}]', "altitude"),
+])  # fmt: skip
+def test_bad_waypoint_files_say_what_is_wrong(tmp_path: Path, content: str, needle: str) -> None:
+    path = tmp_path / "wp.json"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=needle):
+        scenarios.load_waypoints(path)
+    with pytest.raises(ValueError, match="cannot read"):
+        scenarios.load_waypoints(tmp_path / "missing.json")
