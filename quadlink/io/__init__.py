@@ -1,0 +1,1 @@
+"""Thin I/O adapters (sockets, clocks) around the sans-I/O protocol and vehicle cores."""

@@ -1,0 +1,120 @@
+"""A thin asyncio UDP endpoint: bind, send to a default remote and to whoever talks.
+
+This is the whole socket layer of the SITL (and of any other quadlink program that
+wants it): bytes in through a callback, bytes out through ``send``. It knows nothing of
+MAVLink. The PX4 SITL convention is an endpoint on a fixed local port that sends first
+to a known remote (the GCS on 14550) and also answers every peer that sends to it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+from collections.abc import Callable
+from dataclasses import dataclass
+
+Address = tuple[str, int]
+
+
+@dataclass(frozen=True, slots=True)
+class UdpEndpointSpec:
+    """Where an endpoint listens and whom it talks to unprompted."""
+
+    name: str
+    bind_host: str = "0.0.0.0"
+    bind_port: int = 0
+    """0: any free port (the kernel picks; read it back from ``local_port``)."""
+    remote: Address | None = None
+    """Send here from the start (``udpout``); None: only answer peers (``udpin``)."""
+    max_peers: int = 8
+    """Peers learned from incoming datagrams, oldest forgotten first."""
+
+    def describe(self, local_port: int) -> str:
+        target = f"->{self.remote[0]}:{self.remote[1]}" if self.remote else ""
+        return f"{self.name}={local_port}{target}"
+
+
+def parse_host_port(text: str) -> Address:
+    """``HOST:PORT`` (an empty host means 0.0.0.0); ValueError with a plain message."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep:
+        raise ValueError(f"expected HOST:PORT, got {text!r}")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ValueError(f"bad port in {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise ValueError(f"port out of range in {text!r}")
+    return (host or "0.0.0.0"), port
+
+
+class UdpEndpoint(asyncio.DatagramProtocol):
+    """One bound UDP socket; ``on_datagram(name, data, addr)`` is called per datagram."""
+
+    def __init__(
+        self, spec: UdpEndpointSpec, on_datagram: Callable[[str, bytes, Address], None]
+    ) -> None:
+        self.spec = spec
+        self._on_datagram = on_datagram
+        self._transport: asyncio.DatagramTransport | None = None
+        self.peers: list[Address] = []
+        self.send_errors = 0
+        """ICMP errors (nobody listening at a remote yet) and full socket buffers: normal
+        for a vehicle that talks first, so counted and otherwise ignored."""
+
+    # asyncio callbacks
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self._transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        addr = (addr[0], addr[1])
+        if addr != self.spec.remote and addr not in self.peers:
+            self.peers.append(addr)
+            del self.peers[: -self.spec.max_peers]
+        self._on_datagram(self.spec.name, data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        self.send_errors += 1
+
+    # our side
+    @property
+    def local_port(self) -> int:
+        assert self._transport is not None
+        return self._transport.get_extra_info("sockname")[1]
+
+    def destinations(self) -> list[Address]:
+        return ([self.spec.remote] if self.spec.remote else []) + self.peers
+
+    def send(self, data: bytes) -> None:
+        transport = self._transport
+        if transport is None or transport.is_closing():
+            return
+        for addr in self.destinations():
+            try:
+                transport.sendto(data, addr)
+            except OSError:
+                self.send_errors += 1
+
+    def close(self) -> None:
+        if self._transport is not None:
+            self._transport.close()
+
+
+async def open_endpoint(
+    spec: UdpEndpointSpec, on_datagram: Callable[[str, bytes, Address], None]
+) -> UdpEndpoint:
+    """Bind ``spec`` on the running loop. OSError (e.g. port in use) propagates."""
+    loop = asyncio.get_running_loop()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+        sock.bind((spec.bind_host, spec.bind_port))
+    except OSError:
+        sock.close()
+        raise
+    sock.setblocking(False)
+    _, protocol = await loop.create_datagram_endpoint(
+        lambda: UdpEndpoint(spec, on_datagram), sock=sock
+    )
+    return protocol

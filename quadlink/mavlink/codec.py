@@ -1,0 +1,130 @@
+"""A sans-I/O MAVLink 2 codec over pymavlink's generated ``common`` dialect.
+
+pymavlink does framing, CRC_EXTRA checks and packing; this wrapper adds what a UDP
+endpoint needs on top: one datagram in, the valid messages out, and a count of what was
+dropped and why (garbage, bad CRC, unknown ids, truncation, MAVLink 1 by policy), so a
+noisy link can be inspected but never stops the owner. No sockets, no clocks.
+"""
+
+from __future__ import annotations
+
+import os
+
+# pymavlink's mavutil picks the wire version from this at import time; set it before any
+# pymavlink import anywhere in the process so every module agrees on MAVLink 2.
+os.environ["MAVLINK20"] = "1"
+
+from dataclasses import dataclass, field  # noqa: E402
+
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+MavlinkMessage = mavlink2.MAVLink_message
+
+#: First byte of a MAVLink 1 frame (the v2 marker is 0xFD).
+MAVLINK1_MARKER = 0xFE
+
+
+@dataclass(slots=True)
+class CodecCounters:
+    """What came in and what was dropped, by reason (a mutable tally, not a value)."""
+
+    datagrams: int = 0
+    messages: int = 0
+    bad_prefix: int = 0
+    """Bytes runs that did not start with a MAVLink marker (garbage between frames)."""
+    bad_crc: int = 0
+    """Frames whose checksum (with CRC_EXTRA) or length did not match."""
+    unknown_id: int = 0
+    """Well-framed messages with an id outside the common dialect (unverifiable: dropped)."""
+    truncated: int = 0
+    """Datagrams that ended inside a frame."""
+    mavlink1_rejected: int = 0
+    """MAVLink 1 frames dropped because the policy does not accept them."""
+    sent: int = 0
+    reasons: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def dropped(self) -> int:
+        return (
+            self.bad_prefix + self.bad_crc + self.unknown_id + self.truncated
+            + self.mavlink1_rejected
+        )  # fmt: skip
+
+
+class MavlinkCodec:
+    """Encode messages from one (system, component) and decode whole datagrams.
+
+    Keep one codec per link: MAVLink sequence numbers count per link, and a receiver
+    measures loss from their gaps. Datagram boundaries are frame boundaries on UDP, so
+    the parser is reset after each datagram and a frame split across two is dropped.
+    """
+
+    def __init__(self, system_id: int, component_id: int, *, accept_mavlink1: bool = True):
+        if not (1 <= system_id <= 255 and 0 <= component_id <= 255):
+            raise ValueError(f"bad MAVLink ids {system_id}/{component_id}")
+        self._mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._mav.robust_parsing = True
+        self.accept_mavlink1 = accept_mavlink1
+        self.counters = CodecCounters()
+
+    @property
+    def system_id(self) -> int:
+        return self._mav.srcSystem
+
+    @property
+    def component_id(self) -> int:
+        return self._mav.srcComponent
+
+    @property
+    def dialect(self):  # noqa: ANN201 - the generated module
+        """The pymavlink dialect module (constants, message classes)."""
+        return mavlink2
+
+    def encode(self, message: MavlinkMessage) -> bytes:
+        """Frame ``message`` as MAVLink 2 from our ids with the next sequence number."""
+        data = message.pack(self._mav)
+        self._mav.seq = (self._mav.seq + 1) % 256
+        self.counters.sent += 1
+        return data
+
+    def decode(self, datagram: bytes) -> list[MavlinkMessage]:
+        """The valid messages in one datagram; everything else is counted and dropped."""
+        c = self.counters
+        c.datagrams += 1
+        mav = self._mav
+        out: list[MavlinkMessage] = []
+        try:
+            parsed = mav.parse_buffer(datagram) or []
+        except Exception as exc:  # noqa: BLE001 - a parser bug must not stop the vehicle
+            parsed = []
+            self._count(f"parser: {type(exc).__name__}")
+            c.bad_crc += 1
+        for msg in parsed:
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                reason = str(getattr(msg, "reason", ""))
+                if reason == "Bad prefix":
+                    c.bad_prefix += 1
+                else:
+                    c.bad_crc += 1
+                self._count(reason.split(" in msgID")[0][:40])
+            elif kind.startswith("UNKNOWN_"):
+                c.unknown_id += 1
+                self._count("unknown id")
+            elif msg.get_msgbuf()[0] == MAVLINK1_MARKER and not self.accept_mavlink1:
+                c.mavlink1_rejected += 1
+                self._count("mavlink1")
+            else:
+                c.messages += 1
+                out.append(msg)
+        if mav.buf_len() > 0:
+            c.truncated += 1
+            self._count("truncated")
+        # Forget any partial frame: the next datagram starts a frame of its own.
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        return out
+
+    def _count(self, reason: str) -> None:
+        self.counters.reasons[reason] = self.counters.reasons.get(reason, 0) + 1
