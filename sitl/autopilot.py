@@ -1,0 +1,191 @@
+"""The SITL's flight control stack: outer position/altitude loops over the HOSMC.
+
+The inner loop is the paper's four-channel super-twisting controller (``Hosmc``): it
+tracks z and the three Euler angles. The outer loops here only shape its references,
+PX4-style: a P position loop gives a velocity setpoint, a P velocity loop (plus drag
+feed-forward) gives an acceleration, and the acceleration becomes roll/pitch through
+the thrust direction of eq. 2.26. Vertical moves are rate-limited ramps of the z
+reference, so the z channel always sees a reachable target.
+
+Plain objects with explicit state and ``dt_s``: no clocks, no I/O. All in the paper
+frame (NWU world, FLU body).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadlink.control.hosmc import Hosmc, HosmcGains
+from quadlink.frames import wrap_angle
+from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, QuadParams, X, Y, Z
+
+
+@dataclass(frozen=True, slots=True)
+class OuterLoopGains:
+    """Outer-loop shaping; names and defaults follow PX4's MPC_* parameters where they exist.
+
+    The velocity loop is kept slower than the HOSMC attitude surfaces (c = 3 /s) so the
+    cascade stays separated in time scale.
+    """
+
+    pos_p_per_s: float = 0.8
+    """MPC_XY_P: velocity setpoint per metre of position error."""
+    vel_p_per_s: float = 1.2
+    """MPC_XY_VEL_P_ACC: acceleration per m/s of velocity error."""
+    max_speed_xy_m_s: float = 5.0
+    """MPC_XY_VEL_MAX (lowered): horizontal speed limit of the position loop."""
+    max_tilt_rad: float = math.radians(35.0)
+    """MPC_TILTMAX_AIR: tilt limit of every mode the vehicle flies itself."""
+    climb_speed_m_s: float = 1.5
+    """MPC_Z_VEL_MAX_UP / MPC_TKO_SPEED: how fast the z reference may rise."""
+    descent_speed_m_s: float = 1.0
+    """MPC_Z_VEL_MAX_DN: how fast the z reference may fall."""
+    idle_thrust_fraction: float = 0.05
+    """MPC_THR_MIN: spinning-on-the-ground thrust, as a fraction of the maximum."""
+
+
+class ZReference:
+    """A rate-limited z reference: moves toward a target at a bounded speed."""
+
+    __slots__ = ("z_m", "vz_m_s", "target_m")
+
+    def __init__(self, z_m: float = 0.0) -> None:
+        self.z_m = z_m
+        self.vz_m_s = 0.0
+        self.target_m = z_m
+
+    def reset(self, z_m: float, target_m: float | None = None) -> None:
+        self.z_m = z_m
+        self.vz_m_s = 0.0
+        self.target_m = z_m if target_m is None else target_m
+
+    def advance(self, up_m_s: float, down_m_s: float, dt_s: float) -> None:
+        gap = self.target_m - self.z_m
+        step = min(max(gap, -down_m_s * dt_s), up_m_s * dt_s)
+        self.z_m += step
+        self.vz_m_s = step / dt_s if dt_s > 0.0 else 0.0
+
+    @property
+    def settled(self) -> bool:
+        return self.z_m == self.target_m
+
+
+class Autopilot:
+    """Produces U1..U4 for each way the vehicle can be flown."""
+
+    def __init__(self, params: QuadParams, gains: HosmcGains, outer: OuterLoopGains) -> None:
+        self.params = params
+        self.outer = outer
+        self.hosmc = Hosmc(gains, thrust_ff_n=params.hover_thrust_n)
+        self.reference = np.zeros(12)
+        """The 12-vector the HOSMC tracked last (published as ATTITUDE_TARGET)."""
+        self.thrust_n = 0.0
+        """Collective thrust asked for last (U1 after any override)."""
+        self._drag_per_kg = tuple(k / params.mass_kg for k in params.trans_drag_n_s_m)
+        self._controls = np.zeros(4)
+
+    def set_gains(self, gains: HosmcGains) -> None:
+        self.hosmc.set_gains(gains)
+
+    def reset(self) -> None:
+        """Forget the integral terms: a new phase of flight starts from no history."""
+        self.hosmc.reset()
+
+    # --- outer loops -----------------------------------------------------------
+
+    def tilt_for_acceleration(
+        self, ax_m_s2: float, ay_m_s2: float, psi_rad: float
+    ) -> tuple[float, float]:
+        """(phi, theta) whose thrust line gives this horizontal acceleration at hover.
+
+        From eq. 2.26, thrust direction (c(phi)s(theta)c(psi) + s(psi)s(phi),
+        c(phi)s(theta)s(psi) - s(phi)c(psi), c(theta)c(phi)): rotate the demand into the
+        heading frame, then theta = atan(a_fwd / g), phi = atan(-a_left c(theta) / g).
+        """
+        g = self.params.gravity_m_s2
+        cp, sp = math.cos(psi_rad), math.sin(psi_rad)
+        a_fwd = ax_m_s2 * cp + ay_m_s2 * sp
+        a_left = -ax_m_s2 * sp + ay_m_s2 * cp
+        theta = math.atan2(a_fwd, g)
+        phi = math.atan2(-a_left * math.cos(theta), g)
+        limit = self.outer.max_tilt_rad
+        tilt = math.hypot(phi, theta)
+        if tilt > limit:
+            phi *= limit / tilt
+            theta *= limit / tilt
+        return phi, theta
+
+    def velocity_to_tilt(
+        self, state: np.ndarray, vx_sp: float, vy_sp: float, psi_rad: float
+    ) -> tuple[float, float]:
+        """Attitude that drives the horizontal velocity to (vx_sp, vy_sp), NWU."""
+        kv = self.outer.vel_p_per_s
+        ax = kv * (vx_sp - state[VX]) + self._drag_per_kg[0] * vx_sp
+        ay = kv * (vy_sp - state[VY]) + self._drag_per_kg[1] * vy_sp
+        return self.tilt_for_acceleration(ax, ay, psi_rad)
+
+    def position_to_velocity(
+        self, state: np.ndarray, x_sp: float, y_sp: float, speed_limit_m_s: float | None = None
+    ) -> tuple[float, float]:
+        """Velocity setpoint of the P position loop, limited in magnitude."""
+        kp = self.outer.pos_p_per_s
+        vx, vy = kp * (x_sp - state[X]), kp * (y_sp - state[Y])
+        limit = self.outer.max_speed_xy_m_s if speed_limit_m_s is None else speed_limit_m_s
+        speed = math.hypot(vx, vy)
+        if speed > limit:
+            vx *= limit / speed
+            vy *= limit / speed
+        return vx, vy
+
+    # --- what the modes call -----------------------------------------------------
+
+    def track(
+        self,
+        state: np.ndarray,
+        phi_rad: float,
+        theta_rad: float,
+        psi_rad: float,
+        dt_s: float,
+        *,
+        z_ref: ZReference | None = None,
+        thrust_n: float | None = None,
+        rates_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> np.ndarray:
+        """U1..U4 tracking an attitude, with either the z channel on ``z_ref`` or a fixed
+        collective thrust (``thrust_n``, which then replaces U1)."""
+        ref = self.reference
+        ref[PHI], ref[PHI + 1] = phi_rad, rates_rad_s[0]
+        ref[THETA], ref[THETA + 1] = theta_rad, rates_rad_s[1]
+        ref[PSI], ref[PSI + 1] = wrap_angle(psi_rad), rates_rad_s[2]
+        if z_ref is not None:
+            ref[Z], ref[VZ] = z_ref.z_m, z_ref.vz_m_s
+        else:
+            ref[Z], ref[VZ] = state[Z], state[VZ]
+        controls = self.hosmc.update(state, ref, dt_s)
+        out = self._controls
+        out[:] = controls
+        if thrust_n is not None:
+            # The z loop is not in charge: keep its integral from winding up meanwhile.
+            self.hosmc.integrals[0] = 0.0
+            out[0] = thrust_n
+        self.thrust_n = float(out[0])
+        return out
+
+    def idle(self) -> np.ndarray:
+        """Rotors spinning at idle on the ground, no torque; the loops forget their past."""
+        self.hosmc.reset()
+        out = self._controls
+        out[:] = 0.0
+        out[0] = self.outer.idle_thrust_fraction * self.params.max_thrust_n
+        self.thrust_n = float(out[0])
+        return out
+
+    def off(self) -> np.ndarray:
+        """Motors stopped (disarmed)."""
+        self.hosmc.reset()
+        self._controls[:] = 0.0
+        self.thrust_n = 0.0
+        return self._controls

@@ -1,0 +1,141 @@
+"""Which telemetry message is due when: a stream scheduler on simulated time.
+
+Streams are message ids with an interval. The scheduler knows nothing of messages'
+contents or of sockets: the vehicle asks ``due(now_s)`` once per physics step and builds
+the messages it is told to. Deadlines advance by whole intervals from the stream's
+start, so a 250 Hz stream is exactly 250 messages per simulated second whatever the
+step size divides, and a late caller gets one message, not a burst.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from quadlink.mavlink.codec import mavlink2
+
+#: Default rates (Hz) after PX4's MAVLINK_MODE_ONBOARD set (mavlink_main.cpp, contract
+#: §2.2), which is what MAVSDK expects unprompted; GPS_RAW_INT is "unlimited" in PX4 and
+#: 5 Hz here, VFR_HUD follows the GCS mode's 4 Hz.
+DEFAULT_RATES_HZ: Mapping[int, float] = {
+    mavlink2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink2.MAVLINK_MSG_ID_SYS_STATUS: 5.0,
+    mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE: 100.0,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
+    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    mavlink2.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+    mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    mavlink2.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+}
+
+#: SET_MESSAGE_INTERVAL's special values (common.xml MAV_CMD_SET_MESSAGE_INTERVAL).
+INTERVAL_DISABLE_US = -1
+INTERVAL_DEFAULT_US = 0
+
+
+@dataclass(slots=True)
+class _Stream:
+    interval_s: float  # inf: disabled
+    next_due_s: float
+
+
+class StreamScheduler:
+    """Intervals and deadlines of the streamed messages, all in simulated seconds."""
+
+    def __init__(
+        self,
+        streamable: Iterable[int],
+        defaults_hz: Mapping[int, float] = DEFAULT_RATES_HZ,
+        *,
+        max_rate_hz: float = 1000.0,
+        now_s: float = 0.0,
+    ) -> None:
+        self.streamable = frozenset(streamable)
+        """Ids the vehicle can build, streamed by default or not."""
+        self.max_rate_hz = max_rate_hz
+        """The physics rate: no stream can be faster than one message per step."""
+        self._defaults = {m: r for m, r in defaults_hz.items() if m in self.streamable}
+        self._streams: dict[int, _Stream] = {}
+        # Sorted: at equal deadlines HEARTBEAT (id 0) goes first, as a client expects.
+        for msg_id in sorted(self.streamable):
+            self._streams[msg_id] = _Stream(math.inf, math.inf)
+            self.set_rate_hz(msg_id, self._defaults.get(msg_id, 0.0), now_s)
+        self._earliest = self._compute_earliest()
+
+    def _compute_earliest(self) -> float:
+        return min((s.next_due_s for s in self._streams.values()), default=math.inf)
+
+    @property
+    def next_due_s(self) -> float:
+        """When the next message is due (inf if nothing streams)."""
+        return self._earliest
+
+    def default_rate_hz(self, msg_id: int) -> float:
+        return self._defaults.get(msg_id, 0.0)
+
+    def rate_hz(self, msg_id: int) -> float:
+        stream = self._streams.get(msg_id)
+        if stream is None or math.isinf(stream.interval_s):
+            return 0.0
+        return 1.0 / stream.interval_s
+
+    def interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL's encoding: -1 disabled, else microseconds."""
+        rate = self.rate_hz(msg_id)
+        return INTERVAL_DISABLE_US if rate <= 0.0 else round(1e6 / rate)
+
+    def set_rate_hz(self, msg_id: int, rate_hz: float, now_s: float) -> float:
+        """Stream at ``rate_hz`` (0 stops it), capped at ``max_rate_hz``; returns the rate
+        in force. The first message goes out at ``now_s``: a client asking for a stream
+        wants to see it start."""
+        stream = self._streams[msg_id]
+        if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
+            stream.interval_s = math.inf
+            stream.next_due_s = math.inf
+            rate = 0.0
+        else:
+            rate = min(rate_hz, self.max_rate_hz)
+            stream.interval_s = 1.0 / rate
+            stream.next_due_s = now_s
+        self._earliest = self._compute_earliest()
+        return rate
+
+    def set_interval_us(self, msg_id: int, interval_us: float, now_s: float) -> bool:
+        """SET_MESSAGE_INTERVAL semantics; False for a message this vehicle cannot stream."""
+        if msg_id not in self._streams:
+            return False
+        if interval_us == INTERVAL_DEFAULT_US:
+            self.set_rate_hz(msg_id, self.default_rate_hz(msg_id), now_s)
+        elif interval_us < 0:
+            self.set_rate_hz(msg_id, 0.0, now_s)
+        else:
+            self.set_rate_hz(msg_id, 1e6 / interval_us, now_s)
+        return True
+
+    def due(self, now_s: float) -> list[int]:
+        """Ids due at ``now_s`` (each at most once), deadlines advanced past ``now_s``.
+
+        Deadlines are compared with a tolerance of a microsecond so float steps of 1 ms
+        do not make a 4 ms stream slip by a step now and then.
+        """
+        if now_s + 1e-9 < self._earliest:
+            return []
+        out: list[int] = []
+        for msg_id, stream in self._streams.items():
+            if stream.next_due_s <= now_s + 1e-9:
+                out.append(msg_id)
+                stream.next_due_s += stream.interval_s
+                if stream.next_due_s <= now_s + 1e-9:
+                    # Fell behind by more than an interval (a stalled caller): skip ahead.
+                    stream.next_due_s = now_s + stream.interval_s
+        self._earliest = self._compute_earliest()
+        return out
