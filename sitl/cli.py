@@ -1,0 +1,281 @@
+"""``quadlink sitl``: run one simulated PX4-style quadrotor over MAVLink 2/UDP.
+
+Parses the command line into a ``VehicleConfig``, endpoint specs and a ``RunnerConfig``,
+starts the runner, prints one ``READY ...`` line once every socket is bound, and exits 0
+on Ctrl-C/SIGTERM (or after ``--duration``). Bad input is one line on stderr and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import signal
+import sys
+import time
+from collections.abc import Sequence
+
+from quadlink.io.udp import UdpEndpointSpec, parse_host_port
+from quadlink.model import PAPER_INITIAL_STATE
+from sitl.plant import ModelOptions
+
+#: PX4 SITL ports (docs/en/simulation/index.md): remote GCS 14550 from local 18570,
+#: remote offboard API 14540 from local 14580.
+GCS_REMOTE_PORT = 14550
+GCS_LOCAL_PORT = 18570
+API_REMOTE_PORT = 14540
+API_LOCAL_PORT = 14580
+
+
+class UsageError(Exception):
+    """A bad command line: reported in one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="quadlink sitl", description=(
+        "Simulated PX4-style quadrotor (paper model, HOSMC inner loop) speaking MAVLink 2 "
+        "over UDP. Sends to the GCS (14550) and offboard API (14540) ports first and answers "
+        "whoever talks to it. See docs/sitl.md."))  # fmt: skip
+    p.add_argument(
+        "--instance",
+        type=int,
+        default=0,
+        metavar="N",
+        help="offset every default port by N and use sysid N+1 (multi-vehicle)",
+    )
+    p.add_argument("--sysid", type=int, default=None, help="MAVLink system id (default N+1)")
+    p.add_argument(
+        "--gcs",
+        default=None,
+        metavar="HOST:PORT|none",
+        help=f"GCS remote (default 127.0.0.1:{GCS_REMOTE_PORT}+N)",
+    )
+    p.add_argument(
+        "--gcs-local-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help=f"local port of the GCS link (default {GCS_LOCAL_PORT}+N; 0: any)",
+    )
+    p.add_argument(
+        "--api",
+        default=None,
+        metavar="HOST:PORT|none",
+        help=f"offboard API remote (default 127.0.0.1:{API_REMOTE_PORT}+N)",
+    )
+    p.add_argument(
+        "--api-local-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help=f"local port of the API link (default {API_LOCAL_PORT}+N; 0: any)",
+    )
+    p.add_argument(
+        "--bind",
+        default="0.0.0.0",
+        metavar="HOST",
+        help="address the fixed-port links bind to (default 0.0.0.0)",
+    )
+    p.add_argument(
+        "--out",
+        action="append",
+        default=[],
+        metavar="udpout:HOST:PORT",
+        help="extra endpoint that sends to HOST:PORT first (repeatable)",
+    )
+    p.add_argument(
+        "--in",
+        dest="inputs",
+        action="append",
+        default=[],
+        metavar="udpin:HOST:PORT",
+        help="extra endpoint listening on HOST:PORT, answering peers (repeatable)",
+    )
+    p.add_argument(
+        "--speedup",
+        default="1",
+        metavar="X|max",
+        help="simulated seconds per wall second (default 1; 'max': free-running)",
+    )
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance physics only on client request (see docs/sitl.md)",
+    )
+    p.add_argument(
+        "--lockstep-period-ms",
+        type=float,
+        default=4.0,
+        metavar="MS",
+        help="simulated time one setpoint advances in lockstep (default 4)",
+    )
+    p.add_argument("--physics-hz", type=float, default=1000.0, help="physics rate (default 1000)")
+    p.add_argument(
+        "--initial",
+        choices=("ground", "paper"),
+        default="ground",
+        help="'paper': eq. 3.17 (z=6 m, 10 deg offsets), plant held until armed",
+    )
+    p.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
+    p.add_argument(
+        "--home",
+        default="47.397742,8.545594,488.0",
+        metavar="LAT,LON,ALT",
+        help="home position, degrees and metres AMSL (default PX4's Zurich)",
+    )
+    p.add_argument(
+        "--no-mavlink1", action="store_true", help="drop (and count) incoming MAVLink 1 frames"
+    )
+    p.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="exit after S simulated seconds"
+    )
+    return p
+
+
+def _endpoint(text: str, kind: str, name: str) -> UdpEndpointSpec:
+    prefix = f"{kind}:"
+    if not text.startswith(prefix):
+        raise UsageError(
+            f"--{'out' if kind == 'udpout' else 'in'} expects {kind}:HOST:PORT, got {text!r}"
+        )
+    try:
+        host, port = parse_host_port(text[len(prefix) :])
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if kind == "udpout":
+        if port == 0:
+            raise UsageError(f"udpout needs a real port: {text!r}")
+        return UdpEndpointSpec(name, "0.0.0.0", 0, (host if host != "0.0.0.0" else "127.0.0.1",
+                                                    port))  # fmt: skip
+    return UdpEndpointSpec(name, host, port, None)
+
+
+def _fixed_link(
+    name: str,
+    remote_text: str | None,
+    default_remote_port: int,
+    local_port: int | None,
+    default_local: int,
+    instance: int,
+    bind: str,
+) -> UdpEndpointSpec | None:
+    if remote_text is not None and remote_text.lower() == "none":
+        return None
+    if remote_text is None:
+        remote = ("127.0.0.1", default_remote_port + instance)
+    else:
+        try:
+            remote = parse_host_port(remote_text)
+        except ValueError as exc:
+            raise UsageError(f"--{name}: {exc}") from None
+        if remote[1] == 0:
+            raise UsageError(f"--{name}: port 0 is not a destination")
+    local = default_local + instance if local_port is None else local_port
+    if not 0 <= local <= 65535:
+        raise UsageError(f"--{name}-local-port out of range: {local}")
+    return UdpEndpointSpec(name, bind, local, remote)
+
+
+def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (VehicleConfig, specs, RunnerConfig)
+    from sitl.runner import RunnerConfig
+    from sitl.vehicle import VehicleConfig
+
+    args = build_parser().parse_args(list(argv))
+    if not 0 <= args.instance <= 200:
+        raise UsageError("--instance must be 0..200")
+    sysid = args.instance + 1 if args.sysid is None else args.sysid
+    if not 1 <= sysid <= 254:
+        raise UsageError("--sysid must be 1..254")
+    try:
+        speedup = math.inf if args.speedup == "max" else float(args.speedup)
+    except ValueError:
+        raise UsageError(f"--speedup expects a number or 'max', got {args.speedup!r}") from None
+    if not speedup > 0.0:
+        raise UsageError("--speedup must be > 0")
+    try:
+        lat, lon, alt = (float(v) for v in args.home.split(","))
+    except ValueError:
+        raise UsageError(f"--home expects LAT,LON,ALT, got {args.home!r}") from None
+    if not (-90 < lat < 90 and -180 <= lon <= 180 and math.isfinite(alt)):
+        raise UsageError("--home out of range")
+    if not 50.0 <= args.physics_hz <= 20000.0:
+        raise UsageError("--physics-hz must be 50..20000")
+    if not 0.0 < args.lockstep_period_ms <= 1000.0:
+        raise UsageError("--lockstep-period-ms must be in (0, 1000]")
+    if args.duration is not None and not args.duration > 0.0:
+        raise UsageError("--duration must be > 0")
+
+    specs = [s for s in (
+        _fixed_link("gcs", args.gcs, GCS_REMOTE_PORT, args.gcs_local_port, GCS_LOCAL_PORT,
+                    args.instance, args.bind),
+        _fixed_link("api", args.api, API_REMOTE_PORT, args.api_local_port, API_LOCAL_PORT,
+                    args.instance, args.bind),
+    ) if s is not None]  # fmt: skip
+    specs += [_endpoint(t, "udpout", f"out{i}") for i, t in enumerate(args.out)]
+    specs += [_endpoint(t, "udpin", f"in{i}") for i, t in enumerate(args.inputs)]
+    if not specs:
+        raise UsageError("no links: give at least one of --gcs, --api, --out, --in")
+
+    paper = args.initial == "paper"
+    vehicle_config = VehicleConfig(
+        system_id=sysid,
+        physics_rate_hz=args.physics_hz,
+        model=ModelOptions(integrator=args.integrator),
+        initial_state=PAPER_INITIAL_STATE if paper else None,
+        hold_until_armed=paper,
+        home_lat_deg=lat, home_lon_deg=lon, home_alt_m=alt,
+        lockstep_period_s=args.lockstep_period_ms / 1000.0 if args.lockstep else None,
+        boot_unix_time_s=time.time(),
+    )  # fmt: skip
+    runner_config = RunnerConfig(speedup=speedup, lockstep=args.lockstep,
+                                 duration_s=args.duration,
+                                 accept_mavlink1=not args.no_mavlink1)  # fmt: skip
+    return vehicle_config, specs, runner_config
+
+
+async def _serve(vehicle_config, specs, runner_config) -> int:  # noqa: ANN001
+    from sitl.runner import Runner
+    from sitl.vehicle import Vehicle
+
+    vehicle = Vehicle(vehicle_config)
+    vehicle.advance_to(vehicle.dt_s)  # compile/warm the kernels before we claim READY
+    vehicle.drain()
+    runner = Runner(vehicle, specs, runner_config)
+    try:
+        await runner.open()
+    except OSError as exc:
+        print(f"quadlink sitl: cannot bind: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, runner.stop)
+    print(runner.ready_line(), flush=True)
+    try:
+        await runner.run()
+    finally:
+        runner.close()
+        print(runner.summary_line(), flush=True)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        config = parse_args(sys.argv[1:] if argv is None else argv)
+    except UsageError as exc:
+        print(f"quadlink sitl: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    try:
+        return asyncio.run(_serve(*config))
+    except KeyboardInterrupt:
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,232 @@
+"""Composition root of the SITL: vehicle + codecs + UDP endpoints + a clock.
+
+The only module of the SITL that knows about time and sockets. Three ways to run time:
+
+- real time (``speedup`` 1): simulated time follows ``time.monotonic``;
+- faster (``speedup`` X > 1, or ``inf`` = as fast as the CPU allows): simulated time is X
+  times the wall clock, and every timeout inside the vehicle (heartbeat, offboard loss,
+  auto-disarm) runs on simulated time, so behaviour is the same, only sooner;
+- lockstep: simulated time moves only when a client asks, by one lockstep period per
+  received setpoint or by a step command (see docs/sitl.md), so a closed loop over UDP
+  is deterministic and as fast as the link. A heartbeat still goes out every wall
+  second while the clock stands still, so clients can find the vehicle.
+
+Physics runs in whole steps in batches between wake-ups; telemetry carries the
+simulated time of the step that produced it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from quadlink.io.udp import Address, UdpEndpoint, UdpEndpointSpec, open_endpoint
+from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from sitl.vehicle import Vehicle
+
+#: Longest wall-clock sleep between wake-ups, so incoming commands never wait long for
+#: the physics to catch up and telemetry batches stay small.
+MAX_SLEEP_S = 0.01
+#: Most simulated time run in one go before yielding to the event loop (speedup inf).
+MAX_BATCH_SIM_S = 0.02
+
+
+@dataclass(frozen=True, slots=True)
+class RunnerConfig:
+    speedup: float = 1.0
+    """Simulated seconds per wall second; inf: free-running."""
+    lockstep: bool = False
+    duration_s: float | None = None
+    """Stop after this much simulated time (None: run until stopped)."""
+    accept_mavlink1: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.speedup > 0.0:
+            raise ValueError("speedup must be > 0")
+
+
+class Link:
+    """One endpoint with its own codec (MAVLink sequence numbers count per link)."""
+
+    def __init__(self, spec: UdpEndpointSpec, codec: MavlinkCodec) -> None:
+        self.spec = spec
+        self.codec = codec
+        self.endpoint: UdpEndpoint | None = None
+        self.encode_errors = 0
+        """Messages pymavlink refused to pack (a field out of range): a vehicle bug, counted
+        so that it never stops the vehicle."""
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def send(self, message) -> None:  # noqa: ANN001 - a pymavlink message
+        if self.endpoint is not None and self.endpoint.destinations():
+            try:
+                data = self.codec.encode(message)
+            except Exception:  # noqa: BLE001 - struct.error and friends from pymavlink
+                self.encode_errors += 1
+                return
+            self.endpoint.send(data)
+
+
+class Runner:
+    """Drives one ``Vehicle`` over UDP links."""
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        specs: list[UdpEndpointSpec],
+        config: RunnerConfig,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.vehicle = vehicle
+        self.config = config
+        self._clock = clock
+        sysid, compid = vehicle.config.system_id, vehicle.config.component_id
+        self.links = [Link(spec, MavlinkCodec(sysid, compid,
+                                              accept_mavlink1=config.accept_mavlink1))
+                      for spec in specs]  # fmt: skip
+        self._by_name = {link.name: link for link in self.links}
+        if len(self._by_name) != len(self.links):
+            raise ValueError("link names must be unique")
+        self._stop = asyncio.Event()
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+
+    # --- life cycle ---
+
+    async def open(self) -> None:
+        """Bind every endpoint; OSError if one cannot be bound (others are closed)."""
+        try:
+            for link in self.links:
+                link.endpoint = await open_endpoint(link.spec, self._on_datagram)
+        except OSError:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        for link in self.links:
+            if link.endpoint is not None:
+                link.endpoint.close()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def ready_line(self) -> str:
+        parts = ["READY", f"sysid={self.vehicle.config.system_id}"]
+        for link in self.links:
+            assert link.endpoint is not None
+            parts.append(link.spec.describe(link.endpoint.local_port))
+        speed = "max" if math.isinf(self.config.speedup) else f"{self.config.speedup:g}"
+        parts += [f"speedup={speed}", f"lockstep={'on' if self.config.lockstep else 'off'}",
+                  f"physics_hz={self.vehicle.config.physics_rate_hz:g}"]  # fmt: skip
+        return " ".join(parts)
+
+    def counters(self) -> CodecCounters:
+        total = CodecCounters()
+        for link in self.links:
+            c = link.codec.counters
+            for name in ("datagrams", "messages", "bad_prefix", "bad_crc", "unknown_id",
+                         "truncated", "mavlink1_rejected", "sent"):  # fmt: skip
+                setattr(total, name, getattr(total, name) + getattr(c, name))
+        return total
+
+    def summary_line(self) -> str:
+        c = self.counters()
+        return (
+            f"STOPPED t_sim={self.vehicle.now_s:.3f} rx_datagrams={c.datagrams} "
+            f"rx_messages={c.messages} dropped={c.dropped} bad_prefix={c.bad_prefix} "
+            f"bad_crc={c.bad_crc} unknown_id={c.unknown_id} truncated={c.truncated} "
+            f"mavlink1_rejected={c.mavlink1_rejected} tx_messages={c.sent} "
+            f"encode_errors={sum(link.encode_errors for link in self.links)}"
+        )
+
+    # --- time ---
+
+    def _sim_target(self) -> float:
+        return self._sim0 + (self._clock() - self._wall0) * self.config.speedup
+
+    def _catch_up(self) -> None:
+        """Free-running modes: bring simulated time up to the wall clock's."""
+        if not self.config.lockstep:
+            target = self._sim_target()
+            if self.config.duration_s is not None:
+                target = min(target, self.config.duration_s)
+            speedup = self.config.speedup
+            batch = MAX_BATCH_SIM_S * (1.0 if math.isinf(speedup) else max(1.0, speedup))
+            self.vehicle.advance_to(min(target, self.vehicle.now_s + batch))
+
+    # --- I/O ---
+
+    def _on_datagram(self, name: str, data: bytes, addr: Address) -> None:
+        link = self._by_name[name]
+        messages = link.codec.decode(data)
+        if not messages:
+            return
+        self._catch_up()
+        vehicle = self.vehicle
+        for message in messages:
+            try:
+                vehicle.receive(message, name)
+            except Exception as exc:  # noqa: BLE001 - one bad message must not stop the vehicle
+                vehicle.statustext(4, f"error handling {message.get_type()}: {type(exc).__name__}")
+            if self.config.lockstep:
+                request = vehicle.take_lockstep_request_s()
+                if request > 0.0:
+                    vehicle.advance_to(vehicle.now_s + request)
+        self.flush()
+
+    def flush(self) -> None:
+        for out in self.vehicle.drain():
+            if out.link is None:
+                for link in self.links:
+                    link.send(out.message)
+            else:
+                link = self._by_name.get(out.link)
+                if link is not None:
+                    link.send(out.message)
+
+    async def run(self) -> None:
+        """Run until ``stop()`` (or ``duration_s`` of simulated time)."""
+        self._wall0 = self._clock()
+        self._sim0 = self.vehicle.now_s
+        vehicle = self.vehicle
+        self.flush()
+        if self.config.lockstep:
+            await self._run_lockstep()
+            return
+        speedup = self.config.speedup
+        while not self._stop.is_set():
+            self._catch_up()
+            self.flush()
+            if (
+                self.config.duration_s is not None
+                and vehicle.now_s >= self.config.duration_s - 1e-9
+            ):
+                break
+            if math.isinf(speedup):
+                await asyncio.sleep(0)
+                continue
+            wake_sim = min(vehicle.next_deadline_s(), vehicle.now_s + MAX_SLEEP_S * speedup)
+            delay = (wake_sim - self._sim0) / speedup - (self._clock() - self._wall0)
+            await asyncio.sleep(min(max(delay, 0.0), MAX_SLEEP_S))
+
+    async def _run_lockstep(self) -> None:
+        vehicle = self.vehicle
+        last_sim = vehicle.now_s
+        while not self._stop.is_set():
+            try:
+                await asyncio.wait_for(self._stop.wait(), timeout=1.0)
+            except TimeoutError:
+                pass
+            if vehicle.now_s - last_sim < 1.0:
+                # The clock stood (nearly) still for a wall second: keep the link alive.
+                vehicle.emit_heartbeat()
+                self.flush()
+            last_sim = vehicle.now_s
+            if self.config.duration_s is not None and vehicle.now_s >= self.config.duration_s:
+                break

@@ -1,0 +1,1367 @@
+"""The emulated PX4-style flight controller: a pure state machine over the plant.
+
+Messages go in with ``receive``; time goes in with ``advance_to`` (simulated seconds);
+messages to send come out of ``drain``. There are no sockets, threads or clocks here,
+so a test can fly the vehicle by hand, step by step, and a lockstep runner can make a
+closed loop over UDP deterministic. What clients rely on (heartbeat encoding, command
+acknowledgement, parameter echo, offboard proof of life) follows
+``shared/reference/mavlink-vehicle-contract.md``; the section is cited where it matters.
+
+Frames: the plant state is the paper's (NWU world, FLU body); every message is NED/FRD.
+The paper's model identifies body rates with Euler-angle rates (eq. 2.37), and so does
+the telemetry: rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from quadlink.control.hosmc import PAPER_GAINS, HosmcGains
+from quadlink.control.supertwisting import SuperTwistingGains
+from quadlink.frames import euler_ned_to_nwu, euler_to_quaternion, quaternion_to_euler, wrap_angle
+from quadlink.mavlink import px4_modes as modes
+from quadlink.mavlink.codec import MavlinkMessage, mavlink2
+from quadlink.model import (
+    PAPER_PARAMS,
+    PHI,
+    PSI,
+    THETA,
+    VX,
+    VY,
+    VZ,
+    P,
+    Q,
+    QuadParams,
+    R,
+    X,
+    Y,
+    Z,
+)  # fmt: skip
+from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
+from sitl.parameters import INT32, ParameterTable, ParamSpec, gain_param_names
+from sitl.plant import ModelOptions, Quadrotor
+from sitl.telemetry import DEFAULT_RATES_HZ, StreamScheduler
+
+M = mavlink2
+EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius; flat-earth offsets around home
+#: Earth field at PX4's default SITL home (Zurich), gauss, NED (WMM, rounded).
+MAG_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)
+#: PX4's force-arm/disarm magic number in COMPONENT_ARM_DISARM param2 (MAVSDK kill/QGC force).
+FORCE_MAGIC = (21196.0, 2989.0)
+#: Vendor command that advances a lockstep vehicle: param1 = simulated seconds (NaN or 0:
+#: one lockstep period). MAV_CMD_USER_1 is reserved for such vendor use in common.xml.
+MAV_CMD_LOCKSTEP_STEP = M.MAV_CMD_USER_1
+#: Repeats of a state-changing command inside this window are retries: re-ACKed, not re-run.
+DUPLICATE_WINDOW_S = 1.0
+#: MANUAL_CONTROL input older than this counts as centred sticks (PX4 COM_RC_LOSS_T 0.5 s).
+STICK_TIMEOUT_S = 0.5
+
+SEV_CRITICAL = M.MAV_SEVERITY_CRITICAL
+SEV_WARNING = M.MAV_SEVERITY_WARNING
+SEV_NOTICE = M.MAV_SEVERITY_NOTICE
+SEV_INFO = M.MAV_SEVERITY_INFO
+
+#: Modes this vehicle can fly. PX4 multicopter MANUAL is attitude-stabilised as well.
+SUPPORTED_MODES = (
+    modes.MANUAL, modes.STABILIZED, modes.ALTCTL, modes.POSCTL, modes.OFFBOARD,
+    modes.AUTO_TAKEOFF, modes.AUTO_LOITER, modes.AUTO_LAND, modes.AUTO_RTL,
+)  # fmt: skip
+
+#: COM_OBL_RC_ACT values (PX4 failsafe.cpp fromOffboardLossActParam).
+OFFBOARD_LOSS_ACTIONS: dict[int, str] = {
+    0: "Position", 1: "Altitude", 2: "Stabilized", 3: "Return", 4: "Land", 5: "Hold",
+    6: "Terminate", 7: "Disarm",
+}  # fmt: skip
+
+# SYS_STATUS sensor bits this vehicle has (contract §2.3: present = enabled = healthy).
+_SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_SENSOR_BATTERY
+)  # fmt: skip
+_PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+)  # fmt: skip
+#: flight_sw_version: major<<24 | minor<<16 | patch<<8 | type (255 = official). Says PX4
+#: 1.15 to clients that switch behaviour on the version.
+FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
+
+# SET_ATTITUDE_TARGET type_mask bits (common.xml ATTITUDE_TARGET_TYPEMASK).
+_IGN_ROLL_RATE = 1
+_IGN_PITCH_RATE = 2
+_IGN_YAW_RATE = 4
+_THRUST_BODY_SET = 32
+_IGN_THROTTLE = 64
+_IGN_ATTITUDE = 128
+# SET_POSITION_TARGET_LOCAL_NED type_mask bits (POSITION_TARGET_TYPEMASK).
+_IGN_POS = 0b111
+_IGN_VEL = 0b111000
+_IGN_YAW = 1024
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleConfig:
+    """Everything fixed for one vehicle's life."""
+
+    system_id: int = 1
+    component_id: int = M.MAV_COMP_ID_AUTOPILOT1
+    physics_rate_hz: float = 1000.0
+    """Plant and inner-loop rate; also the fastest any stream can go."""
+    quad: QuadParams = PAPER_PARAMS
+    model: ModelOptions = field(default_factory=ModelOptions)
+    gains: HosmcGains = PAPER_GAINS
+    outer: OuterLoopGains = field(default_factory=OuterLoopGains)
+    initial_state: tuple[float, ...] | None = None
+    """Paper-frame 12-state to start from; None: at rest on the ground at home."""
+    hold_until_armed: bool = False
+    """Freeze the plant at ``initial_state`` until the first arming, so a run from the
+    paper's initial conditions (eq. 3.17, in the air) starts when the controller does."""
+    home_lat_deg: float = 47.397742
+    home_lon_deg: float = 8.545594
+    home_alt_m: float = 488.0
+    """Home on the ground, AMSL; defaults are PX4 SITL's (Zurich)."""
+    lockstep_period_s: float | None = None
+    """None: time is the runner's clock. Else physics advances this much per received
+    SET_ATTITUDE_TARGET / SET_POSITION_TARGET_LOCAL_NED (see docs/sitl.md)."""
+    boot_unix_time_s: float = 0.0
+    """Wall-clock time at simulated t = 0 (SYSTEM_TIME.time_unix_usec)."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.system_id <= 254:
+            raise ValueError("system id must be 1..254 (255 is the GCS convention)")
+        if not self.physics_rate_hz >= 50.0:
+            raise ValueError("physics rate must be at least 50 Hz")
+
+
+@dataclass(frozen=True, slots=True)
+class Outgoing:
+    """A message to send, to every link (``link`` None) or back on the one it came from."""
+
+    message: MavlinkMessage
+    link: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeSetpoint:
+    """A decoded SET_ATTITUDE_TARGET, paper frame, with what it leaves unset as None."""
+
+    angles_rad: tuple[float, float, float] | None
+    """(phi, theta, psi), or None when the attitude is ignored."""
+    rates_rad_s: tuple[float | None, float | None, float | None]
+    """(phi', theta', psi') each None when ignored."""
+    thrust_fraction: float | None
+    """0..1 of ``QuadParams.max_thrust_n``; None: keep the previous thrust."""
+
+
+@dataclass(frozen=True, slots=True)
+class PositionSetpoint:
+    """A decoded SET_POSITION_TARGET_LOCAL_NED, paper frame."""
+
+    position_m: tuple[float, float, float] | None
+    velocity_m_s: tuple[float, float, float] | None
+    yaw_rad: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class _Command:
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    source: tuple[int, int]
+    link: str
+
+
+def vehicle_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
+    """The parameter table: HOSMC gains, mode/failsafe settings, read-only vehicle facts."""
+    quad = config.quad
+    outer = config.outer
+    specs: list[ParamSpec] = []
+    for name, g in zip(("Z", "PHI", "THE", "PSI"), config.gains.channels(), strict=True):
+        lam, alpha, c = gain_param_names(name)
+        specs += [
+            ParamSpec(lam, g.lam, f"HOSMC {name} lambda (eq. 3.3)", minimum=0.0, maximum=1e4),
+            ParamSpec(alpha, g.alpha, f"HOSMC {name} alpha (eq. 3.3)", minimum=0.0, maximum=1e4),
+            ParamSpec(c, g.surface_c_per_s, f"HOSMC {name} surface c", minimum=0.0,
+                      maximum=1e3, unit="1/s"),
+        ]  # fmt: skip
+    specs += [
+        ParamSpec(
+            "COM_OF_LOSS_T",
+            1.0,
+            "Offboard setpoint loss timeout",
+            minimum=0.0,
+            maximum=60.0,
+            unit="s",
+        ),
+        ParamSpec(
+            "COM_OBL_RC_ACT",
+            5,
+            "Offboard loss action: 0 Pos 1 Alt 2 Stab 3 RTL 4 Land 5 Hold 6 Terminate 7 Disarm",
+            INT32,
+            0,
+            7,
+        ),
+        ParamSpec(
+            "COM_DISARM_LAND",
+            2.0,
+            "Disarm after landing (0: never)",
+            minimum=0.0,
+            maximum=20.0,
+            unit="s",
+        ),
+        ParamSpec(
+            "COM_DISARM_PRFLT",
+            10.0,
+            "Disarm if not taking off (0: never)",
+            minimum=0.0,
+            maximum=60.0,
+            unit="s",
+        ),
+        ParamSpec(
+            "MIS_TAKEOFF_ALT",
+            2.5,
+            "Takeoff altitude above home",
+            minimum=0.5,
+            maximum=100.0,
+            unit="m",
+        ),
+        ParamSpec(
+            "RTL_RETURN_ALT",
+            30.0,
+            "Return altitude above home",
+            minimum=0.0,
+            maximum=150.0,
+            unit="m",
+        ),
+        ParamSpec(
+            "MPC_TKO_SPEED",
+            outer.climb_speed_m_s,
+            "Takeoff climb rate",
+            minimum=0.1,
+            maximum=5.0,
+            unit="m/s",
+        ),
+        ParamSpec(
+            "MPC_LAND_SPEED", 0.7, "Landing descent rate", minimum=0.1, maximum=3.0, unit="m/s"
+        ),
+        ParamSpec("MPC_XY_P", outer.pos_p_per_s, "Position loop P", minimum=0.0, maximum=5.0),
+        ParamSpec(
+            "MPC_XY_VEL_P_ACC", outer.vel_p_per_s, "Velocity loop P", minimum=0.0, maximum=10.0
+        ),
+        ParamSpec(
+            "MPC_XY_VEL_MAX",
+            outer.max_speed_xy_m_s,
+            "Horizontal speed limit",
+            minimum=0.1,
+            maximum=20.0,
+            unit="m/s",
+        ),
+        ParamSpec(
+            "MPC_TILTMAX_AIR",
+            math.degrees(outer.max_tilt_rad),
+            "Tilt limit",
+            minimum=5.0,
+            maximum=80.0,
+            unit="deg",
+        ),
+        ParamSpec(
+            "MPC_THR_HOVER",
+            quad.hover_thrust_n / quad.max_thrust_n,
+            "Hover thrust, normalised (read-only: from the model)",
+            read_only=True,
+        ),
+        ParamSpec(
+            "QL_THR_MAX_N",
+            quad.max_thrust_n,
+            "Collective thrust that SET_ATTITUDE_TARGET thrust 1.0 stands for",
+            read_only=True,
+            unit="N",
+        ),
+        ParamSpec("QL_MASS_KG", quad.mass_kg, "Vehicle mass (Table II)", read_only=True),
+        ParamSpec("QL_ARM_M", quad.arm_length_m, "Arm length (Table II)", read_only=True),
+        ParamSpec("QL_PHYS_HZ", config.physics_rate_hz, "Physics rate", read_only=True),
+        ParamSpec(
+            "MAV_SYS_ID", config.system_id, "MAVLink system id", INT32, 1, 254, read_only=True
+        ),
+        ParamSpec(
+            "MAV_TYPE", M.MAV_TYPE_QUADROTOR, "MAVLink vehicle type", INT32, 0, 100, read_only=True
+        ),
+        ParamSpec(
+            "SYS_AUTOSTART", 10016, "Airframe (PX4 none_iris)", INT32, 0, 10**7, read_only=True
+        ),
+    ]
+    for key, msg_id in (("ATT", M.MAVLINK_MSG_ID_ATTITUDE),
+                        ("ATTQ", M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION),
+                        ("LPOS", M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+                        ("GPOS", M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT),
+                        ("IMU", M.MAVLINK_MSG_ID_HIGHRES_IMU),
+                        ("ATTSP", M.MAVLINK_MSG_ID_ATTITUDE_TARGET)):  # fmt: skip
+        specs.append(ParamSpec(f"QL_SR_{key}", DEFAULT_RATES_HZ[msg_id],
+                               f"Stream rate of message {msg_id} (0: off)", minimum=0.0,
+                               maximum=config.physics_rate_hz, unit="Hz"))  # fmt: skip
+    return specs
+
+
+_STREAM_PARAMS = {
+    "QL_SR_ATT": M.MAVLINK_MSG_ID_ATTITUDE,
+    "QL_SR_ATTQ": M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    "QL_SR_LPOS": M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "QL_SR_GPOS": M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "QL_SR_IMU": M.MAVLINK_MSG_ID_HIGHRES_IMU,
+    "QL_SR_ATTSP": M.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+}
+
+
+class Vehicle:
+    """One simulated PX4 quadrotor: commander, navigator, controllers, plant, telemetry."""
+
+    def __init__(self, config: VehicleConfig = VehicleConfig()) -> None:
+        self.config = config
+        self.dt_s = 1.0 / config.physics_rate_hz
+        self.now_s = 0.0
+        self._step_count = 0
+        self.plant = Quadrotor(config.quad, config.model, config.initial_state)
+        self.autopilot = Autopilot(config.quad, config.gains, config.outer)
+        self.params = ParameterTable(vehicle_parameter_specs(config))
+        self.params.observe(self._on_param_changed)
+        self._builder_table = self._builders()
+        self.streams = StreamScheduler(self._builder_table.keys(),
+                                       max_rate_hz=config.physics_rate_hz)  # fmt: skip
+        self._outbox: list[Outgoing] = []
+
+        self.armed = False
+        self.mode: modes.Px4Mode = modes.POSCTL
+        self.failsafe = False
+        """True from an automatic (failsafe) mode change until the user picks a mode."""
+        self.held = config.hold_until_armed
+        self.landed = self.plant.on_ground
+        self.has_taken_off = False
+        self._landed_since_s = 0.0
+        self._armed_since_s = 0.0
+        self._prev_velocity = (0.0, 0.0, 0.0)
+        self._accel_nwu = (0.0, 0.0, 0.0)
+        self._feasible = True
+
+        # Setpoints of the position-holding modes (paper frame) and the z ramp.
+        self.z_ref = ZReference(float(self.plant.state[Z]))
+        self._hold_xy = (float(self.plant.state[X]), float(self.plant.state[Y]))
+        self._hold_psi = float(self.plant.state[PSI])
+        self._rtl_phase = 0
+        self._takeoff_target_m = 0.0
+        self._takeoff_rel_m: float | None = None
+        # Offboard.
+        self.offboard_attitude: AttitudeSetpoint | None = None
+        self.offboard_position: PositionSetpoint | None = None
+        self.last_offboard_setpoint_s = -math.inf
+        self._offboard_thrust_fraction = 0.0
+        self._offboard_kind = "attitude"
+        """Which setpoint message came last: it is the one flown."""
+        self._offboard_ref_angles = (0.0, 0.0, 0.0)
+        # Sticks (MANUAL_CONTROL), normalised: pitch fwd, roll right, throttle 0..1, yaw right.
+        self._sticks = (0.0, 0.0, 0.5, 0.0)
+        self._sticks_at_s = -math.inf
+        # Lockstep grant and command retry cache.
+        self._lockstep_request_s = 0.0
+        self._recent_commands: dict[tuple, tuple[float, int]] = {}
+        self.home_ned_m = (0.0, 0.0, 0.0)
+        self.set_home_here()
+        self.counters: dict[str, int] = {"ignored_target": 0, "bad_setpoint": 0}
+        self._handlers: dict[str, Callable[[MavlinkMessage, str], None]] = {
+            "HEARTBEAT": lambda m, link: None,
+            "COMMAND_LONG": self._on_command_long,
+            "COMMAND_INT": self._on_command_int,
+            "SET_MODE": self._on_set_mode,
+            "PARAM_REQUEST_LIST": self._on_param_request_list,
+            "PARAM_REQUEST_READ": self._on_param_request_read,
+            "PARAM_SET": self._on_param_set,
+            "MISSION_REQUEST_LIST": self._on_mission_request_list,
+            "MISSION_COUNT": self._on_mission_count,
+            "MISSION_CLEAR_ALL": self._on_mission_clear_all,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
+            "SET_ATTITUDE_TARGET": self._on_set_attitude_target,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_set_position_target_local_ned,
+            "TIMESYNC": self._on_timesync,
+            "PING": self._on_ping,
+            "MANUAL_CONTROL": self._on_manual_control,
+        }
+
+    # ==== time ====================================================================
+
+    def advance_to(self, t_s: float) -> None:
+        """Run physics steps until simulated time reaches ``t_s`` (never backwards)."""
+        # Half a step of slack: float time must not skip or repeat a step.
+        while self.now_s + 0.5 * self.dt_s <= t_s:
+            self.step()
+
+    def step(self) -> None:
+        """One physics period: control, plant, detectors, timers, telemetry."""
+        dt = self.dt_s
+        plant = self.plant
+        state = plant.state
+        if self.held:
+            pass
+        elif not self.armed:
+            self.autopilot.off()
+            plant.step(_ZERO4, dt)
+        else:
+            controls = self._control(state, dt)
+            self._feasible = plant.apply_controls(controls, dt)
+        self._step_count += 1
+        self.now_s = self._step_count * dt
+        v = (state[VX], state[VY], state[VZ])
+        pv = self._prev_velocity
+        self._accel_nwu = ((v[0] - pv[0]) / dt, (v[1] - pv[1]) / dt, (v[2] - pv[2]) / dt)
+        self._prev_velocity = v
+        self._detect_landing()
+        self._check_timers()
+        for msg_id in self.streams.due(self.now_s):
+            self._emit(self._builder_table[msg_id]())
+
+    def take_lockstep_request_s(self) -> float:
+        """Simulated time clients asked to advance by since the last call (lockstep)."""
+        request, self._lockstep_request_s = self._lockstep_request_s, 0.0
+        return request
+
+    def next_deadline_s(self) -> float:
+        """The next simulated time something is due to go out (for a runner's sleep)."""
+        return self.streams.next_due_s
+
+    def drain(self) -> list[Outgoing]:
+        out, self._outbox = self._outbox, []
+        return out
+
+    def _emit(self, message: MavlinkMessage, link: str | None = None) -> None:
+        self._outbox.append(Outgoing(message, link))
+
+    def emit_heartbeat(self) -> None:
+        """An extra HEARTBEAT now (a lockstep runner's keep-alive while time stands still)."""
+        self._emit(self.heartbeat_message())
+
+    def statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT to every link (50 chars; longer texts are cut, not chunked)."""
+        self._emit(M.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50]))
+
+    # ==== flight control ==========================================================
+
+    def _sticks_now(self) -> tuple[float, float, float, float] | None:
+        if self.now_s - self._sticks_at_s > STICK_TIMEOUT_S:
+            return None
+        return self._sticks
+
+    def _control(self, state: np.ndarray, dt: float) -> np.ndarray:
+        ap = self.autopilot
+        mode = self.mode
+        outer = self.config.outer
+        up, down = self.params["MPC_TKO_SPEED"], outer.descent_speed_m_s
+        if mode is modes.OFFBOARD:
+            return self._control_offboard(state, dt)
+        sticks = self._sticks_now()
+        if mode in (modes.MANUAL, modes.STABILIZED):
+            tilt = ap.outer.max_tilt_rad
+            if sticks is None:
+                if self.landed:
+                    return ap.idle()
+                thrust = self.config.quad.hover_thrust_n
+                phi, theta = 0.0, 0.0
+            else:
+                pitch_fwd, roll_right, throttle, yaw_right = sticks
+                if self.landed and throttle < 0.1:
+                    return ap.idle()
+                phi, theta = roll_right * tilt, pitch_fwd * tilt
+                hover = self.config.quad.hover_thrust_n
+                top = self.config.quad.max_thrust_n
+                thrust = (throttle * 2 * hover if throttle <= 0.5
+                          else hover + (throttle - 0.5) * 2 * (top - hover))  # fmt: skip
+                self._hold_psi = wrap_angle(self._hold_psi - yaw_right * 1.5 * dt)
+            return ap.track(state, phi, theta, self._hold_psi, dt, thrust_n=thrust)
+        if mode in (modes.ALTCTL, modes.POSCTL):
+            if sticks is not None:
+                pitch_fwd, roll_right, throttle, yaw_right = sticks
+                climb = _deadband(2.0 * (throttle - 0.5), 0.1)
+                self.z_ref.target_m = (self.z_ref.z_m + climb * (up if climb > 0 else down)
+                                       * 0.5)  # fmt: skip
+                self._hold_psi = wrap_angle(self._hold_psi - yaw_right * 1.5 * dt)
+            else:
+                pitch_fwd = roll_right = 0.0
+            if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
+                self._reset_hold(state)
+                return ap.idle()
+            self.z_ref.advance(up, down, dt)
+            psi = self._hold_psi
+            if mode is modes.ALTCTL:
+                tilt = ap.outer.max_tilt_rad
+                return ap.track(
+                    state, roll_right * tilt, pitch_fwd * tilt, psi, dt, z_ref=self.z_ref
+                )
+            if abs(pitch_fwd) > 0.05 or abs(roll_right) > 0.05:
+                speed = ap.outer.max_speed_xy_m_s
+                c, s = math.cos(psi), math.sin(psi)
+                # forward/right sticks -> NWU velocity (right is -left).
+                vx = speed * (pitch_fwd * c + roll_right * s)
+                vy = speed * (pitch_fwd * s - roll_right * c)
+                self._hold_xy = (float(state[X]), float(state[Y]))
+                phi, theta = ap.velocity_to_tilt(state, vx, vy, psi)
+            else:
+                phi, theta = self._hold_position_tilt(state, psi)
+            return ap.track(state, phi, theta, psi, dt, z_ref=self.z_ref)
+        if mode is modes.AUTO_TAKEOFF:
+            self.z_ref.target_m = self._takeoff_target_m
+            self.z_ref.advance(up, down, dt)
+            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+            return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+        if mode is modes.AUTO_LAND:
+            if self.landed:
+                return ap.idle()
+            land_speed = self.params["MPC_LAND_SPEED"]
+            self.z_ref.target_m = -1.0  # below the ground: keep descending until touchdown
+            self.z_ref.advance(up, land_speed, dt)
+            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+            return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+        if mode is modes.AUTO_RTL:
+            return self._control_rtl(state, dt, up, down)
+        # AUTO.LOITER (Hold) and anything else: hold where we are.
+        if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
+            self._reset_hold(state)
+            return ap.idle()
+        self.z_ref.advance(up, down, dt)
+        phi, theta = self._hold_position_tilt(state, self._hold_psi)
+        return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+
+    def _hold_position_tilt(self, state: np.ndarray, psi: float) -> tuple[float, float]:
+        vx, vy = self.autopilot.position_to_velocity(state, *self._hold_xy)
+        return self.autopilot.velocity_to_tilt(state, vx, vy, psi)
+
+    def _control_rtl(self, state: np.ndarray, dt: float, up: float, down: float) -> np.ndarray:
+        ap = self.autopilot
+        home_x, home_y_ned, _ = self.home_ned_m
+        home_xy = (home_x, -home_y_ned)
+        if self._rtl_phase == 0:  # climb to the return altitude
+            self.z_ref.target_m = max(self.z_ref.target_m, self.params["RTL_RETURN_ALT"])
+            self.z_ref.advance(up, down, dt)
+            if self.z_ref.settled and abs(state[Z] - self.z_ref.z_m) < 0.3:
+                self._rtl_phase = 1
+            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+        elif self._rtl_phase == 1:  # fly home
+            self._hold_xy = home_xy
+            self.z_ref.advance(up, down, dt)
+            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+            if math.hypot(state[X] - home_xy[0], state[Y] - home_xy[1]) < 0.5:
+                self._rtl_phase = 2
+                self.statustext(SEV_INFO, "RTL: landing at home")
+        else:  # land
+            if self.landed:
+                return ap.idle()
+            self.z_ref.target_m = -1.0
+            self.z_ref.advance(up, self.params["MPC_LAND_SPEED"], dt)
+            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+        return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+
+    def _control_offboard(self, state: np.ndarray, dt: float) -> np.ndarray:
+        ap = self.autopilot
+        pos = self.offboard_position
+        att = self.offboard_attitude
+        if pos is not None and (att is None or self._offboard_kind == "position"):
+            up, down = self.params["MPC_TKO_SPEED"], self.config.outer.descent_speed_m_s
+            psi = self._hold_psi if pos.yaw_rad is None else pos.yaw_rad
+            if pos.position_m is not None:
+                self._hold_xy = pos.position_m[:2]
+                self.z_ref.target_m = pos.position_m[2]
+                phi, theta = self._hold_position_tilt(state, psi)
+            else:
+                assert pos.velocity_m_s is not None
+                vx, vy, vz = pos.velocity_m_s
+                self._hold_xy = (float(state[X]), float(state[Y]))
+                self.z_ref.target_m = self.z_ref.z_m + vz * dt * 2.0
+                phi, theta = ap.velocity_to_tilt(state, vx, vy, psi)
+            if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
+                return ap.idle()
+            self.z_ref.advance(up, down, dt)
+            return ap.track(state, phi, theta, psi, dt, z_ref=self.z_ref)
+        if att is None:  # cannot happen: OFFBOARD needs a setpoint to be entered
+            return ap.track(state, 0.0, 0.0, self._hold_psi, dt, z_ref=self.z_ref)
+        rates = att.rates_rad_s
+        if att.angles_rad is not None:
+            phi, theta, psi = att.angles_rad
+        else:
+            # Rates only: integrate a reference attitude so the angle loop tracks rates.
+            phi, theta, psi = self._offboard_ref_angles
+            phi += (rates[0] or 0.0) * dt
+            theta += (rates[1] or 0.0) * dt
+            psi = wrap_angle(psi + (rates[2] or 0.0) * dt)
+            limit = math.radians(80.0)
+            phi, theta = max(-limit, min(limit, phi)), max(-limit, min(limit, theta))
+        self._offboard_ref_angles = (phi, theta, psi)
+        rate_ff = (rates[0] or 0.0, rates[1] or 0.0, rates[2] or 0.0)
+        thrust = self._offboard_thrust_fraction * self.config.quad.max_thrust_n
+        return ap.track(state, phi, theta, psi, dt, thrust_n=thrust, rates_rad_s=rate_ff)
+
+    def _reset_hold(self, state: np.ndarray) -> None:
+        """Hold here: position, heading and altitude setpoints from the current state."""
+        self._hold_xy = (float(state[X]), float(state[Y]))
+        self._hold_psi = float(state[PSI])
+        self.z_ref.reset(float(state[Z]))
+
+    # ==== detectors and timers ====================================================
+
+    def _detect_landing(self) -> None:
+        """Ground contact with a thrust below hover is 'landed' (PX4's land detector
+        looks for low thrust and no vertical motion)."""
+        if self.held:
+            self.landed = False
+            return
+        plant = self.plant
+        ground = plant.on_ground and abs(plant.state[VZ]) < 0.3
+        low_thrust = self.autopilot.thrust_n < 0.95 * self.config.quad.hover_thrust_n
+        landed = ground and (not self.armed or low_thrust)
+        if landed and not self.landed:
+            self._landed_since_s = self.now_s
+            if self.armed and self.has_taken_off:
+                self.statustext(SEV_INFO, "Landing detected")
+        elif not landed and self.landed and self.armed:
+            self.has_taken_off = True
+        self.landed = landed
+
+    def _check_timers(self) -> None:
+        if not self.armed:
+            return
+        now = self.now_s
+        if self.landed:
+            if self.has_taken_off:
+                limit = self.params["COM_DISARM_LAND"]
+                if limit > 0.0 and now - self._landed_since_s >= limit:
+                    self._disarm("Disarmed by landing")
+                    return
+            else:
+                limit = self.params["COM_DISARM_PRFLT"]
+                if limit > 0.0 and now - max(self._armed_since_s, self._landed_since_s) >= limit:
+                    self._disarm("Disarmed by auto preflight disarming")
+                    return
+        if self.mode is modes.AUTO_TAKEOFF and self.z_ref.settled and self._takeoff_target_m > 0:
+            if abs(self.plant.state[Z] - self._takeoff_target_m) < 0.15:
+                self.statustext(SEV_INFO, "Takeoff complete")
+                self._set_mode(modes.AUTO_LOITER, announce=True)
+        if self.mode is modes.OFFBOARD and not self._offboard_signal_ok():
+            self._offboard_lost()
+
+    def _offboard_signal_ok(self) -> bool:
+        return self.now_s - self.last_offboard_setpoint_s <= self.params["COM_OF_LOSS_T"]
+
+    def _offboard_lost(self) -> None:
+        action = int(self.params["COM_OBL_RC_ACT"])
+        name = OFFBOARD_LOSS_ACTIONS.get(action, "Hold")
+        self.statustext(SEV_CRITICAL, f"Failsafe: offboard lost, action: {name}")
+        target = {0: modes.POSCTL, 1: modes.ALTCTL, 2: modes.STABILIZED, 3: modes.AUTO_RTL,
+                  4: modes.AUTO_LAND, 5: modes.AUTO_LOITER}.get(action)  # fmt: skip
+        if action in (6, 7):
+            self._set_mode(modes.AUTO_LOITER, announce=False)
+            self._disarm("Disarmed by failsafe", announce=True)
+        else:
+            self._set_mode(target or modes.AUTO_LOITER, announce=True)
+        self.failsafe = True
+
+    # ==== arming and modes ========================================================
+
+    def prearm_failure(self) -> str | None:
+        """Why arming would be refused now, or None (PX4 HealthAndArmingChecks, trimmed)."""
+        if self.failsafe:
+            return "Arming denied: failsafe active"
+        if not self.landed and not self.held:
+            return "Arming denied: vehicle not landed"
+        if self.mode is modes.OFFBOARD and not self._offboard_signal_ok():
+            return "Arming denied: no offboard signal"
+        if self.mode is modes.AUTO_LAND:
+            return "Arming denied: not in a valid mode"
+        if not self.plant.state[Z] >= -1e-6:
+            return "Arming denied: below ground"
+        return None
+
+    def _arm(self, force: bool) -> int:
+        if self.armed:
+            return M.MAV_RESULT_ACCEPTED
+        reason = None if force else self.prearm_failure()
+        if reason is not None:
+            self.statustext(SEV_CRITICAL, reason)
+            return M.MAV_RESULT_DENIED
+        self.armed = True
+        self._armed_since_s = self.now_s
+        self.has_taken_off = not self.landed
+        self.autopilot.reset()
+        state = self.plant.state
+        if self.held:
+            self.held = False
+        else:
+            self.set_home_here()
+        self._reset_hold(state)
+        if self.mode is modes.AUTO_TAKEOFF:
+            self._start_takeoff(self._takeoff_rel_m)
+        self.statustext(SEV_INFO, "Armed by external command")
+        return M.MAV_RESULT_ACCEPTED
+
+    def _disarm_request(self, force: bool) -> int:
+        """A client's disarm: refused in the air unless forced (PX4 commander)."""
+        if self.armed and not force and not self.landed:
+            self.statustext(SEV_CRITICAL, "Disarming denied: not landed")
+            return M.MAV_RESULT_DENIED
+        return self._disarm("Disarmed by external command")
+
+    def _disarm(self, reason: str, *, announce: bool = True) -> int:
+        if not self.armed:
+            return M.MAV_RESULT_ACCEPTED
+        self.armed = False
+        self.has_taken_off = False
+        self.autopilot.off()
+        if announce:
+            self.statustext(SEV_INFO, reason)
+        return M.MAV_RESULT_ACCEPTED
+
+    def request_mode(self, mode: modes.Px4Mode | None) -> int:
+        """A client asks for ``mode``: MAV_RESULT for the ACK, STATUSTEXT on refusal."""
+        if mode is None or mode not in SUPPORTED_MODES:
+            name = "unknown" if mode is None else mode.name
+            self.statustext(SEV_CRITICAL, f"Mode {name} not available")
+            return M.MAV_RESULT_DENIED if mode is not None else M.MAV_RESULT_UNSUPPORTED
+        if mode is self.mode:
+            self.failsafe = False
+            return M.MAV_RESULT_ACCEPTED
+        if mode is modes.OFFBOARD and not self._offboard_signal_ok():
+            self.statustext(SEV_CRITICAL, "Switching to Offboard denied: no offboard signal")
+            return M.MAV_RESULT_DENIED
+        if mode is modes.AUTO_TAKEOFF:
+            self._set_mode(mode, announce=True)
+            self._start_takeoff(None)
+            return M.MAV_RESULT_ACCEPTED
+        self._set_mode(mode, announce=True)
+        self.failsafe = False
+        return M.MAV_RESULT_ACCEPTED
+
+    def _set_mode(self, mode: modes.Px4Mode, *, announce: bool) -> None:
+        if mode is self.mode:
+            return
+        state = self.plant.state
+        previous = self.mode
+        self.mode = mode
+        # Every mode starts holding where the vehicle is; a takeoff in progress ends.
+        self._hold_xy = (float(state[X]), float(state[Y]))
+        self._hold_psi = float(state[PSI])
+        self.z_ref.reset(float(state[Z]))
+        if previous is modes.OFFBOARD or mode is modes.OFFBOARD:
+            self.autopilot.reset()
+        if mode is modes.OFFBOARD:
+            self._offboard_ref_angles = (float(state[PHI]), float(state[THETA]),
+                                         float(state[PSI]))  # fmt: skip
+        if mode is modes.AUTO_RTL:
+            self._rtl_phase = 0
+        if announce:
+            self.statustext(SEV_INFO, f"Mode: {mode.name}")
+
+    def _start_takeoff(self, altitude_m: float | None) -> None:
+        home_up = -self.home_ned_m[2]
+        self._takeoff_rel_m = altitude_m
+        rel = self.params["MIS_TAKEOFF_ALT"] if altitude_m is None else altitude_m
+        self._takeoff_target_m = max(home_up + rel, float(self.plant.state[Z]))
+        self.z_ref.reset(float(self.plant.state[Z]), self._takeoff_target_m)
+
+    def set_home_here(self) -> None:
+        """Home is where the vehicle is, on the ground plane (PX4 sets it at arming)."""
+        s = self.plant.state
+        self.home_ned_m = (float(s[X]), float(-s[Y]), 0.0)
+
+    def _on_param_changed(self, name: str, value: float) -> None:
+        if name.startswith("QL_") and name[3:].split("_")[0] in ("Z", "PHI", "THE", "PSI"):
+            channels = []
+            for ch in ("Z", "PHI", "THE", "PSI"):
+                lam, alpha, c = gain_param_names(ch)
+                old: SuperTwistingGains = getattr(
+                    self.autopilot.hosmc.gains, {"THE": "theta"}.get(ch, ch.lower())
+                )
+                channels.append(replace(old, lam=self.params[lam], alpha=self.params[alpha],
+                                        surface_c_per_s=self.params[c]))  # fmt: skip
+            self.autopilot.set_gains(HosmcGains(*channels))
+        elif name in _STREAM_PARAMS:
+            self.streams.set_rate_hz(_STREAM_PARAMS[name], value, self.now_s)
+        elif name == "MPC_XY_P":
+            self.autopilot.outer = replace(self.autopilot.outer, pos_p_per_s=value)
+        elif name == "MPC_XY_VEL_P_ACC":
+            self.autopilot.outer = replace(self.autopilot.outer, vel_p_per_s=value)
+        elif name == "MPC_XY_VEL_MAX":
+            self.autopilot.outer = replace(self.autopilot.outer, max_speed_xy_m_s=value)
+        elif name == "MPC_TILTMAX_AIR":
+            self.autopilot.outer = replace(self.autopilot.outer,
+                                           max_tilt_rad=math.radians(value))  # fmt: skip
+
+    # ==== incoming messages =======================================================
+
+    def receive(self, message: MavlinkMessage, link: str) -> None:
+        """Handle one decoded message that arrived on ``link`` at the current time."""
+        if (message.get_srcSystem(), message.get_srcComponent()) == (
+            self.config.system_id,
+            self.config.component_id,
+        ):
+            return  # our own messages echoed back (PX4 ignores same SYS/COMP)
+        handler = self._handlers.get(message.get_type())
+        if handler is not None:
+            handler(message, link)
+
+    def _targets_us(self, target_system: int, target_component: int | None = None) -> bool:
+        ok = target_system in (0, self.config.system_id) and (
+            target_component is None or target_component in (0, self.config.component_id)
+        )
+        if not ok:
+            self.counters["ignored_target"] += 1
+        return ok
+
+    # --- commands ---
+
+    def _on_command_long(self, msg: MavlinkMessage, link: str) -> None:
+        if not self._targets_us(msg.target_system, msg.target_component):
+            return
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                  msg.param7)  # fmt: skip
+        self._command(_Command(msg.command, params, (msg.get_srcSystem(), msg.get_srcComponent()),
+                               link))  # fmt: skip
+
+    def _on_command_int(self, msg: MavlinkMessage, link: str) -> None:
+        if not self._targets_us(msg.target_system, msg.target_component):
+            return
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x / 1e7, msg.y / 1e7,
+                  msg.z)  # fmt: skip
+        self._command(_Command(msg.command, params, (msg.get_srcSystem(), msg.get_srcComponent()),
+                               link))  # fmt: skip
+
+    def _ack(self, cmd: _Command, result: int) -> None:
+        self._emit(M.MAVLink_command_ack_message(cmd.command, result, 0, 0, *cmd.source), cmd.link)
+
+    _STATEFUL_COMMANDS = frozenset((
+        M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
+        M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    ))  # fmt: skip
+
+    def _command(self, cmd: _Command) -> None:
+        key = None
+        if cmd.command in self._STATEFUL_COMMANDS:
+            key = (cmd.source, cmd.command, tuple("nan" if math.isnan(p) else p
+                                                  for p in cmd.params))  # fmt: skip
+            seen = self._recent_commands.get(key)
+            if seen is not None and self.now_s - seen[0] <= DUPLICATE_WINDOW_S:
+                self._ack(cmd, seen[1])  # a retry: same answer, no second execution
+                return
+        if cmd.command == MAV_CMD_LOCKSTEP_STEP:
+            self._lockstep_step(cmd)
+            return
+        result, after = self._execute(cmd)
+        self._ack(cmd, result)
+        for message in after:
+            self._emit(message, cmd.link)
+        if key is not None:
+            self._recent_commands = {k: v for k, v in self._recent_commands.items()
+                                     if self.now_s - v[0] <= DUPLICATE_WINDOW_S}  # fmt: skip
+            self._recent_commands[key] = (self.now_s, result)
+
+    def _execute(self, cmd: _Command) -> tuple[int, list[MavlinkMessage]]:
+        """Run a command: (MAV_RESULT, messages to send after the ACK)."""
+        p = cmd.params
+        c = cmd.command
+        if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = any(abs(p[1] - magic) < 0.5 for magic in FORCE_MAGIC)
+            if p[0] >= 0.5:
+                return self._arm(force), []
+            return self._disarm_request(force), []
+        if c == M.MAV_CMD_DO_SET_MODE:
+            if not (int(_finite_or(p[0], 0)) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+                self.statustext(SEV_CRITICAL, "Only custom (PX4) modes are supported")
+                return M.MAV_RESULT_DENIED, []
+            return self.request_mode(modes.find_mode(int(_finite_or(p[1], 0)),
+                                                     int(_finite_or(p[2], 0)))), []  # fmt: skip
+        if c == M.MAV_CMD_NAV_TAKEOFF:
+            home_alt = self.config.home_alt_m
+            rel = p[6] - home_alt if math.isfinite(p[6]) and p[6] > home_alt else None
+            if self.mode is not modes.AUTO_TAKEOFF:
+                self._set_mode(modes.AUTO_TAKEOFF, announce=True)
+            self.failsafe = False
+            self._start_takeoff(rel)
+            return M.MAV_RESULT_ACCEPTED, []
+        if c == M.MAV_CMD_NAV_LAND:
+            return self.request_mode(modes.AUTO_LAND), []
+        if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self.request_mode(modes.AUTO_RTL), []
+        if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id = int(_finite_or(p[0], -1))
+            ok = msg_id >= 0 and self.streams.set_interval_us(msg_id, _finite_or(p[1], 0),
+                                                              self.now_s)  # fmt: skip
+            return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_FAILED), []
+        if c == M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = int(_finite_or(p[0], -1))
+            if msg_id not in self.streams.streamable:
+                return M.MAV_RESULT_FAILED, []
+            return M.MAV_RESULT_ACCEPTED, [M.MAVLink_message_interval_message(
+                msg_id, self.streams.interval_us(msg_id))]  # fmt: skip
+        if c == M.MAV_CMD_REQUEST_MESSAGE:
+            builder = self._requestable().get(int(_finite_or(p[0], -1)))
+            if builder is None:
+                return M.MAV_RESULT_UNSUPPORTED, []
+            return M.MAV_RESULT_ACCEPTED, [builder()]
+        if c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return M.MAV_RESULT_ACCEPTED, [self._msg_autopilot_version()]
+        if c == M.MAV_CMD_GET_HOME_POSITION:
+            return M.MAV_RESULT_ACCEPTED, [self._msg_home_position()]
+        if c == M.MAV_CMD_RUN_PREARM_CHECKS:
+            reason = self.prearm_failure()
+            self.statustext(SEV_INFO if reason is None else SEV_CRITICAL,
+                            reason or "Preflight checks passed")  # fmt: skip
+            return M.MAV_RESULT_ACCEPTED, []
+        return M.MAV_RESULT_UNSUPPORTED, []
+
+    def _lockstep_step(self, cmd: _Command) -> None:
+        period = self.config.lockstep_period_s
+        if period is None:
+            self.statustext(SEV_WARNING, "Step command needs --lockstep")
+            self._ack(cmd, M.MAV_RESULT_DENIED)
+            return
+        seconds = cmd.params[0]
+        if not (math.isfinite(seconds) and seconds > 0.0):
+            seconds = period
+        # Advance now so the ACK follows the telemetry of the step it confirms.
+        self.advance_to(self.now_s + min(seconds, 60.0))
+        self._ack(cmd, M.MAV_RESULT_ACCEPTED)
+
+    def _on_set_mode(self, msg: MavlinkMessage, link: str) -> None:
+        if not self._targets_us(msg.target_system):
+            return
+        # PX4 turns SET_MODE into a DO_SET_MODE command and ACKs it as one (contract §4).
+        cmd = _Command(M.MAV_CMD_DO_SET_MODE, (float(msg.base_mode),
+                       *map(float, modes.decode_custom_mode(msg.custom_mode)), 0.0, 0.0, 0.0,
+                       0.0), (msg.get_srcSystem(), msg.get_srcComponent()), link)  # fmt: skip
+        self._command(cmd)
+
+    # --- parameters, mission, ftp ---
+
+    def _on_param_request_list(self, msg: MavlinkMessage, link: str) -> None:
+        if self._targets_us(msg.target_system, msg.target_component):
+            for m in self.params.handle_request_list():
+                self._emit(m, link)
+
+    def _on_param_request_read(self, msg: MavlinkMessage, link: str) -> None:
+        if self._targets_us(msg.target_system, msg.target_component):
+            for m in self.params.handle_request_read(msg):
+                self._emit(m, link)
+
+    def _on_param_set(self, msg: MavlinkMessage, link: str) -> None:
+        if self._targets_us(msg.target_system, msg.target_component):
+            for m in self.params.handle_set(msg):
+                # PARAM_VALUE goes to every link (devguide: the drone broadcasts it).
+                self._emit(m, None if m.get_type() == "PARAM_VALUE" else link)
+
+    def _on_mission_request_list(self, msg: MavlinkMessage, link: str) -> None:
+        if self._targets_us(msg.target_system, msg.target_component):
+            self._emit(M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                       0, msg.mission_type), link)  # fmt: skip
+
+    def _on_mission_count(self, msg: MavlinkMessage, link: str) -> None:
+        if self._targets_us(msg.target_system, msg.target_component):
+            result = M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_UNSUPPORTED
+            self._emit(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                     result, msg.mission_type), link)  # fmt: skip
+
+    def _on_mission_clear_all(self, msg: MavlinkMessage, link: str) -> None:
+        if self._targets_us(msg.target_system, msg.target_component):
+            self._emit(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                     M.MAV_MISSION_ACCEPTED, msg.mission_type),
+                       link)  # fmt: skip
+
+    def _on_ftp(self, msg: MavlinkMessage, link: str) -> None:
+        """MAVLink FTP: NAK everything, so MAVProxy falls back to PARAM_REQUEST_LIST at once
+        (contract §3). Payload: seq u16, session, opcode, size, req_opcode, burst, pad, offset
+        u32, data."""
+        if not self._targets_us(msg.target_system, msg.target_component):
+            return
+        payload = bytes(msg.payload)
+        if len(payload) < 12:
+            return
+        seq = int.from_bytes(payload[0:2], "little")
+        session, opcode = payload[2], payload[3]
+        open_ops = (4, 6, 7, 13)  # OpenFileRO, CreateFile, OpenFileWO, ListDirectory-ish
+        error = 10 if opcode in open_ops else 7  # ERR_FileNotFound / ERR_UnknownCommand
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        reply[2] = session
+        reply[3] = 129  # OP_Nack
+        reply[4] = 1  # size: one error byte
+        reply[5] = opcode
+        reply[12] = error
+        self._emit(M.MAVLink_file_transfer_protocol_message(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)), link)  # fmt: skip
+
+    # --- offboard ---
+
+    def _on_set_attitude_target(self, msg: MavlinkMessage, link: str) -> None:
+        if not self._targets_us(msg.target_system, msg.target_component):
+            return
+        setpoint = decode_attitude_target(msg)
+        if setpoint is None:
+            self.counters["bad_setpoint"] += 1
+            return
+        if setpoint.angles_rad is None and all(r is None for r in setpoint.rates_rad_s):
+            return  # thrust only: not a setpoint PX4 takes as proof of life
+        self.offboard_attitude = setpoint
+        self._offboard_kind = "attitude"
+        if setpoint.thrust_fraction is not None:
+            self._offboard_thrust_fraction = setpoint.thrust_fraction
+        self.last_offboard_setpoint_s = self.now_s
+        if self.config.lockstep_period_s is not None:
+            self._lockstep_request_s += self.config.lockstep_period_s
+
+    def _on_set_position_target_local_ned(self, msg: MavlinkMessage, link: str) -> None:
+        if not self._targets_us(msg.target_system, msg.target_component):
+            return
+        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+            self.counters["bad_setpoint"] += 1
+            return
+        mask = msg.type_mask
+        pos = None if mask & _IGN_POS else (msg.x, -msg.y, -msg.z)
+        vel = None if mask & _IGN_VEL else (msg.vx, -msg.vy, -msg.vz)
+        yaw = None if mask & _IGN_YAW else -msg.yaw
+        values = [*(pos or ()), *(vel or ()), *([] if yaw is None else [yaw])]
+        if (pos is None and vel is None) or not all(math.isfinite(v) for v in values):
+            self.counters["bad_setpoint"] += 1
+            return
+        self.offboard_position = PositionSetpoint(pos, vel, yaw)
+        self._offboard_kind = "position"
+        self.last_offboard_setpoint_s = self.now_s
+        if self.config.lockstep_period_s is not None:
+            self._lockstep_request_s += self.config.lockstep_period_s
+
+    def _on_manual_control(self, msg: MavlinkMessage, link: str) -> None:
+        if not self._targets_us(msg.target):
+            return
+        clip = lambda v, lo, hi: max(lo, min(hi, v))  # noqa: E731
+        self._sticks = (clip(msg.x / 1000.0, -1, 1), clip(msg.y / 1000.0, -1, 1),
+                        clip(msg.z / 1000.0, 0, 1), clip(msg.r / 1000.0, -1, 1))  # fmt: skip
+        self._sticks_at_s = self.now_s
+
+    def _on_timesync(self, msg: MavlinkMessage, link: str) -> None:
+        if msg.tc1 == 0:  # a request: answer with our (simulated) time, echo theirs
+            self._emit(M.MAVLink_timesync_message(int(self.now_s * 1e9), msg.ts1), link)
+
+    def _on_ping(self, msg: MavlinkMessage, link: str) -> None:
+        if msg.target_system == 0:
+            self._emit(M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
+                                              msg.get_srcComponent()), link)  # fmt: skip
+
+    # ==== telemetry ===============================================================
+
+    def _builders(self) -> dict[int, Callable[[], MavlinkMessage]]:
+        return {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat_message,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self._msg_sys_status,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._msg_extended_sys_state,
+            M.MAVLINK_MSG_ID_ATTITUDE: self._msg_attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._msg_attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._msg_local_position_ned,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._msg_global_position_int,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._msg_gps_raw_int,
+            M.MAVLINK_MSG_ID_HIGHRES_IMU: self._msg_highres_imu,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._msg_battery_status,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self._msg_home_position,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._msg_servo_output_raw,
+            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self._msg_actuator_output_status,
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._msg_attitude_target,
+            M.MAVLINK_MSG_ID_VFR_HUD: self._msg_vfr_hud,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._msg_system_time,
+        }
+
+    def _requestable(self) -> dict[int, Callable[[], MavlinkMessage]]:
+        out = self._builders()
+        out[M.MAVLINK_MSG_ID_AUTOPILOT_VERSION] = self._msg_autopilot_version
+        return out
+
+    @property
+    def time_boot_ms(self) -> int:
+        return int(round(self.now_s * 1000.0)) & 0xFFFFFFFF
+
+    @property
+    def time_usec(self) -> int:
+        return int(round(self.now_s * 1e6))
+
+    def attitude_ned(self) -> tuple[float, float, float]:
+        s = self.plant.state
+        return float(s[PHI]), float(-s[THETA]), wrap_angle(float(-s[PSI]))
+
+    def body_rates_frd(self) -> tuple[float, float, float]:
+        s = self.plant.state
+        return float(s[P]), float(-s[Q]), float(-s[R])
+
+    def position_ned(self) -> tuple[float, float, float]:
+        s = self.plant.state
+        return float(s[X]), float(-s[Y]), float(-s[Z])
+
+    def velocity_ned(self) -> tuple[float, float, float]:
+        s = self.plant.state
+        return float(s[VX]), float(-s[VY]), float(-s[VZ])
+
+    def _latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
+        lat0 = self.config.home_lat_deg
+        lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
+        lon = self.config.home_lon_deg + math.degrees(
+            east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))
+        )
+        return int(round(lat * 1e7)), int(round(lon * 1e7))
+
+    @property
+    def landed_state(self) -> int:
+        if self.landed or (not self.armed and self.plant.on_ground):
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if self.mode is modes.AUTO_TAKEOFF and self.armed:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        if self.mode is modes.AUTO_LAND or (self.mode is modes.AUTO_RTL and self._rtl_phase == 2):
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    def heartbeat_message(self) -> MavlinkMessage:
+        """HEARTBEAT as PX4 encodes it (HEARTBEAT.hpp; contract §1.1)."""
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        mode = self.mode
+        if mode in (modes.MANUAL, modes.STABILIZED, modes.ALTCTL, modes.POSCTL):
+            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        else:  # AUTO_* and OFFBOARD
+            base |= (M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+                     | M.MAV_MODE_FLAG_GUIDED_ENABLED)  # fmt: skip
+        if not self.armed:
+            status = M.MAV_STATE_STANDBY
+        elif self.failsafe:
+            status = M.MAV_STATE_CRITICAL
+        else:
+            status = M.MAV_STATE_ACTIVE
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                           mode.custom_mode, status, 3)  # fmt: skip
+
+    def _msg_sys_status(self) -> MavlinkMessage:
+        present = _SENSORS | _PREARM
+        health = _SENSORS | (0 if self.armed or self.prearm_failure() else _PREARM)
+        voltage_mv, current_ca, remaining = self._battery()
+        return M.MAVLink_sys_status_message(present, present, health, 100, voltage_mv,
+                                            current_ca, remaining, 0, 0, 0, 0, 0, 0)  # fmt: skip
+
+    def _battery(self) -> tuple[int, int, int]:
+        """A 4S battery: voltage sags with thrust, charge drops with armed time."""
+        flight_s = (self.now_s - self._armed_since_s) if self.armed else 0.0
+        remaining = max(20, 100 - int(flight_s / 30.0))
+        load = self._thrust_fraction()
+        voltage = 16.8 - 0.012 * (100 - remaining) - 0.4 * load
+        current_a = 0.5 + 20.0 * load if self.armed else 0.3
+        return int(voltage * 1000), int(current_a * 100), remaining
+
+    def _thrust_fraction(self) -> float:
+        """Collective thrust asked for, as 0..1 of the maximum (U1 may ask for less than 0)."""
+        return min(1.0, max(0.0, self.autopilot.thrust_n / self.config.quad.max_thrust_n))
+
+    def _msg_extended_sys_state(self) -> MavlinkMessage:
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state)
+
+    def _msg_attitude(self) -> MavlinkMessage:
+        roll, pitch, yaw = self.attitude_ned()
+        p, q, r = self.body_rates_frd()
+        return M.MAVLink_attitude_message(self.time_boot_ms, roll, pitch, yaw, p, q, r)
+
+    def _msg_attitude_quaternion(self) -> MavlinkMessage:
+        roll, pitch, yaw = self.attitude_ned()
+        p, q, r = self.body_rates_frd()
+        w, x, y, z = euler_to_quaternion(roll, pitch, yaw)
+        return M.MAVLink_attitude_quaternion_message(self.time_boot_ms, w, x, y, z, p, q, r,
+                                                     [0.0, 0.0, 0.0, 0.0])  # fmt: skip
+
+    def _msg_local_position_ned(self) -> MavlinkMessage:
+        return M.MAVLink_local_position_ned_message(self.time_boot_ms, *self.position_ned(),
+                                                    *self.velocity_ned())  # fmt: skip
+
+    def _msg_global_position_int(self) -> MavlinkMessage:
+        n, e, d = self.position_ned()
+        vn, ve, vd = self.velocity_ned()
+        lat, lon = self._latlon_e7(n, e)
+        alt_mm = int(round((self.config.home_alt_m - d) * 1000))
+        rel_mm = int(round((self.home_ned_m[2] - d) * 1000))
+        hdg = int(round(math.degrees(self.attitude_ned()[2]) * 100)) % 36000
+        return M.MAVLink_global_position_int_message(
+            self.time_boot_ms, lat, lon, alt_mm, rel_mm, _i16(vn * 100), _i16(ve * 100),
+            _i16(vd * 100), hdg)  # fmt: skip
+
+    def _msg_gps_raw_int(self) -> MavlinkMessage:
+        n, e, d = self.position_ned()
+        vn, ve, vd = self.velocity_ned()
+        lat, lon = self._latlon_e7(n, e)
+        speed = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if speed > 0.2 else 65535
+        return M.MAVLink_gps_raw_int_message(
+            self.time_usec,
+            M.GPS_FIX_TYPE_3D_FIX,
+            lat,
+            lon,
+            int(round((self.config.home_alt_m - d) * 1000)),
+            70,
+            90,
+            int(speed * 100),
+            cog,
+            12,
+        )
+        # fmt: skip
+
+    def _msg_highres_imu(self) -> MavlinkMessage:
+        """Specific force and rates in body FRD (≈ [0, 0, -g] at rest), field, baro."""
+        s = self.plant.state
+        g = self.config.quad.gravity_m_s2
+        ax, ay, az = self._accel_nwu
+        f_world = (ax, ay, az + g)  # NWU: specific force = a - g_vec, g_vec = (0, 0, -g)
+        phi, theta, psi = float(s[PHI]), float(s[THETA]), float(s[PSI])
+        fb = _world_to_body(f_world, phi, theta, psi)  # FLU
+        mag_nwu = (MAG_FIELD_NED_GAUSS[0], -MAG_FIELD_NED_GAUSS[1], -MAG_FIELD_NED_GAUSS[2])
+        mb = _world_to_body(mag_nwu, phi, theta, psi)
+        p, q, r = self.body_rates_frd()
+        alt = self.config.home_alt_m + float(s[Z])
+        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return M.MAVLink_highres_imu_message(
+            self.time_usec, fb[0], -fb[1], -fb[2], p, q, r, mb[0], -mb[1], -mb[2],
+            pressure_hpa, 0.0, alt, 20.0, 0b1101111111111, 0)  # fmt: skip
+
+    def _msg_battery_status(self) -> MavlinkMessage:
+        voltage_mv, current_ca, remaining = self._battery()
+        cell = voltage_mv // 4
+        voltages = [cell] * 4 + [65535] * 6
+        return M.MAVLink_battery_status_message(
+            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, voltages, current_ca,
+            -1, -1, remaining)  # fmt: skip
+
+    def _msg_home_position(self) -> MavlinkMessage:
+        n, e, d = self.home_ned_m
+        lat, lon = self._latlon_e7(n, e)
+        alt_mm = int(round((self.config.home_alt_m - d) * 1000))
+        return M.MAVLink_home_position_message(lat, lon, alt_mm, n, e, d, [1.0, 0.0, 0.0, 0.0],
+                                               0.0, 0.0, 0.0, self.time_usec)  # fmt: skip
+
+    def _pwm(self) -> list[int]:
+        w_max = self.config.quad.max_rotor_speed_rad_s
+        return [int(1000 + 1000 * min(1.0, max(0.0, abs(w) / w_max)))
+                for w in self.plant.rotor_speeds_rad_s] if self.armed else [900] * 4  # fmt: skip
+
+    def _msg_servo_output_raw(self) -> MavlinkMessage:
+        pwm = self._pwm()
+        return M.MAVLink_servo_output_raw_message(self.time_usec & 0xFFFFFFFF, 0, *pwm,
+                                                  *([0] * 4))  # fmt: skip
+
+    def _msg_actuator_output_status(self) -> MavlinkMessage:
+        """Rotor speeds in rad/s (not normalised): the plant's real input."""
+        speeds = [float(w) for w in self.plant.rotor_speeds_rad_s] + [0.0] * 28
+        return M.MAVLink_actuator_output_status_message(self.time_usec, 0b1111, speeds)
+
+    def _msg_attitude_target(self) -> MavlinkMessage:
+        ref = self.autopilot.reference
+        roll, pitch, yaw = float(ref[PHI]), float(-ref[THETA]), wrap_angle(float(-ref[PSI]))
+        q = list(euler_to_quaternion(roll, pitch, yaw))
+        thrust = self._thrust_fraction()
+        rates = (float(ref[P]), float(-ref[Q]), float(-ref[R]))
+        return M.MAVLink_attitude_target_message(self.time_boot_ms, 0, q, *rates, thrust)
+
+    def _msg_vfr_hud(self) -> MavlinkMessage:
+        vn, ve, vd = self.velocity_ned()
+        speed = math.hypot(vn, ve)
+        heading = int(round(math.degrees(self.attitude_ned()[2]))) % 360
+        throttle = int(round(100 * self._thrust_fraction()))
+        alt = self.config.home_alt_m - self.position_ned()[2]
+        return M.MAVLink_vfr_hud_message(speed, speed, heading, throttle, alt, -vd)
+
+    def _msg_system_time(self) -> MavlinkMessage:
+        unix_us = int((self.config.boot_unix_time_s + self.now_s) * 1e6)
+        return M.MAVLink_system_time_message(unix_us, self.time_boot_ms)
+
+    def _msg_autopilot_version(self) -> MavlinkMessage:
+        sysid = self.config.system_id
+        uid = 0x51_4C_00_00_00_00_00_00 | sysid  # "QL" + sysid: stable per instance
+        return M.MAVLink_autopilot_version_message(
+            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"quadlink"), [0] * 8, [0] * 8,
+            0, 0, uid)  # fmt: skip
+
+
+# ==== helpers =========================================================================
+
+_ZERO4 = np.zeros(4)
+
+
+def _finite_or(value: float, default: float) -> float:
+    return value if math.isfinite(value) else default
+
+
+def _deadband(value: float, width: float) -> float:
+    if abs(value) <= width:
+        return 0.0
+    return math.copysign((abs(value) - width) / (1.0 - width), value)
+
+
+def _i16(value: float) -> int:
+    return max(-32768, min(32767, int(round(value))))
+
+
+def _world_to_body(
+    v: tuple[float, float, float], phi: float, theta: float, psi: float
+) -> tuple[float, float, float]:
+    """R^T v for the paper's R = Rz(psi) Ry(theta) Rx(phi) (NWU world -> FLU body)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    x, y, z = v
+    # rows of R^T are the columns of R
+    bx = cp * ct * x + sp * ct * y - st * z
+    by = (cp * st * sf - sp * cf) * x + (sp * st * sf + cp * cf) * y + ct * sf * z
+    bz = (cp * st * cf + sp * sf) * x + (sp * st * cf - cp * sf) * y + ct * cf * z
+    return bx, by, bz
+
+
+def decode_attitude_target(msg: MavlinkMessage) -> AttitudeSetpoint | None:
+    """SET_ATTITUDE_TARGET -> paper-frame setpoint, honouring type_mask (contract §9.1).
+
+    q is NED -> FRD; it is not looked at when ATTITUDE_IGNORE is set (MAVSDK then sends
+    zeros). thrust 0..1, or -thrust_body[2] with THRUST_BODY_SET. None if malformed.
+    """
+    mask = msg.type_mask
+    angles = None
+    if not mask & _IGN_ATTITUDE:
+        q = [float(v) for v in msg.q]
+        norm = math.sqrt(sum(v * v for v in q))
+        if not (math.isfinite(norm) and norm > 0.5):
+            return None
+        w, x, y, z = (v / norm for v in q)
+        angles = euler_ned_to_nwu(*quaternion_to_euler(w, x, y, z))
+    rates: list[float | None] = []
+    for bit, value, sign in ((_IGN_ROLL_RATE, msg.body_roll_rate, 1.0),
+                             (_IGN_PITCH_RATE, msg.body_pitch_rate, -1.0),
+                             (_IGN_YAW_RATE, msg.body_yaw_rate, -1.0)):  # fmt: skip
+        if mask & bit:
+            rates.append(None)
+        elif not math.isfinite(value):
+            return None
+        else:
+            rates.append(sign * value)
+    thrust: float | None
+    if mask & _IGN_THROTTLE:
+        thrust = None
+    elif mask & _THRUST_BODY_SET:
+        tb = getattr(msg, "thrust_body", None) or [0.0, 0.0, 0.0]
+        thrust = -float(tb[2])
+    else:
+        thrust = float(msg.thrust)
+    if thrust is not None:
+        if not math.isfinite(thrust):
+            return None
+        thrust = max(0.0, min(1.0, thrust))
+    return AttitudeSetpoint(angles, (rates[0], rates[1], rates[2]), thrust)

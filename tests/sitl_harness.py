@@ -1,0 +1,131 @@
+"""Start a real ``quadlink sitl`` process on free loopback ports and talk to it.
+
+Shared by the SITL process tests: the vehicle is a child process, found by its READY
+line (never by sleeping), and always killed by the fixture that started it.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"  # before pymavlink's mavutil is imported anywhere
+
+import math  # noqa: E402
+import re  # noqa: E402
+import select  # noqa: E402
+import signal  # noqa: E402
+import socket  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from pymavlink import mavutil  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+NAN = math.nan
+
+
+def free_udp_port() -> int:
+    """A port nobody on loopback is bound to right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class SitlProcess:
+    proc: subprocess.Popen
+    ready_line: str
+    ports: dict[str, int]
+    output: list[str] = field(default_factory=list)
+
+    def stop(self, timeout_s: float = 10.0) -> str:
+        """SIGTERM, wait, and return everything printed after READY."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            out, _ = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        self.output.append(out or "")
+        return "".join(self.output)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.communicate()
+
+
+def start_sitl(args: Sequence[str], timeout_s: float = 90.0) -> SitlProcess:
+    """Run ``python -m quadlink.cli sitl ARGS`` and wait for its READY line."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "quadlink.cli", "sitl", *args],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    deadline = time.monotonic() + timeout_s
+    assert proc.stdout is not None
+    lines: list[str] = []
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
+        if ready:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if line.startswith("READY "):
+                ports = {
+                    k: int(v)
+                    for k, v in re.findall(r"(\w+)=(\d+)", line)
+                    if k not in ("sysid", "physics_hz")
+                }
+                return SitlProcess(proc, line.strip(), ports, lines)
+        elif proc.poll() is not None:
+            break
+    proc.kill()
+    _, err = proc.communicate()
+    raise RuntimeError(f"sitl did not become READY: {''.join(lines)} {err}")
+
+
+def connect(port: int) -> mavutil.mavfile:
+    """A pymavlink GCS (sysid 255) listening where the vehicle sends."""
+    return mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                      source_component=190, dialect="common")  # fmt: skip
+
+
+def wait_for(
+    conn: mavutil.mavfile,
+    kind: str | list[str],
+    timeout_s: float = 10.0,
+    condition: Callable[[object], bool] | None = None,
+):  # noqa: ANN201
+    """The next message of ``kind`` satisfying ``condition``; AssertionError on timeout."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type=kind, blocking=True, timeout=0.2)
+        if msg is not None and (condition is None or condition(msg)):
+            return msg
+    raise AssertionError(f"no {kind} within {timeout_s} s")
+
+
+def command(
+    conn: mavutil.mavfile,
+    cmd: int,
+    *params: float,
+    timeout_s: float = 5.0,
+    target: tuple[int, int] | None = None,
+) -> int:
+    """COMMAND_LONG (unset params NaN, as MAVSDK sends them); returns the ACK result."""
+    p = list(params) + [NAN] * (7 - len(params))
+    ts, tc = target or (conn.target_system or 1, 1)
+    conn.mav.command_long_send(ts, tc, cmd, 0, *p)
+    ack = wait_for(conn, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+    return ack.result
