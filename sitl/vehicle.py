@@ -374,7 +374,8 @@ class Vehicle:
         self._sticks_at_s = -math.inf
         # Lockstep grant and command retry cache.
         self._lockstep_request_s = 0.0
-        self._recent_commands: dict[tuple, tuple[float, int]] = {}
+        self._last_command: tuple[tuple, float] | None = None
+        """(key, time) of the last accepted state-changing command, for retry detection."""
         self.home_ned_m = (0.0, 0.0, 0.0)
         self.set_home_here()
         self.counters: dict[str, int] = {"ignored_target": 0, "bad_setpoint": 0}
@@ -651,6 +652,7 @@ class Vehicle:
         if self.mode is modes.AUTO_TAKEOFF and self.z_ref.settled and self._takeoff_target_m > 0:
             if abs(self.plant.state[Z] - self._takeoff_target_m) < 0.15:
                 self.statustext(SEV_INFO, "Takeoff complete")
+                self._last_command = None
                 self._set_mode(modes.AUTO_LOITER, announce=True)
         if self.mode is modes.OFFBOARD and not self._offboard_signal_ok():
             self._offboard_lost()
@@ -659,6 +661,7 @@ class Vehicle:
         return self.now_s - self.last_offboard_setpoint_s <= self.params["COM_OF_LOSS_T"]
 
     def _offboard_lost(self) -> None:
+        self._last_command = None
         action = int(self.params["COM_OBL_RC_ACT"])
         name = OFFBOARD_LOSS_ACTIONS.get(action, "Hold")
         self.statustext(SEV_CRITICAL, f"Failsafe: offboard lost, action: {name}")
@@ -719,6 +722,7 @@ class Vehicle:
     def _disarm(self, reason: str, *, announce: bool = True) -> int:
         if not self.armed:
             return M.MAV_RESULT_ACCEPTED
+        self._last_command = None
         self.armed = False
         self.has_taken_off = False
         self.autopilot.off()
@@ -851,11 +855,14 @@ class Vehicle:
     def _command(self, cmd: _Command) -> None:
         key = None
         if cmd.command in self._STATEFUL_COMMANDS:
-            key = (cmd.source, cmd.command, tuple("nan" if math.isnan(p) else p
-                                                  for p in cmd.params))  # fmt: skip
-            seen = self._recent_commands.get(key)
-            if seen is not None and self.now_s - seen[0] <= DUPLICATE_WINDOW_S:
-                self._ack(cmd, seen[1])  # a retry: same answer, no second execution
+            key = (
+                cmd.source,
+                cmd.command,
+                tuple("nan" if math.isnan(p) else p for p in cmd.params),
+            )
+            last = self._last_command
+            if last is not None and last[0] == key and self.now_s - last[1] <= DUPLICATE_WINDOW_S:
+                self._ack(cmd, M.MAV_RESULT_ACCEPTED)  # a retry: same answer, not run again
                 return
         if cmd.command == MAV_CMD_LOCKSTEP_STEP:
             self._lockstep_step(cmd)
@@ -865,9 +872,9 @@ class Vehicle:
         for message in after:
             self._emit(message, cmd.link)
         if key is not None:
-            self._recent_commands = {k: v for k, v in self._recent_commands.items()
-                                     if self.now_s - v[0] <= DUPLICATE_WINDOW_S}  # fmt: skip
-            self._recent_commands[key] = (self.now_s, result)
+            # Only the last accepted state change can be retried; anything else since
+            # (another command, a failsafe) makes a repeat a new request.
+            self._last_command = (key, self.now_s) if result == M.MAV_RESULT_ACCEPTED else None
 
     def _execute(self, cmd: _Command) -> tuple[int, list[MavlinkMessage]]:
         """Run a command: (MAV_RESULT, messages to send after the ACK)."""
@@ -1151,6 +1158,8 @@ class Vehicle:
     def _msg_sys_status(self) -> MavlinkMessage:
         present = _SENSORS | _PREARM
         health = _SENSORS | (0 if self.armed or self.prearm_failure() else _PREARM)
+        # No geofence: absent, but its health bit set, as clients read a clear bit as a breach.
+        health |= M.MAV_SYS_STATUS_GEOFENCE
         voltage_mv, current_ca, remaining = self._battery()
         return M.MAVLink_sys_status_message(present, present, health, 100, voltage_mv,
                                             current_ca, remaining, 0, 0, 0, 0, 0, 0)  # fmt: skip
