@@ -11,7 +11,8 @@ import math
 import pytest
 
 from quadlink.mavlink import px4_modes as modes
-from quadlink.mavlink.codec import MavlinkCodec, mavlink2 as M
+from quadlink.mavlink.codec import MavlinkCodec
+from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.model import PAPER_INITIAL_STATE, Z
 from sitl.parameters import INT32, decode_value, encode_value
 from sitl.vehicle import MAV_CMD_LOCKSTEP_STEP, Vehicle, VehicleConfig
@@ -182,7 +183,7 @@ def test_message_interval_and_request_message(client: Client) -> None:
     client.take("ATTITUDE")
     client.advance(1.0)
     stamps = [m.time_boot_ms for m in client.take("ATTITUDE")]
-    assert len(stamps) == 250 and {b - a for a, b in zip(stamps, stamps[1:])} == {4}
+    assert len(stamps) == 250 and {b - a for a, b in zip(stamps, stamps[1:], strict=False)} == {4}
     assert client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE,
                           -1) == M.MAV_RESULT_ACCEPTED  # fmt: skip
     client.advance(0.5)
