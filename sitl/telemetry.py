@@ -65,10 +65,12 @@ class StreamScheduler:
         """The physics rate: no stream can be faster than one message per step."""
         self._defaults = {m: r for m, r in defaults_hz.items() if m in self.streamable}
         self._streams: dict[int, _Stream] = {}
+        self._started = False
         # Sorted: at equal deadlines HEARTBEAT (id 0) goes first, as a client expects.
         for msg_id in sorted(self.streamable):
             self._streams[msg_id] = _Stream(math.inf, math.inf)
             self.set_rate_hz(msg_id, self._defaults.get(msg_id, 0.0), now_s)
+        self._started = True
         self._earliest = self._compute_earliest()
 
     def _compute_earliest(self) -> float:
@@ -95,8 +97,9 @@ class StreamScheduler:
 
     def set_rate_hz(self, msg_id: int, rate_hz: float, now_s: float) -> float:
         """Stream at ``rate_hz`` (0 stops it), capped at ``max_rate_hz``; returns the rate
-        in force. The first message goes out at ``now_s``: a client asking for a stream
-        wants to see it start."""
+        in force. The first message is due one interval after ``now_s``, so the stamps of a
+        changed stream are evenly spaced from the start (at start-up every stream is due
+        at once: a client sees the vehicle immediately)."""
         stream = self._streams[msg_id]
         if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
             stream.interval_s = math.inf
@@ -105,7 +108,7 @@ class StreamScheduler:
         else:
             rate = min(rate_hz, self.max_rate_hz)
             stream.interval_s = 1.0 / rate
-            stream.next_due_s = now_s
+            stream.next_due_s = now_s + (stream.interval_s if self._started else 0.0)
         self._earliest = self._compute_earliest()
         return rate
 

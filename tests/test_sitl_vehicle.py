@@ -240,7 +240,7 @@ def test_parameter_protocol(client: Client) -> None:
     # A stream-rate parameter changes the stream.
     client.send(M.MAVLink_param_set_message(1, 1, b"QL_SR_ATT", 10.0, M.MAV_PARAM_TYPE_REAL32))
     client.inbox.clear()
-    client.advance(0.95)
+    client.advance(1.0)
     assert len(client.take("ATTITUDE")) == 10
 
 

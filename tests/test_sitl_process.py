@@ -1,0 +1,222 @@
+"""``quadlink sitl`` as a real process over loopback UDP, driven by a pymavlink client.
+
+Each test starts its own vehicle on free ports (never 14550/14540, so a developer's
+running SITL or GCS is untouched), waits for its READY line and always stops it.
+Simulated time runs faster than real time; rates are measured on the vehicle's own
+``time_boot_ms`` stamps, plus a wall-clock cross-check scaled by the speedup.
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import pytest
+from sitl_harness import (
+    REPO,
+    SitlProcess,
+    command,
+    connect,
+    free_udp_port,
+    start_sitl,
+    wait_for,
+)
+
+from quadlink.mavlink import px4_modes as modes
+from quadlink.mavlink.codec import MavlinkCodec
+from quadlink.mavlink.codec import mavlink2 as M
+
+pytestmark = pytest.mark.timeout(120)
+SPEEDUP = 4.0
+
+
+@pytest.fixture
+def gcs_port() -> int:
+    return free_udp_port()
+
+
+@pytest.fixture
+def sitl(gcs_port: int) -> Iterator[SitlProcess]:
+    proc = start_sitl(["--gcs", f"127.0.0.1:{gcs_port}", "--gcs-local-port", "0",
+                       "--api", "none", "--speedup", str(SPEEDUP)])  # fmt: skip
+    try:
+        yield proc
+    finally:
+        proc.kill()
+
+
+def set_mode(conn, mode: modes.Px4Mode) -> int:  # noqa: ANN001
+    return command(conn, M.MAV_CMD_DO_SET_MODE, 1 | 128, mode.main, mode.sub)
+
+
+def test_fly_a_takeoff_hold_and_landing(sitl: SitlProcess, gcs_port: int) -> None:
+    conn = connect(gcs_port)
+    hb = conn.wait_heartbeat(timeout=10)
+    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
+    assert conn.flightmode == "POSCTL" and not conn.motors_armed()
+    assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    wait_for(conn, "HEARTBEAT", 5, lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    assert command(conn, M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+    wait_for(conn, "HEARTBEAT", 10, lambda m: m.custom_mode == modes.AUTO_LOITER.custom_mode)
+    pos = wait_for(conn, "GLOBAL_POSITION_INT", 5)
+    assert pos.relative_alt / 1000 == pytest.approx(2.5, abs=0.2)  # MIS_TAKEOFF_ALT
+    assert set_mode(conn, modes.POSCTL) == M.MAV_RESULT_ACCEPTED
+    wait_for(conn, "HEARTBEAT", 5, lambda m: m.custom_mode == modes.POSCTL.custom_mode)
+    assert command(conn, M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+    wait_for(conn, "EXTENDED_SYS_STATE", 5,
+             lambda m: m.landed_state == M.MAV_LANDED_STATE_LANDING)  # fmt: skip
+    wait_for(conn, "HEARTBEAT", 20, lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    ext = wait_for(conn, "EXTENDED_SYS_STATE", 5)
+    assert ext.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+    assert wait_for(conn, "GLOBAL_POSITION_INT", 5).relative_alt == pytest.approx(0, abs=20)
+
+
+def test_parameters_set_read_back_and_list(sitl: SitlProcess, gcs_port: int) -> None:
+    conn = connect(gcs_port)
+    conn.wait_heartbeat(timeout=10)
+    conn.mav.param_set_send(1, 1, b"QL_Z_LAM", 30.0, M.MAV_PARAM_TYPE_REAL32)
+    echo = wait_for(conn, "PARAM_VALUE", 5, lambda m: m.param_id == "QL_Z_LAM")
+    assert echo.param_value == pytest.approx(30.0)
+    conn.mav.param_request_read_send(1, 1, b"QL_Z_LAM", -1)
+    back = wait_for(conn, "PARAM_VALUE", 5, lambda m: m.param_id == "QL_Z_LAM")
+    assert back.param_value == pytest.approx(30.0)
+    conn.mav.param_request_list_send(1, 1)
+    first = wait_for(conn, "PARAM_VALUE", 5)
+    seen = {first.param_index}
+    while len(seen) < first.param_count:
+        seen.add(wait_for(conn, "PARAM_VALUE", 5).param_index)
+    assert seen == set(range(first.param_count))
+
+
+@pytest.mark.parametrize("rate_hz", [200.0, 250.0])
+def test_attitude_stream_holds_the_requested_rate(sitl: SitlProcess, gcs_port: int,
+                                                  rate_hz: float) -> None:  # fmt: skip
+    conn = connect(gcs_port)
+    conn.wait_heartbeat(timeout=10)
+    assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE,
+                   1e6 / rate_hz) == M.MAV_RESULT_ACCEPTED  # fmt: skip
+    wait_for(conn, "ATTITUDE", 2)
+    stamps, t0 = [], time.monotonic()
+    while time.monotonic() - t0 < 1.5:
+        msg = conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+        if msg is not None:
+            stamps.append(msg.time_boot_ms)
+    wall = time.monotonic() - t0
+    sim_rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1000.0)
+    assert sim_rate == pytest.approx(rate_hz, rel=0.02)
+    assert len(stamps) / wall / SPEEDUP == pytest.approx(rate_hz, rel=0.10)
+
+
+def test_bad_datagrams_are_counted_and_dropped(gcs_port: int) -> None:
+    proc = start_sitl(["--gcs", f"127.0.0.1:{gcs_port}", "--gcs-local-port", "0",
+                       "--api", "none", "--speedup", str(SPEEDUP), "--no-mavlink1"])  # fmt: skip
+    try:
+        conn = connect(gcs_port)
+        conn.wait_heartbeat(timeout=10)
+        vehicle = ("127.0.0.1", proc.ports["gcs"])
+        tx = MavlinkCodec(255, 190)
+        good = tx.encode(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+        bad_crc = bytearray(good)
+        bad_crc[-2] ^= 0x55
+        unknown = bytes([0xFD, 1, 0, 0, 0, 255, 190, 0x2A, 0x10, 0x00, 0, 0x12, 0x34])
+        v1 = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(tx._mav, force_mavlink1=True)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for junk in (b"\x00" * 300, b"hello vehicle", bytes(bad_crc), unknown, v1,
+                         good[:6], bytes(range(256)) * 4):  # fmt: skip
+                s.sendto(junk, vehicle)
+        # Still answering, on the same link:
+        assert command(conn, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
+        wait_for(conn, "AUTOPILOT_VERSION", 5)
+        summary = proc.stop()
+        assert proc.proc.returncode == 0
+        line = next(ln for ln in summary.splitlines() if ln.startswith("STOPPED"))
+        fields = dict(kv.split("=") for kv in line.split()[1:])
+        assert int(fields["bad_crc"]) >= 1 and int(fields["unknown_id"]) >= 1
+        assert int(fields["mavlink1_rejected"]) == 1 and int(fields["truncated"]) >= 1
+        assert int(fields["bad_prefix"]) >= 1 and int(fields["encode_errors"]) == 0
+    finally:
+        proc.kill()
+
+
+def test_offboard_over_udp_and_failsafe(sitl: SitlProcess, gcs_port: int) -> None:
+    conn = connect(gcs_port)
+    conn.wait_heartbeat(timeout=10)
+    assert set_mode(conn, modes.OFFBOARD) == M.MAV_RESULT_DENIED  # no setpoint yet
+    hover = 4.905 / 11.78  # MPC_THR_HOVER of the paper's vehicle (mass g / max thrust)
+    conn.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, hover * 1.15)
+    assert set_mode(conn, modes.OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    t_end = time.monotonic() + 1.0
+    while time.monotonic() < t_end:  # 20 Hz of simulated time
+        conn.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, hover * 1.15)
+        time.sleep(0.05 / SPEEDUP)
+    wait_for(conn, "LOCAL_POSITION_NED", 5, lambda m: m.z < -0.3)  # climbing (NED up is -z)
+    text = wait_for(conn, "STATUSTEXT", 5, lambda m: "Failsafe" in m.text)
+    assert "Hold" in text.text
+    hb = wait_for(conn, "HEARTBEAT", 5, lambda m: m.custom_mode == modes.AUTO_LOITER.custom_mode)
+    assert hb.system_status == M.MAV_STATE_CRITICAL
+
+
+def test_lockstep_steps_only_on_setpoints(gcs_port: int) -> None:
+    proc = start_sitl(["--gcs", f"127.0.0.1:{gcs_port}", "--gcs-local-port", "0",
+                       "--api", "none", "--lockstep"])  # fmt: skip
+    try:
+        conn = connect(gcs_port)
+        conn.wait_heartbeat(timeout=5)  # the wall-clock keep-alive heartbeat
+        assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE,
+                       4000) == 0  # fmt: skip
+        stamps = []
+        for _ in range(50):
+            conn.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, 0.0)
+            stamps.append(wait_for(conn, "ATTITUDE", 5).time_boot_ms)
+        assert {b - a for a, b in zip(stamps, stamps[1:], strict=False)} == {4}
+        # The step command's ACK comes after the telemetry of the second it advanced.
+        assert command(conn, M.MAV_CMD_USER_1, 1.0) == M.MAV_RESULT_ACCEPTED
+        assert conn.messages["ATTITUDE"].time_boot_ms == stamps[-1] + 1000
+        assert conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.5) is None  # clock stopped
+    finally:
+        proc.kill()
+
+
+def test_instance_offsets_ports_and_sysid() -> None:
+    proc = start_sitl(["--instance", "150", "--duration", "0.5", "--speedup", "5"])
+    try:
+        assert "sysid=151" in proc.ready_line
+        assert proc.ports["gcs"] == 18570 + 150 and proc.ports["api"] == 14580 + 150
+        assert "->127.0.0.1:14700" in proc.ready_line and "->127.0.0.1:14690" in proc.ready_line
+        proc.proc.wait(timeout=20)
+        assert proc.proc.returncode == 0
+    finally:
+        proc.kill()
+
+
+def test_gcs_and_api_links_both_stream(gcs_port: int) -> None:
+    api_port = free_udp_port()
+    proc = start_sitl(["--gcs", f"127.0.0.1:{gcs_port}", "--gcs-local-port", "0",
+                       "--api", f"127.0.0.1:{api_port}", "--api-local-port", "0",
+                       "--speedup", str(SPEEDUP)])  # fmt: skip
+    try:
+        gcs, api = connect(gcs_port), connect(api_port)
+        assert gcs.wait_heartbeat(timeout=10) and api.wait_heartbeat(timeout=10)
+        assert command(api, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        wait_for(gcs, "HEARTBEAT", 5, lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    finally:
+        proc.kill()
+
+
+@pytest.mark.parametrize("args", [["--speedup", "fast"], ["--instance", "-1"],
+                                  ["--out", "tcp:1.2.3.4:5"], ["--gcs", "nohost"],
+                                  ["--no-such-option"]])  # fmt: skip
+def test_bad_command_line_is_one_line_and_exit_2(args: list[str]) -> None:
+    result = subprocess.run([sys.executable, "-m", "quadlink.cli", "sitl", *args], cwd=REPO,
+                            capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+
+
+def test_sigterm_exits_cleanly(sitl: SitlProcess) -> None:
+    out = sitl.stop()
+    assert sitl.proc.returncode == 0 and "STOPPED" in out
