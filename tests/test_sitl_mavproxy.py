@@ -1,0 +1,117 @@
+"""Interoperability: MAVProxy, a third-party ground station from PyPI, flies the SITL.
+
+MAVProxy runs headless with its default modules, its console on a pipe. It must see the
+vehicle, fetch the parameters (its FTP attempt is NAKed, so it falls back to the
+PARAM protocol at once), arm, change mode, take off, set a parameter and land.
+
+PX4 mode *names* do not work in MAVProxy (`mode LOITER` passes pymavlink's px4_map tuple
+as a float; contract §1.4), so modes are set as MAVProxy users do for PX4:
+``long DO_SET_MODE 1 <main> <sub>``.
+"""
+
+from __future__ import annotations
+
+import queue
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sitl_harness import SitlProcess, free_udp_port, start_sitl
+
+pytest.importorskip("MAVProxy", reason="MAVProxy not installed (pip install --no-deps MAVProxy)")
+pytest.importorskip("serial", reason="MAVProxy needs pyserial")
+
+pytestmark = pytest.mark.timeout(180)
+
+
+class Console:
+    """MAVProxy's text console over pipes: write commands, wait for output."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        self.proc = proc
+        self.text = ""
+        self._lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self._lines.put(line)
+
+    def send(self, line: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, needle: str, timeout_s: float = 20.0) -> None:
+        """Wait until ``needle`` shows up in output not yet consumed by an earlier expect."""
+        deadline = time.monotonic() + timeout_s
+        while needle not in self.text:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise AssertionError(f"MAVProxy never printed {needle!r}; got:\n{self.text}")
+            try:
+                self.text += self._lines.get(timeout=min(remaining, 0.5))
+            except queue.Empty:
+                pass
+        self.text = self.text[self.text.index(needle) + len(needle) :]
+
+    def poll(self, command: str, needle: str, tries: int = 20) -> None:
+        """Repeat ``command`` once a second until its output contains ``needle``."""
+        for _ in range(tries - 1):
+            self.send(command)
+            try:
+                self.expect(needle, 1.0)
+                return
+            except AssertionError:
+                continue
+        self.send(command)
+        self.expect(needle, 1.0)
+
+
+@pytest.fixture
+def vehicle_and_mavproxy(tmp_path: Path) -> Iterator[tuple[SitlProcess, Console]]:
+    port = free_udp_port()
+    sitl = start_sitl(["--gcs", f"127.0.0.1:{port}", "--gcs-local-port", "0", "--api", "none",
+                       "--speedup", "2"])  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}",
+         f"--state-basedir={tmp_path}", "--nowait"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        yield sitl, Console(proc)
+    finally:
+        proc.kill()
+        proc.communicate()
+        sitl.kill()
+
+
+def test_mavproxy_connects_arms_takes_off_sets_params_and_lands(vehicle_and_mavproxy) -> None:  # noqa: ANN001
+    _, mp = vehicle_and_mavproxy
+    mp.expect("Detected vehicle 1:1")
+    mp.expect("Mode POSCTL")  # decoded from PX4 custom_mode by pymavlink
+    mp.expect("Received 38 parameters", 30)
+    mp.send("param set MIS_TAKEOFF_ALT 4")
+    mp.poll("param show MIS_TAKEOFF_ALT", "MIS_TAKEOFF_ALT  4.0")  # after the echo
+    mp.send("long DO_SET_MODE 1 4 2")  # AUTO.TAKEOFF
+    mp.expect("DO_SET_MODE: ACCEPTED")
+    mp.expect("Mode TAKEOFF")
+    mp.send("arm throttle")
+    mp.expect("COMPONENT_ARM_DISARM: ACCEPTED")
+    mp.expect("ARMED")
+    mp.expect("Takeoff complete", 30)
+    mp.expect("Mode LOITER")
+    mp.send("status GLOBAL_POSITION_INT")
+    mp.expect("relative_alt : ")
+    relative_alt_mm = int(mp.text.split(",", 1)[0])
+    assert relative_alt_mm == pytest.approx(4000, abs=250)
+    mp.send("long DO_SET_MODE 1 4 6")  # AUTO.LAND
+    mp.expect("Mode LAND")
+    mp.expect("Disarmed by landing", 60)
+    mp.expect("DISARMED")
