@@ -1,0 +1,129 @@
+"""Client-side MAVLink links (offboard program, GCS, bridge) over pymavlink's mavutil.
+
+mavutil already speaks UDP in/out, TCP and serial with robust parsing; this wrapper only
+fixes the process-wide choices once (MAVLink 2, the common dialect), turns its errors
+into one-line ``LinkError``s, and adds the "wait for the vehicle" handshake that every
+client starts with. Blocking calls take a timeout; nothing here sleeps.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere: MAVLink 2 framing
+
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from typing import Any  # noqa: E402
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
+
+#: MAV_TYPEs that are not vehicles (a heartbeat from one of these is not "the vehicle").
+_NOT_VEHICLES = frozenset({
+    mavlink2.MAV_TYPE_GCS, mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_TYPE_GIMBAL,
+    mavlink2.MAV_TYPE_ADSB, mavlink2.MAV_TYPE_CAMERA,
+})  # fmt: skip
+
+
+class LinkError(Exception):
+    """A link that cannot be opened or a peer that never answered; str() is one line."""
+
+
+class MavConnection:
+    """One MAVLink link from this program's (system, component) to whatever is on the far side."""
+
+    def __init__(self, endpoint: Endpoint, *, source_system: int, source_component: int) -> None:
+        if endpoint.kind == "zenoh":
+            raise LinkError("zenoh: links are opened by quadlink.bridge, not mavutil")
+        self.endpoint = endpoint
+        try:
+            self._conn: Any = mavutil.mavlink_connection(
+                endpoint.mavutil_string(),
+                baud=endpoint.baud,
+                source_system=source_system,
+                source_component=source_component,
+                dialect="common",
+                autoreconnect=endpoint.kind == "tcp",
+            )
+        except ImportError as exc:
+            raise LinkError(f"{endpoint}: needs {exc.name} (pip install pyserial)") from None
+        except OSError as exc:
+            raise LinkError(f"cannot open {endpoint}: {exc.strerror or exc}") from None
+        self.mav: mavlink2.MAVLink = self._conn.mav
+        """The codec: use ``mav.<message>_send(...)`` to send, ``mav.srcSystem`` for our id."""
+        self.target_system = 0
+        self.target_component = 0
+
+    def recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
+        """The next valid message, or None after ``timeout_s`` seconds without one."""
+        msg = self._conn.recv_match(blocking=True, timeout=timeout_s)
+        if msg is None or msg.get_type() == "BAD_DATA":
+            return None
+        return msg
+
+    def send(self, message: mavlink2.MAVLink_message) -> None:
+        self._conn.mav.send(message)
+
+    def wait_vehicle(
+        self,
+        timeout_s: float,
+        *,
+        system_id: int | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> mavlink2.MAVLink_heartbeat_message:
+        """Block until an autopilot's heartbeat arrives; remember it as the target.
+
+        Only compid 1 (MAV_COMP_ID_AUTOPILOT1) counts, as in MAVSDK and QGC; ``system_id``
+        picks one vehicle among several.
+        """
+        deadline = clock() + timeout_s
+        while (left := deadline - clock()) > 0:
+            msg = self.recv(min(left, 0.5))
+            if msg is None or msg.get_type() != "HEARTBEAT":
+                continue
+            if msg.get_srcComponent() != mavlink2.MAV_COMP_ID_AUTOPILOT1:
+                continue
+            if msg.type in _NOT_VEHICLES or msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
+                continue
+            if system_id is not None and msg.get_srcSystem() != system_id:
+                continue
+            self.target_system = msg.get_srcSystem()
+            self.target_component = msg.get_srcComponent()
+            return msg
+        which = f"vehicle {system_id}" if system_id is not None else "a vehicle"
+        raise LinkError(f"no heartbeat from {which} on {self.endpoint} within {timeout_s:g} s")
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> MavConnection:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_connection(
+    text: str, *, source_system: int = 245, source_component: int = 191
+) -> MavConnection:
+    """Open any connection string, ``zenoh:`` included; the one entry point for clients.
+
+    ``zenoh:`` links come from the Zenoh bridge package (same interface as
+    ``MavConnection``: ``recv``, ``send``, ``mav``, ``wait_vehicle``, ``close``).
+    """
+    try:
+        endpoint = parse_endpoint(text)
+    except ValueError as exc:
+        raise LinkError(str(exc)) from None
+    if endpoint.kind == "zenoh":
+        try:
+            from quadlink.bridge.link import ZenohConnection
+        except ImportError:
+            raise LinkError("zenoh: links need the Zenoh bridge, which is not installed") from None
+        return ZenohConnection(  # type: ignore[return-value]
+            endpoint, source_system=source_system, source_component=source_component
+        )
+    return MavConnection(endpoint, source_system=source_system, source_component=source_component)

@@ -1,0 +1,99 @@
+"""MAVLink connection strings, parsed into a typed endpoint (pure: no sockets opened).
+
+Accepts the forms users already know: mavutil/MAVProxy (``udpin:0.0.0.0:14540``,
+``udpout:HOST:PORT``, ``udp:`` = udpin, ``tcp:HOST:PORT``, ``tcpin:HOST:PORT``,
+``/dev/ttyUSB0,57600``), MAVSDK URLs (``udpin://0.0.0.0:14540``, ``udp://:14540``,
+``serial:///dev/ttyACM0:57600``), and ``zenoh:`` for the Zenoh bridge's key space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+EndpointKind = Literal["udpin", "udpout", "tcp", "tcpin", "serial", "zenoh"]
+
+#: Serial default: what PX4 and ArduPilot use on USB and telemetry radios.
+DEFAULT_BAUD = 57600
+
+_FORMS = (
+    "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, "
+    "a serial device like /dev/ttyUSB0[,BAUD], or zenoh:[PREFIX]"
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoint:
+    """One MAVLink link, as a connection string described it."""
+
+    kind: EndpointKind
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = DEFAULT_BAUD
+    zenoh_prefix: str = "mavlink"
+    """Key prefix for ``zenoh:`` endpoints (the bridge's ``--prefix``)."""
+
+    def mavutil_string(self) -> str:
+        """The same endpoint in pymavlink's ``mavlink_connection`` syntax."""
+        if self.kind == "serial":
+            return self.device
+        if self.kind == "zenoh":
+            raise ValueError("zenoh: endpoints are not opened through mavutil")
+        return f"{self.kind}:{self.host}:{self.port}"
+
+    def __str__(self) -> str:
+        if self.kind == "serial":
+            return f"{self.device},{self.baud}"
+        if self.kind == "zenoh":
+            return f"zenoh:{self.zenoh_prefix}"
+        return f"{self.kind}:{self.host}:{self.port}"
+
+
+def _host_port(kind: EndpointKind, rest: str, text: str) -> Endpoint:
+    host, sep, port_text = rest.rpartition(":")
+    if not sep or not port_text.isdigit():
+        raise ValueError(f"bad connection string {text!r}: {kind} needs HOST:PORT")
+    port = int(port_text)
+    if not 1 <= port <= 65535:
+        raise ValueError(f"bad connection string {text!r}: port {port} is out of range")
+    if not host:
+        host = "0.0.0.0" if kind in ("udpin", "tcpin") else "127.0.0.1"
+    return Endpoint(kind, host=host.strip("[]"), port=port)
+
+
+def _serial(spec: str, text: str) -> Endpoint:
+    device, baud_text = spec, ""
+    for sep in (",", ":"):
+        head, found, tail = spec.rpartition(sep)
+        if found and tail.isdigit():
+            device, baud_text = head, tail
+            break
+    if not device.startswith("/") and not device.upper().startswith("COM"):
+        raise ValueError(f"bad connection string {text!r}: expected {_FORMS}")
+    baud = int(baud_text) if baud_text else DEFAULT_BAUD
+    if baud <= 0:
+        raise ValueError(f"bad connection string {text!r}: baud rate must be positive")
+    return Endpoint("serial", device=device, baud=baud)
+
+
+def parse_endpoint(text: str) -> Endpoint:
+    """Parse a connection string; ValueError with one line naming the accepted forms."""
+    raw = text.strip()
+    if not raw:
+        raise ValueError(f"empty connection string: expected {_FORMS}")
+    scheme, sep, rest = raw.partition(":")
+    scheme = scheme.lower()
+    if sep and rest.startswith("//"):  # MAVSDK URL form
+        rest = rest[2:]
+    if scheme == "zenoh":
+        return Endpoint("zenoh", zenoh_prefix=rest.strip("/") or "mavlink")
+    if scheme in ("udpin", "udp"):
+        return _host_port("udpin", rest, raw)
+    if scheme in ("udpout", "tcp", "tcpin"):
+        return _host_port(scheme, rest, raw)  # type: ignore[arg-type]
+    if scheme == "serial":
+        return _serial(rest, raw)
+    if raw.startswith("/") or raw.upper().startswith("COM"):
+        return _serial(raw, raw)
+    raise ValueError(f"bad connection string {raw!r}: expected {_FORMS}")
