@@ -173,9 +173,11 @@ def test_lockstep_steps_only_on_setpoints(gcs_port: int) -> None:
             conn.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, 0.0)
             stamps.append(wait_for(conn, "ATTITUDE", 5).time_boot_ms)
         assert {b - a for a, b in zip(stamps, stamps[1:], strict=False)} == {4}
-        # The step command's ACK comes after the telemetry of the second it advanced.
-        assert command(conn, M.MAV_CMD_USER_1, 1.0) == M.MAV_RESULT_ACCEPTED
-        assert conn.messages["ATTITUDE"].time_boot_ms == stamps[-1] + 1000
+        # The step command's ACK comes after the telemetry of the time it advanced. (A
+        # small step: a long one is a burst of telemetry that can overflow the receive
+        # buffer of a slow client.)
+        assert command(conn, M.MAV_CMD_USER_1, 0.2) == M.MAV_RESULT_ACCEPTED
+        assert conn.messages["ATTITUDE"].time_boot_ms == stamps[-1] + 200
         assert conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.5) is None  # clock stopped
     finally:
         proc.kill()
