@@ -18,7 +18,7 @@ DEFAULT_BAUD = 57600
 
 _FORMS = (
     "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, "
-    "a serial device like /dev/ttyUSB0[,BAUD], or zenoh:[PREFIX]"
+    "a serial device like /dev/ttyUSB0[,BAUD], or zenoh:[PREFIX][?connect=tcp/HOST:PORT]"
 )
 
 
@@ -33,6 +33,9 @@ class Endpoint:
     baud: int = DEFAULT_BAUD
     zenoh_prefix: str = "mavlink"
     """Key prefix for ``zenoh:`` endpoints (the bridge's ``--prefix``)."""
+    zenoh_query: str = ""
+    """Session options after ``?`` in ``zenoh:PREFIX?connect=tcp/HOST:7447&mode=client``,
+    left unparsed here: ``quadlink.bridge.config.options_from_query`` owns their meaning."""
 
     def mavutil_string(self) -> str:
         """The same endpoint in pymavlink's ``mavlink_connection`` syntax."""
@@ -46,7 +49,8 @@ class Endpoint:
         if self.kind == "serial":
             return f"{self.device},{self.baud}"
         if self.kind == "zenoh":
-            return f"zenoh:{self.zenoh_prefix}"
+            query = f"?{self.zenoh_query}" if self.zenoh_query else ""
+            return f"zenoh:{self.zenoh_prefix}{query}"
         return f"{self.kind}:{self.host}:{self.port}"
 
 
@@ -87,7 +91,8 @@ def parse_endpoint(text: str) -> Endpoint:
     if sep and rest.startswith("//"):  # MAVSDK URL form
         rest = rest[2:]
     if scheme == "zenoh":
-        return Endpoint("zenoh", zenoh_prefix=rest.strip("/") or "mavlink")
+        prefix, _, query = rest.partition("?")
+        return Endpoint("zenoh", zenoh_prefix=prefix.strip("/") or "mavlink", zenoh_query=query)
     if scheme in ("udpin", "udp"):
         return _host_port("udpin", rest, raw)
     if scheme in ("udpout", "tcp", "tcpin"):
