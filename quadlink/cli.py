@@ -15,6 +15,7 @@ from collections.abc import Sequence
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("sitl.paper", "reproduce the paper's Section IV regulation results"),
     "sitl": ("sitl.cli", "run the simulated PX4-style vehicle over MAVLink/UDP"),
+    "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),
 }
 
 

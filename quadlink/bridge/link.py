@@ -1,0 +1,102 @@
+"""``zenoh:`` client links: MAVLink through a bridge's raw keys, as if over UDP.
+
+``open_connection("zenoh:mavlink?connect=tcp/HOST:7447")`` returns a ``ZenohConnection``:
+the same ``recv``/``send``/``mav``/``wait_vehicle``/``close`` as a UDP ``MavConnection``,
+so the GCS and the offboard controller run unchanged. Frames the bridge heard arrive on
+``<prefix>/raw/out``; what we send goes to ``<prefix>/raw/in`` byte for byte (our own
+system id, sequence numbers and signing, exactly as on a UDP link).
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from quadlink.bridge.config import options_from_query  # noqa: E402
+from quadlink.bridge.keys import KeySpace  # noqa: E402
+from quadlink.bridge.transport import BridgeError, DropOldestQueue, open_session  # noqa: E402
+from quadlink.io.connection import LinkError, MavConnection  # noqa: E402
+from quadlink.mavlink.endpoints import Endpoint  # noqa: E402
+
+#: Raw samples waiting for ``recv``: about 4 s of a 1000 msg/s vehicle; oldest dropped.
+_QUEUE_SIZE = 4096
+
+
+class _ZenohWriter:
+    """The ``file`` pymavlink's codec writes frames to: one put on ``<prefix>/raw/in`` each."""
+
+    def __init__(self, publisher: Any) -> None:
+        self._publisher = publisher
+
+    def write(self, data: bytes | bytearray) -> None:
+        self._publisher.put(bytes(data))
+
+
+class ZenohConnection(MavConnection):
+    """A MAVLink link carried by Zenoh to and from a ``quadlink bridge``.
+
+    Inherits ``wait_vehicle`` and the context-manager protocol from ``MavConnection``;
+    replaces the mavutil transport with a Zenoh session (opened here, closed by
+    ``close``). The subscriber callback only enqueues (never calls Zenoh).
+    """
+
+    def __init__(self, endpoint: Endpoint, *, source_system: int, source_component: int) -> None:
+        # MavConnection.__init__ opens mavutil; this link sets the same attributes itself.
+        try:
+            options = options_from_query(getattr(endpoint, "zenoh_query", ""))
+            self.keys = KeySpace(endpoint.zenoh_prefix)
+        except ValueError as exc:
+            raise LinkError(f"{endpoint}: {exc}") from None
+        self.endpoint = endpoint
+        try:
+            self._session = open_session(options)
+        except BridgeError as exc:
+            raise LinkError(f"{endpoint}: {exc}") from None
+        self._queue: DropOldestQueue[Any] = DropOldestQueue(_QUEUE_SIZE)
+        self._publisher = self._session.declare_publisher(self.keys.raw_in, express=True)
+        self._subscriber = self._session.declare_subscriber(self.keys.raw_out, self._queue.put)
+        self.mav: mavlink2.MAVLink = mavlink2.MAVLink(
+            _ZenohWriter(self._publisher), srcSystem=source_system, srcComponent=source_component
+        )
+        """The codec: ``mav.<message>_send(...)`` publishes on ``<prefix>/raw/in``."""
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._pending: collections.deque[mavlink2.MAVLink_message] = collections.deque()
+        self.target_system = 0
+        self.target_component = 0
+        self._closed = False
+
+    @property
+    def dropped(self) -> int:
+        """Raw samples dropped because ``recv`` was not called often enough."""
+        return self._queue.dropped
+
+    def recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
+        """The next valid message from the bridge, or None after ``timeout_s`` seconds."""
+        if self._pending:
+            return self._pending.popleft()
+        sample = self._queue.get(timeout_s)
+        while sample is not None:
+            for msg in self._parser.parse_buffer(sample.payload.to_bytes()) or []:
+                if msg.get_type() != "BAD_DATA":
+                    self._pending.append(msg)
+            if self._pending:
+                return self._pending.popleft()
+            sample = self._queue.get(0.0)
+        return None
+
+    def send(self, message: mavlink2.MAVLink_message) -> None:
+        self.mav.send(message)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._subscriber.undeclare()
+        self._publisher.undeclare()
+        self._session.close()

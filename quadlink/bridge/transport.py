@@ -1,0 +1,367 @@
+"""The bridge's I/O: one MAVLink link, one Zenoh session, two threads between them.
+
+Thread model (zenoh-python forbids calling Zenoh, or blocking, inside its callbacks):
+
+* the *uplink* thread (the caller of ``Bridge.run``) reads the MAVLink link and
+  publishes raw frames, decoded JSON and liveliness tokens;
+* Zenoh callbacks on ``<prefix>/in`` and ``<prefix>/raw/in`` only append the sample to a
+  bounded drop-oldest queue;
+* the *downlink* thread drains that queue, turns JSON into frames, and writes the link.
+
+Nothing here grows without bound: the inbound queue drops its oldest entry (counted),
+the UDP peer list forgets its oldest peer, the publisher cache is capped.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import re
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+os.environ["MAVLINK20"] = "1"
+
+import zenoh  # noqa: E402
+
+from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, zenoh_settings  # noqa: E402
+from quadlink.bridge.keys import (  # noqa: E402
+    JsonMapper,
+    KeySpace,
+    MavlinkMessage,
+    PayloadError,
+    encode_frame,
+    mavlink2,
+)
+from quadlink.bridge.vehicles import VehicleTracker  # noqa: E402
+from quadlink.mavlink.codec import MavlinkCodec  # noqa: E402
+from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
+
+T = TypeVar("T")
+Address = tuple[str, int]
+
+#: Largest UDP payload we read (MAVLink 2 frames are at most 280 bytes; be generous).
+_UDP_MAX = 65535
+
+
+class BridgeError(Exception):
+    """A link or session that cannot be opened; str() is one line for the user."""
+
+
+class DropOldestQueue(Generic[T]):
+    """A bounded FIFO for handing samples from Zenoh's threads to ours.
+
+    ``put`` never blocks (safe inside a Zenoh callback): when full, the oldest item is
+    dropped and counted, so a slow consumer loses stale data rather than stalling Zenoh.
+    """
+
+    def __init__(self, maxlen: int) -> None:
+        if maxlen < 1:
+            raise ValueError("queue size must be >= 1")
+        self._items: collections.deque[T] = collections.deque()
+        self._maxlen = maxlen
+        self._cond = threading.Condition()
+        self.dropped = 0
+
+    def put(self, item: T) -> None:
+        with self._cond:
+            if len(self._items) >= self._maxlen:
+                self._items.popleft()
+                self.dropped += 1
+            self._items.append(item)
+            self._cond.notify()
+
+    def get(self, timeout_s: float) -> T | None:
+        """The oldest item, or None after ``timeout_s`` with nothing queued."""
+        with self._cond:
+            if not self._items and not self._cond.wait_for(lambda: bool(self._items), timeout_s):
+                return None
+            return self._items.popleft()
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+def open_session(options: ZenohOptions) -> zenoh.Session:
+    """A Zenoh session from options (config file first, explicit options on top)."""
+    try:
+        conf = zenoh.Config.from_file(str(options.config_file)) if options.config_file else (
+            zenoh.Config())  # fmt: skip
+        for key, value in zenoh_settings(options):
+            conf.insert_json5(key, value)
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        where = f" (config {options.config_file})" if options.config_file else ""
+        raise BridgeError(f"cannot open the Zenoh session{where}: {_one_line(exc)}") from None
+    except OSError as exc:
+        raise BridgeError(f"cannot read Zenoh config {options.config_file}: {exc}") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = re.sub(r" at /\S+", "", " ".join(str(exc).split()))  # drop Rust source paths
+    return text[:300] or type(exc).__name__
+
+
+class UdpLink:
+    """A blocking UDP socket speaking to one or more MAVLink peers.
+
+    ``udpin``: bound where a GCS listens; learns its peers from what arrives (up to
+    ``max_peers``, oldest forgotten) and sends every outgoing frame to all of them, so one
+    bridge serves several vehicles (each ignores frames targeted at another).
+    ``udpout``: sends to a fixed address first, and answers whoever replies.
+    """
+
+    def __init__(self, endpoint: Endpoint, max_peers: int = 16) -> None:
+        self.endpoint = endpoint
+        self._max_peers = max_peers
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if endpoint.kind == "udpin":
+                self._sock.bind((endpoint.host, endpoint.port))
+                self._peers: tuple[Address, ...] = ()
+            else:
+                self._sock.bind(("0.0.0.0", 0))
+                self._peers = ((socket.gethostbyname(endpoint.host), endpoint.port),)
+        except OSError as exc:
+            self._sock.close()
+            raise BridgeError(f"cannot open {endpoint}: {exc.strerror or exc}") from None
+        self._fixed = self._peers
+        self.send_errors = 0
+
+    @property
+    def local_port(self) -> int:
+        return self._sock.getsockname()[1]
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        """One datagram, or None after ``timeout_s``."""
+        self._sock.settimeout(timeout_s)
+        try:
+            data, addr = self._sock.recvfrom(_UDP_MAX)
+        except (TimeoutError, BlockingIOError):
+            return None
+        except OSError:
+            return None  # e.g. ICMP port unreachable surfacing on Linux
+        if addr not in self._peers:
+            learned = tuple(p for p in self._peers if p not in self._fixed)
+            learned = (learned + (addr,))[-self._max_peers :]
+            self._peers = self._fixed + learned  # one assignment: the other thread sees a tuple
+        return data
+
+    def send(self, data: bytes) -> int:
+        """Send to every known peer; the number of peers it went to (0: none known yet)."""
+        peers = self._peers
+        for addr in peers:
+            try:
+                self._sock.sendto(data, addr)
+            except OSError:
+                self.send_errors += 1
+        return len(peers)
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+@dataclass(frozen=True, slots=True)
+class BridgeConfig:
+    """Everything ``quadlink bridge`` needs; see docs/zenoh.md for the defaults' reasons."""
+
+    url: str = "udpin:0.0.0.0:14550"
+    """The MAVLink side. Default: where a GCS listens, since the bridge stands in for one."""
+    prefix: str = "mavlink"
+    zenoh: ZenohOptions = field(default_factory=lambda: ZenohOptions(listen=(DEFAULT_ENDPOINT,)))
+    source_system: int = 255
+    """Ids for frames built from JSON without a header (a GCS's, as QGC uses)."""
+    source_component: int = 190
+    alive_timeout_s: float = 3.0
+    """A vehicle's liveliness token is withdrawn after this long without a heartbeat."""
+    queue_size: int = 1024
+    """Inbound samples (JSON and raw) waiting for the MAVLink link, oldest dropped."""
+
+
+@dataclass(slots=True)
+class BridgeCounters:
+    """A mutable tally, read at exit and by the bench."""
+
+    frames_up: int = 0
+    messages_up: int = 0
+    raw_down: int = 0
+    json_down: int = 0
+    bad_json: int = 0
+    no_peer: int = 0
+    vehicles_seen: int = 0
+
+
+class Bridge:
+    """Joins one MAVLink link to one Zenoh session until ``stop`` is set."""
+
+    def __init__(
+        self,
+        config: BridgeConfig,
+        *,
+        log: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self.keys = KeySpace(config.prefix)
+        self._log = log
+        self._clock = clock
+        self._mapper = JsonMapper()
+        self.counters = BridgeCounters()
+        self._inbound: DropOldestQueue[tuple[str, Any]] = DropOldestQueue(config.queue_size)
+        self._tracker = VehicleTracker(config.alive_timeout_s)
+        self._seq: dict[tuple[int, int], int] = {}
+        self._logged_bad = False
+        try:
+            endpoint = parse_endpoint(config.url)
+        except ValueError as exc:
+            raise BridgeError(str(exc)) from None
+        if endpoint.kind not in ("udpin", "udpout"):
+            raise BridgeError(f"{endpoint}: the bridge speaks MAVLink over UDP only (for now)")
+        self._link = UdpLink(endpoint)
+        self._codec = MavlinkCodec(config.source_system, config.source_component)
+        try:
+            self._session = open_session(config.zenoh)
+        except BridgeError:
+            self._link.close()
+            raise
+        self._tokens: dict[int, Any] = {}
+        self._pubs: dict[str, Any] = {}
+        self._subs: list[Any] = []
+
+    @property
+    def inbound_dropped(self) -> int:
+        return self._inbound.dropped
+
+    def ready_line(self) -> str:
+        z = self.config.zenoh
+        listen = ",".join(z.listen or ()) or "-"
+        connect = ",".join(z.connect) or "-"
+        return (
+            f"READY bridge url={self._link.endpoint} port={self._link.local_port} "
+            f"prefix={self.keys.prefix} mode={z.mode or 'config'} listen={listen} "
+            f"connect={connect} zid={self._session.info.zid()}"
+        )
+
+    def _publisher(self, key: str) -> Any:
+        pub = self._pubs.get(key)
+        if pub is None:
+            if len(self._pubs) >= 4096:  # a flood of distinct (sysid, compid, name) keys
+                return None
+            pub = self._session.declare_publisher(
+                key, express=True, congestion_control=zenoh.CongestionControl.DROP
+            )
+            self._pubs[key] = pub
+        return pub
+
+    def run(self, stop: threading.Event, on_ready: Callable[[str], None] | None = None) -> None:
+        """Bridge until ``stop`` is set; ``on_ready`` gets the READY line once both sides are up."""
+        session, keys, inbound = self._session, self.keys, self._inbound
+        # Callbacks only enqueue: no Zenoh calls, no blocking (zenoh-python's rule).
+        self._subs = [
+            session.declare_subscriber(keys.inbound, lambda s: inbound.put(("json", s))),
+            session.declare_subscriber(keys.raw_in, lambda s: inbound.put(("raw", s))),
+        ]
+        raw_pub = self._publisher(keys.raw_out)
+        out_pub = self._publisher(keys.out)
+        down = threading.Thread(target=self._downlink, args=(stop,), name="bridge-down",
+                                daemon=True)  # fmt: skip
+        down.start()
+        if on_ready is not None:
+            on_ready(self.ready_line())
+        next_check = 0.0
+        try:
+            while not stop.is_set():
+                data = self._link.recv(0.1)
+                now = self._clock()
+                if data is not None:
+                    self.counters.frames_up += 1
+                    raw_pub.put(data)
+                    for msg in self._codec.decode(data):
+                        self._publish_decoded(out_pub, msg, now)
+                if now >= next_check:
+                    next_check = now + 0.1
+                    for sysid in self._tracker.expired(now):
+                        token = self._tokens.pop(sysid, None)
+                        if token is not None:
+                            token.undeclare()
+                            self._log(f"bridge: vehicle {sysid} silent, token withdrawn")
+        finally:
+            stop.set()
+            down.join(timeout=2.0)
+
+    def _publish_decoded(self, out_pub: Any, msg: MavlinkMessage, now: float) -> None:
+        self.counters.messages_up += 1
+        key = self.keys.message(msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
+        own = self._publisher(key)
+        payload = self._mapper.dumps(msg)
+        out_pub.put(payload)
+        if own is not None:
+            own.put(payload)
+        else:
+            self._session.put(key, payload)
+        sysid = self._tracker.observe(msg, now)
+        if sysid is not None:
+            self.counters.vehicles_seen += 1
+            self._tokens[sysid] = self._session.liveliness().declare_token(self.keys.alive(sysid))
+            self._log(f"bridge: vehicle {sysid} alive on {self.keys.alive(sysid)}")
+
+    def _downlink(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            item = self._inbound.get(0.1)
+            if item is None:
+                continue
+            kind, sample = item
+            data = sample.payload.to_bytes()
+            if kind == "raw":
+                self.counters.raw_down += 1
+                frame: bytes | None = data
+            else:
+                frame = self._frame_from_json(data)
+            if frame is not None and self._link.send(frame) == 0:
+                self.counters.no_peer += 1
+
+    def _frame_from_json(self, data: bytes) -> bytes | None:
+        try:
+            header, msg = self._mapper.loads(data)
+        except PayloadError as exc:
+            self.counters.bad_json += 1
+            if not self._logged_bad:
+                self._logged_bad = True
+                self._log(f"bridge: bad JSON on {self.keys.inbound}: {exc} (further ones counted)")
+            return None
+        sysid, compid = self.config.source_system, self.config.source_component
+        if header is not None and header.system_id != 0:
+            sysid, compid = header.system_id, header.component_id
+        seq = self._seq.get((sysid, compid), 0)
+        self._seq[(sysid, compid)] = (seq + 1) % 256
+        if len(self._seq) > 1024:
+            self._seq.pop(next(iter(self._seq)))
+        self.counters.json_down += 1
+        return encode_frame(msg, sysid, compid, seq)
+
+    def close(self) -> None:
+        """Undeclare everything and close both sides (tokens vanish for the subscribers)."""
+        for sub in self._subs:
+            sub.undeclare()
+        for token in self._tokens.values():
+            token.undeclare()
+        self._tokens.clear()
+        self._session.close()
+        self._link.close()
+
+    def summary(self) -> str:
+        c = self.counters
+        return (
+            f"bridge: {c.frames_up} datagrams / {c.messages_up} messages up, "
+            f"{c.raw_down} raw + {c.json_down} JSON down, {c.bad_json} bad JSON, "
+            f"{self._inbound.dropped} inbound dropped, {c.no_peer} with no vehicle to send to, "
+            f"{self._codec.counters.dropped} undecodable"
+        )
+
+
+__all__ = ["Bridge", "BridgeConfig", "BridgeError", "DropOldestQueue", "UdpLink", "mavlink2"]
