@@ -1,0 +1,452 @@
+"""What the ground station knows, as plain Python: the headless core of ``quadlink gcs``.
+
+One reader feeds every received message to ``Fleet.apply(msg, now_s)``; widgets only read
+the result. Nothing here touches sockets, threads, clocks or Textual, so the whole model
+is tested (and usable) without a terminal. Time always comes in as an argument.
+
+Units follow the field names (``_m``, ``_deg``, ``_m_s``, ``_s``); MAVLink frames are
+NED/FRD, but the display quantities here are the ones pilots read: altitude and vertical
+speed positive up.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from quadlink.mavlink.codec import mavlink2
+from quadlink.mavlink.px4_modes import mode_from_custom_mode
+
+#: Heartbeat types that are not vehicles (contract §1.1, as pymavlink/QGC filter them).
+NOT_VEHICLE_TYPES = frozenset(
+    {
+        mavlink2.MAV_TYPE_GCS,
+        mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+        mavlink2.MAV_TYPE_GIMBAL,
+        mavlink2.MAV_TYPE_ADSB,
+        mavlink2.MAV_TYPE_CAMERA,
+    }
+)
+
+#: How many samples each plotted series keeps (20 s at 100 Hz; plots draw the tail).
+SERIES_LEN = 2000
+
+#: STATUSTEXT lines kept (MAVProxy's console keeps a similar few hundred).
+STATUS_LOG_LEN = 500
+
+#: MAV_SEVERITY names, for the log (common.xml).
+SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
+
+
+def _enum_name(enum: str, value: int) -> str:
+    entry = mavlink2.enums.get(enum, {}).get(value)
+    return entry.name.removeprefix(enum + "_") if entry is not None else str(value)
+
+
+def result_name(result: int) -> str:
+    """``MAV_RESULT`` as a word: ACCEPTED, DENIED, ..."""
+    return _enum_name("MAV_RESULT", result)
+
+
+def command_name(command: int) -> str:
+    return _enum_name("MAV_CMD", command)
+
+
+def decode_param_value(wire: float, param_type: int) -> float:
+    """PX4 bytewise parameter encoding (contract §2.7): integer bits ride in the float.
+
+    The SITL's ``sitl.parameters`` does the same on the vehicle side; gcs may not import sitl.
+    """
+    if param_type in (mavlink2.MAV_PARAM_TYPE_REAL32, mavlink2.MAV_PARAM_TYPE_REAL64):
+        return float(wire)
+    raw = struct.pack("<f", wire)
+    fmt = {
+        mavlink2.MAV_PARAM_TYPE_UINT8: "<B",
+        mavlink2.MAV_PARAM_TYPE_INT8: "<b",
+        mavlink2.MAV_PARAM_TYPE_UINT16: "<H",
+        mavlink2.MAV_PARAM_TYPE_INT16: "<h",
+        mavlink2.MAV_PARAM_TYPE_UINT32: "<I",
+    }.get(param_type, "<i")
+    return float(struct.unpack(fmt, raw[: struct.calcsize(fmt)])[0])
+
+
+def encode_param_value(value: float, param_type: int) -> float:
+    """Inverse of ``decode_param_value``: the float that goes into PARAM_SET."""
+    if param_type in (mavlink2.MAV_PARAM_TYPE_REAL32, mavlink2.MAV_PARAM_TYPE_REAL64):
+        return float(value)
+    fmt = "<I" if param_type == mavlink2.MAV_PARAM_TYPE_UINT32 else "<i"
+    return struct.unpack("<f", struct.pack(fmt, int(value)))[0]
+
+
+def quaternion_to_euler_deg(q: Iterable[float]) -> tuple[float, float, float]:
+    """(w, x, y, z) → Z-Y-X roll, pitch, yaw in degrees (as ``quadlink.frames``, without
+    pulling numba into the GCS for three atan2s)."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
+
+
+@dataclass(slots=True)
+class TypeStats:
+    """Per message type on one vehicle: a tally plus the last copy (the inspector)."""
+
+    count: int = 0
+    rate_hz: float = 0.0
+    last_s: float = math.nan
+    last: Any = None
+    _count_at_tick: int = 0
+
+
+@dataclass(slots=True)
+class LinkStats:
+    """Link health of one vehicle: sequence-number loss over all of its components."""
+
+    received: int = 0
+    lost: int = 0
+    rate_hz: float = 0.0
+    _last_seq: dict[int, int] = field(default_factory=dict)
+    _received_at_tick: int = 0
+
+    def observe_seq(self, component: int, seq: int) -> None:
+        """Count the frames missing between this one and the last from ``component``.
+
+        MAVLink's seq is a per-sender 8-bit counter, so a gap of g means g frames lost.
+        """
+        last = self._last_seq.get(component)
+        if last is not None:
+            self.lost += (seq - last - 1) % 256
+        self._last_seq[component] = seq
+        self.received += 1
+
+    @property
+    def loss_pct(self) -> float:
+        total = self.received + self.lost
+        return 100.0 * self.lost / total if total else 0.0
+
+
+@dataclass(slots=True)
+class Param:
+    name: str
+    value: float
+    param_type: int
+    index: int
+    pending: float | None = None
+    """Value asked for by PARAM_SET and not yet confirmed by a PARAM_VALUE."""
+    note: str = ""
+    """Outcome of the last edit: ``confirmed`` or ``rejected (kept X)``."""
+
+
+@dataclass(slots=True)
+class CommandRecord:
+    """One command we sent and what the vehicle answered."""
+
+    command: int
+    label: str
+    sent_s: float
+    result: str = "pending"
+    done_s: float = math.nan
+
+
+@dataclass(slots=True)
+class StatusLine:
+    time_s: float
+    severity: int
+    text: str
+
+
+@dataclass(slots=True)
+class Series:
+    """A scrolling time series: (receive time, value) pairs, oldest dropped first."""
+
+    t_s: deque[float] = field(default_factory=lambda: deque(maxlen=SERIES_LEN))
+    v: deque[float] = field(default_factory=lambda: deque(maxlen=SERIES_LEN))
+
+    def add(self, t_s: float, value: float) -> None:
+        self.t_s.append(t_s)
+        self.v.append(value)
+
+
+#: Plotted series, grouped as the plot screen switches between them.
+PLOT_GROUPS: dict[str, tuple[str, ...]] = {
+    "altitude": ("alt_m", "climb_m_s"),
+    "attitude": ("roll_deg", "pitch_deg", "yaw_deg"),
+    "controls": ("thrust", "rotor1_us", "rotor2_us", "rotor3_us", "rotor4_us"),
+}
+
+
+class VehicleModel:
+    """Everything one system id told us, reduced to what a pilot reads."""
+
+    def __init__(self, system_id: int) -> None:
+        self.system_id = system_id
+        self.is_vehicle = True
+        """False once its heartbeat says it is a GCS/companion: then not listed."""
+        self.heartbeat: Any = None
+        self.heartbeat_s = math.nan
+        self.mode = "—"
+        self.armed = False
+        self.system_status = "—"
+        self.landed_state = "—"
+        self.battery_v = math.nan
+        self.battery_pct = math.nan
+        self.battery_a = math.nan
+        self.roll_deg = self.pitch_deg = self.yaw_deg = math.nan
+        self.attitude_stamp_ms = -1
+        """time_boot_ms of the newest ATTITUDE: what "the newest sample" is for lag."""
+        self.alt_m = math.nan
+        """Relative altitude above home, positive up (GLOBAL_POSITION_INT.relative_alt)."""
+        self.alt_amsl_m = math.nan
+        self.climb_m_s = math.nan
+        self.lat_deg = self.lon_deg = math.nan
+        self.north_m = self.east_m = self.down_m = math.nan
+        self.ground_speed_m_s = math.nan
+        self.rotor_us: tuple[int, ...] = ()
+        self.rotor_rad_s: tuple[float, ...] = ()
+        self.target_deg: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+        self.target_rates_deg_s: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+        self.target_thrust = math.nan
+        self.named_values: dict[str, float] = {}
+        """NAMED_VALUE_FLOAT/INT and DEBUG_VECT values (e.g. the HOSMC sliding variables)."""
+        self.types: dict[str, TypeStats] = {}
+        self.link = LinkStats()
+        self.params: dict[str, Param] = {}
+        self.param_count = 0
+        self.params_version = 0
+        """Bumped on every parameter change, so the table redraws only when it must."""
+        self.commands: deque[CommandRecord] = deque(maxlen=50)
+        self.status_log: deque[StatusLine] = deque(maxlen=STATUS_LOG_LEN)
+        self.status_total = 0
+        """STATUSTEXTs ever received (the log view appends the ones it has not shown)."""
+        self.series: dict[str, Series] = {
+            name: Series() for group in PLOT_GROUPS.values() for name in group
+        }
+
+    # -- input -------------------------------------------------------------------------------
+
+    def apply(self, msg: Any, now_s: float) -> None:
+        kind = msg.get_type()
+        stats = self.types.get(kind)
+        if stats is None:
+            stats = self.types[kind] = TypeStats()
+        stats.count += 1
+        stats.last_s = now_s
+        stats.last = msg
+        self.link.observe_seq(msg.get_srcComponent(), msg.get_seq())
+        handler = _HANDLERS.get(kind)
+        if handler is not None:
+            handler(self, msg, now_s)
+
+    def tick(self, now_s: float, dt_s: float) -> None:
+        """Per-type and total rates over the last ``dt_s`` (the reader calls it ~1 Hz)."""
+        for stats in self.types.values():
+            stats.rate_hz = (stats.count - stats._count_at_tick) / dt_s
+            stats._count_at_tick = stats.count
+        self.link.rate_hz = (self.link.received - self.link._received_at_tick) / dt_s
+        self.link._received_at_tick = self.link.received
+
+    def heartbeat_age_s(self, now_s: float) -> float:
+        return now_s - self.heartbeat_s
+
+    # -- commands and params (the reader records what it sent) -------------------------------
+
+    def command_sent(self, command: int, label: str, now_s: float) -> CommandRecord:
+        record = CommandRecord(command, label, now_s)
+        self.commands.append(record)
+        return record
+
+    def param_set_sent(self, name: str, value: float) -> None:
+        param = self.params.get(name)
+        if param is not None:
+            param.pending = value
+            param.note = "sent"
+            self.params_version += 1
+
+    def pending_commands(self) -> list[CommandRecord]:
+        return [c for c in self.commands if c.result == "pending"]
+
+    # -- handlers ----------------------------------------------------------------------------
+
+    def _heartbeat(self, msg: Any, now_s: float) -> None:
+        if msg.type in NOT_VEHICLE_TYPES or msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
+            self.is_vehicle = False
+            return
+        if msg.get_srcComponent() != mavlink2.MAV_COMP_ID_AUTOPILOT1:
+            return  # a camera or gimbal of this system: its heartbeat is not the vehicle's
+        self.is_vehicle = True
+        self.heartbeat = msg
+        self.heartbeat_s = now_s
+        self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+        mode = None
+        if msg.autopilot == mavlink2.MAV_AUTOPILOT_PX4:
+            mode = mode_from_custom_mode(msg.custom_mode)
+        self.mode = mode.name if mode is not None else f"custom {msg.custom_mode:#x}"
+        self.system_status = _enum_name("MAV_STATE", msg.system_status)
+
+    def _sys_status(self, msg: Any, now_s: float) -> None:
+        if msg.voltage_battery != 0xFFFF:
+            self.battery_v = msg.voltage_battery / 1000.0
+        if msg.current_battery >= 0:
+            self.battery_a = msg.current_battery / 100.0
+        if msg.battery_remaining >= 0:
+            self.battery_pct = float(msg.battery_remaining)
+
+    def _battery_status(self, msg: Any, now_s: float) -> None:
+        if msg.battery_remaining >= 0:
+            self.battery_pct = float(msg.battery_remaining)
+        if msg.current_battery >= 0:
+            self.battery_a = msg.current_battery / 100.0
+
+    def _extended_sys_state(self, msg: Any, now_s: float) -> None:
+        self.landed_state = _enum_name("MAV_LANDED_STATE", msg.landed_state)
+
+    def _attitude(self, msg: Any, now_s: float) -> None:
+        self.roll_deg = math.degrees(msg.roll)
+        self.pitch_deg = math.degrees(msg.pitch)
+        self.yaw_deg = math.degrees(msg.yaw)
+        self.attitude_stamp_ms = msg.time_boot_ms
+        s = self.series
+        s["roll_deg"].add(now_s, self.roll_deg)
+        s["pitch_deg"].add(now_s, self.pitch_deg)
+        s["yaw_deg"].add(now_s, self.yaw_deg)
+
+    def _local_position(self, msg: Any, now_s: float) -> None:
+        self.north_m, self.east_m, self.down_m = msg.x, msg.y, msg.z
+        self.climb_m_s = -msg.vz
+        self.ground_speed_m_s = math.hypot(msg.vx, msg.vy)
+        self.series["climb_m_s"].add(now_s, self.climb_m_s)
+
+    def _global_position(self, msg: Any, now_s: float) -> None:
+        self.lat_deg = msg.lat * 1e-7
+        self.lon_deg = msg.lon * 1e-7
+        self.alt_amsl_m = msg.alt / 1000.0
+        self.alt_m = msg.relative_alt / 1000.0
+        self.series["alt_m"].add(now_s, self.alt_m)
+
+    def _servo_output(self, msg: Any, now_s: float) -> None:
+        self.rotor_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw)
+        for i, us in enumerate(self.rotor_us, start=1):
+            self.series[f"rotor{i}_us"].add(now_s, float(us))
+
+    def _actuator_output(self, msg: Any, now_s: float) -> None:
+        self.rotor_rad_s = tuple(msg.actuator[: min(msg.active, 4) or 4])
+
+    def _attitude_target(self, msg: Any, now_s: float) -> None:
+        self.target_deg = quaternion_to_euler_deg(msg.q)
+        self.target_rates_deg_s = (
+            math.degrees(msg.body_roll_rate),
+            math.degrees(msg.body_pitch_rate),
+            math.degrees(msg.body_yaw_rate),
+        )
+        self.target_thrust = msg.thrust
+        self.series["thrust"].add(now_s, msg.thrust)
+
+    def _statustext(self, msg: Any, now_s: float) -> None:
+        self.status_log.append(StatusLine(now_s, msg.severity, msg.text.rstrip("\x00")))
+        self.status_total += 1
+
+    def _command_ack(self, msg: Any, now_s: float) -> None:
+        result = result_name(msg.result)
+        if msg.result == mavlink2.MAV_RESULT_IN_PROGRESS:
+            result = f"IN_PROGRESS {msg.progress}%"
+        for record in reversed(self.commands):
+            if record.command == msg.command and (
+                record.result == "pending" or record.result.startswith("IN_PROGRESS")
+            ):
+                record.result = result
+                record.done_s = now_s
+                return
+        unsolicited = self.command_sent(msg.command, command_name(msg.command), now_s)
+        unsolicited.result = result
+        unsolicited.done_s = now_s
+
+    def _param_value(self, msg: Any, now_s: float) -> None:
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
+        value = decode_param_value(msg.param_value, msg.param_type)
+        self.param_count = msg.param_count
+        self.params_version += 1
+        param = self.params.get(name)
+        if param is None:
+            param = self.params[name] = Param(name, value, msg.param_type, msg.param_index)
+        param.value = value
+        param.param_type = msg.param_type
+        if msg.param_index != 0xFFFF:
+            param.index = msg.param_index
+        if param.pending is not None:
+            # MAVProxy's rule (contract §3): confirmed when the echo is within 1e-5 (float32).
+            if abs(value - param.pending) <= 1e-5 * max(1.0, abs(param.pending)):
+                param.note = "confirmed"
+            else:
+                param.note = f"rejected (kept {value:g})"
+            param.pending = None
+
+    def _named_value(self, msg: Any, now_s: float) -> None:
+        self.named_values[msg.name.rstrip("\x00")] = float(msg.value)
+
+    def _debug_vect(self, msg: Any, now_s: float) -> None:
+        name = msg.name.rstrip("\x00")
+        for axis in "xyz":
+            self.named_values[f"{name}.{axis}"] = float(getattr(msg, axis))
+
+
+_HANDLERS = {
+    "HEARTBEAT": VehicleModel._heartbeat,
+    "SYS_STATUS": VehicleModel._sys_status,
+    "BATTERY_STATUS": VehicleModel._battery_status,
+    "EXTENDED_SYS_STATE": VehicleModel._extended_sys_state,
+    "ATTITUDE": VehicleModel._attitude,
+    "LOCAL_POSITION_NED": VehicleModel._local_position,
+    "GLOBAL_POSITION_INT": VehicleModel._global_position,
+    "SERVO_OUTPUT_RAW": VehicleModel._servo_output,
+    "ACTUATOR_OUTPUT_STATUS": VehicleModel._actuator_output,
+    "ATTITUDE_TARGET": VehicleModel._attitude_target,
+    "STATUSTEXT": VehicleModel._statustext,
+    "COMMAND_ACK": VehicleModel._command_ack,
+    "PARAM_VALUE": VehicleModel._param_value,
+    "NAMED_VALUE_FLOAT": VehicleModel._named_value,
+    "NAMED_VALUE_INT": VehicleModel._named_value,
+    "DEBUG_VECT": VehicleModel._debug_vect,
+}
+
+
+class Fleet:
+    """Every system on the link, by system id, minus ourselves."""
+
+    def __init__(self, own_system_id: int = 255) -> None:
+        self.own_system_id = own_system_id
+        self.by_sysid: dict[int, VehicleModel] = {}
+        self.received = 0
+        self._last_tick_s = math.nan
+
+    def apply(self, msg: Any, now_s: float) -> VehicleModel | None:
+        sysid = msg.get_srcSystem()
+        if sysid == self.own_system_id or sysid == 0:
+            return None
+        vehicle = self.by_sysid.get(sysid)
+        if vehicle is None:
+            vehicle = self.by_sysid[sysid] = VehicleModel(sysid)
+        vehicle.apply(msg, now_s)
+        self.received += 1
+        return vehicle
+
+    def tick(self, now_s: float) -> None:
+        """Refresh rates once a second of ``now_s`` has passed since the last refresh."""
+        if math.isnan(self._last_tick_s):
+            self._last_tick_s = now_s
+            return
+        dt_s = now_s - self._last_tick_s
+        if dt_s >= 1.0:
+            for vehicle in self.by_sysid.values():
+                vehicle.tick(now_s, dt_s)
+            self._last_tick_s = now_s
+
+    def vehicles(self) -> list[VehicleModel]:
+        """Listed vehicles (systems that sent a vehicle heartbeat), by system id."""
+        return [
+            v for _, v in sorted(self.by_sysid.items()) if v.is_vehicle and v.heartbeat is not None
+        ]

@@ -1,0 +1,278 @@
+"""The one thread that owns the link: reads, feeds the model, sends, records.
+
+pymavlink connections are not thread-safe (the codec's sequence counter, the socket),
+so everything that touches the link happens here, and the UI asks for sends through a
+queue. The reader never waits on the UI: the model is updated per message under a lock
+that the UI holds only while it copies what it draws, at its own (coalesced) rate.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gcs.model import Fleet, command_name, encode_param_value
+from gcs.tlog import TlogWriter
+from quadlink.mavlink.codec import mavlink2
+
+#: GCS heartbeat period (contract §1: every client sends one at 1 Hz).
+HEARTBEAT_PERIOD_S = 1.0
+#: Resend a command that got no ACK after this long, up to COMMAND_TRIES times (MAVSDK:
+#: 0.5 s x 3 on UDP; QGC: 3 s x 3). The vehicle ACKs a retry without re-running it.
+COMMAND_RETRY_S = 1.0
+COMMAND_TRIES = 3
+#: Longest the reader blocks in recv, which bounds how late a queued send goes out.
+RECV_TIMEOUT_S = 0.02
+#: After the parameter stream has been quiet this long, re-request missing indices (MAVProxy).
+PARAM_QUIET_S = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class CommandRequest:
+    system_id: int
+    command: int
+    params: tuple[float, ...]
+    label: str
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSetRequest:
+    system_id: int
+    name: str
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class ParamFetchRequest:
+    system_id: int
+
+
+@dataclass(frozen=True, slots=True)
+class RecordRequest:
+    """Start recording to ``path``, or stop with ``path=None``."""
+
+    path: Path | None
+
+
+Request = CommandRequest | ParamSetRequest | ParamFetchRequest | RecordRequest
+
+
+@dataclass(slots=True)
+class _Pending:
+    request: CommandRequest
+    record: Any
+    tries: int
+    sent_s: float
+
+
+class Reader:
+    """Runs the link in a daemon thread; ``submit`` is the UI's only way to send."""
+
+    def __init__(
+        self,
+        connection: Any,
+        fleet: Fleet,
+        lock: threading.Lock,
+        *,
+        tlog_path: Path | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.connection = connection
+        self.fleet = fleet
+        self.lock = lock
+        self.clock = clock
+        self.wall_clock = wall_clock
+        self.tlog: TlogWriter | None = TlogWriter(tlog_path) if tlog_path else None
+        self.error: str | None = None
+        """Set (one line) if the link failed while running; the UI shows it."""
+        self._requests: queue.SimpleQueue[Request] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="gcs-reader", daemon=True)
+        self._next_heartbeat_s = -math.inf
+        self._pending: list[_Pending] = []
+        self._param_fetched: set[int] = set()
+        self._param_last_rx_s: dict[int, float] = {}
+
+    # -- UI side -----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+        if self.tlog is not None:
+            self.tlog.close()
+            self.tlog = None
+        self.connection.close()
+
+    def submit(self, request: Request) -> None:
+        """Thread-safe: queue a send for the reader thread."""
+        self._requests.put(request)
+
+    @property
+    def recording(self) -> Path | None:
+        tlog = self.tlog
+        return tlog.path if tlog is not None else None
+
+    # -- reader thread -----------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                now_s = self.clock()
+                self._housekeeping(now_s)
+                msg = self.connection.recv(RECV_TIMEOUT_S)
+                if msg is None:
+                    continue
+                self._receive(msg)
+        except Exception as exc:  # noqa: BLE001 - a dead link is shown, not a traceback
+            self.error = f"link stopped: {type(exc).__name__}: {exc}"
+
+    def _receive(self, msg: Any) -> None:
+        now_s = self.clock()
+        if self.tlog is not None:
+            self.tlog.write(msg, self.wall_clock())
+        with self.lock:
+            vehicle = self.fleet.apply(msg, now_s)
+        if vehicle is None:
+            return
+        kind = msg.get_type()
+        if kind == "PARAM_VALUE":
+            self._param_last_rx_s[vehicle.system_id] = now_s
+        elif (
+            kind == "HEARTBEAT"
+            and vehicle.heartbeat is not None
+            and vehicle.system_id not in self._param_fetched
+        ):
+            self._param_fetched.add(vehicle.system_id)
+            self._fetch_params(vehicle.system_id, now_s)
+
+    def _housekeeping(self, now_s: float) -> None:
+        while True:
+            try:
+                request = self._requests.get_nowait()
+            except queue.Empty:
+                break
+            self._handle(request, now_s)
+        if now_s >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S
+            self._send(
+                self.connection.mav.heartbeat_encode(
+                    mavlink2.MAV_TYPE_GCS,
+                    mavlink2.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    mavlink2.MAV_STATE_ACTIVE,
+                )
+            )
+            self._retry_missing_params(now_s)
+        for pending in list(self._pending):
+            if pending.record.result != "pending":
+                self._pending.remove(pending)
+            elif now_s - pending.sent_s >= COMMAND_RETRY_S:
+                if pending.tries >= COMMAND_TRIES:
+                    with self.lock:
+                        pending.record.result = "no answer"
+                        pending.record.done_s = now_s
+                    self._pending.remove(pending)
+                else:
+                    self._send_command(pending.request, confirmation=pending.tries)
+                    pending.tries += 1
+                    pending.sent_s = now_s
+        with self.lock:
+            self.fleet.tick(now_s)
+
+    def _handle(self, request: Request, now_s: float) -> None:
+        if isinstance(request, CommandRequest):
+            with self.lock:
+                vehicle = self.fleet.by_sysid.get(request.system_id)
+                record = (
+                    vehicle.command_sent(request.command, request.label, now_s) if vehicle else None
+                )
+            if record is None:
+                return
+            self._send_command(request, confirmation=0)
+            self._pending.append(_Pending(request, record, 1, now_s))
+        elif isinstance(request, ParamSetRequest):
+            with self.lock:
+                vehicle = self.fleet.by_sysid.get(request.system_id)
+                param = vehicle.params.get(request.name) if vehicle else None
+                if vehicle is not None:
+                    vehicle.param_set_sent(request.name, request.value)
+            param_type = param.param_type if param else mavlink2.MAV_PARAM_TYPE_REAL32
+            self._send(
+                self.connection.mav.param_set_encode(
+                    request.system_id,
+                    mavlink2.MAV_COMP_ID_AUTOPILOT1,
+                    request.name.encode(),
+                    encode_param_value(request.value, param_type),
+                    param_type,
+                )
+            )
+        elif isinstance(request, ParamFetchRequest):
+            self._fetch_params(request.system_id, now_s)
+        elif isinstance(request, RecordRequest):
+            if self.tlog is not None:
+                self.tlog.close()
+                self.tlog = None
+            if request.path is not None:
+                self.tlog = TlogWriter(request.path)
+
+    def _send_command(self, request: CommandRequest, *, confirmation: int) -> None:
+        params = tuple(request.params) + (math.nan,) * (7 - len(request.params))
+        self._send(
+            self.connection.mav.command_long_encode(
+                request.system_id,
+                mavlink2.MAV_COMP_ID_AUTOPILOT1,
+                request.command,
+                confirmation,
+                *params,
+            )
+        )
+
+    def _fetch_params(self, system_id: int, now_s: float) -> None:
+        self._param_last_rx_s[system_id] = now_s
+        self._send(
+            self.connection.mav.param_request_list_encode(
+                system_id, mavlink2.MAV_COMP_ID_AUTOPILOT1
+            )
+        )
+
+    def _retry_missing_params(self, now_s: float) -> None:
+        """Ask again, by index, for parameters a lossy link dropped (as MAVProxy does)."""
+        for system_id, last_s in self._param_last_rx_s.items():
+            if now_s - last_s < PARAM_QUIET_S:
+                continue
+            with self.lock:
+                vehicle = self.fleet.by_sysid.get(system_id)
+                if vehicle is None or not vehicle.param_count:
+                    continue
+                have = {p.index for p in vehicle.params.values()}
+                missing = [i for i in range(vehicle.param_count) if i not in have][:10]
+            for index in missing:
+                self._send(
+                    self.connection.mav.param_request_read_encode(
+                        system_id, mavlink2.MAV_COMP_ID_AUTOPILOT1, b"", index
+                    )
+                )
+
+    def _send(self, msg: Any) -> None:
+        self.connection.send(msg)
+        if self.tlog is not None:
+            self.tlog.write(msg, self.wall_clock())
+
+
+def command_request(
+    system_id: int, command: int, *params: float, label: str = ""
+) -> CommandRequest:
+    """A COMMAND_LONG for ``system_id``'s autopilot; unset params go out as NaN (MAVSDK)."""
+    return CommandRequest(system_id, command, tuple(params), label or command_name(command))

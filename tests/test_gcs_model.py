@@ -1,0 +1,176 @@
+"""The GCS's headless core: the model from messages, command encodings, tlog round trip."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs import commands
+from gcs.model import Fleet, decode_param_value, encode_param_value
+from gcs.tlog import TlogWriter
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _codec(sysid: int = 1, compid: int = 1) -> mavlink2.MAVLink:
+    return mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+
+
+def _wire(mav: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> mavlink2.MAVLink_message:
+    """Pack and parse back, so seq/src come from a real frame."""
+    buf = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return _codec(99, 99).parse_char(buf)
+
+
+def _heartbeat(mav: mavlink2.MAVLink, custom_mode: int = 0x00030000, armed: bool = False):
+    base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (128 if armed else 0)
+    return _wire(
+        mav,
+        mav.heartbeat_encode(
+            mavlink2.MAV_TYPE_QUADROTOR,
+            mavlink2.MAV_AUTOPILOT_PX4,
+            base,
+            custom_mode,
+            mavlink2.MAV_STATE_STANDBY,
+        ),
+    )
+
+
+def test_heartbeat_mode_armed_and_vehicle_list() -> None:
+    fleet = Fleet(255)
+    mav = _codec(3)
+    fleet.apply(_heartbeat(mav, 0x03040000, armed=True), 1.0)
+    gcs = _codec(200, 190)
+    fleet.apply(
+        _wire(
+            gcs,
+            gcs.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0),
+        ),
+        1.0,
+    )
+    (vehicle,) = fleet.vehicles()
+    assert (vehicle.system_id, vehicle.mode, vehicle.armed) == (3, "AUTO.LOITER", True)
+    assert vehicle.system_status == "STANDBY"
+    assert vehicle.heartbeat_age_s(3.5) == 2.5
+
+
+def test_sequence_gaps_count_as_loss_and_rates_per_type() -> None:
+    fleet = Fleet()
+    mav = _codec(1)
+    for i in range(10):
+        if i in (3, 4, 7):
+            mav.seq += 1  # a frame lost on the way
+            continue
+        fleet.apply(_wire(mav, mav.attitude_encode(i, 0.0, 0.0, 0.0, 0, 0, 0)), 0.1 * i)
+    fleet.tick(0.0)
+    vehicle = fleet.by_sysid[1]
+    assert (vehicle.link.received, vehicle.link.lost) == (7, 3)
+    assert math.isclose(vehicle.link.loss_pct, 30.0)
+    fleet.tick(2.0)
+    assert math.isclose(vehicle.types["ATTITUDE"].rate_hz, 3.5)  # 7 in 2 s
+
+
+def test_command_ack_matches_the_pending_command() -> None:
+    fleet = Fleet()
+    mav = _codec(1)
+    fleet.apply(_heartbeat(mav), 0.0)
+    vehicle = fleet.by_sysid[1]
+    vehicle.command_sent(400, "ARM", 0.0)
+    vehicle.command_sent(22, "TAKEOFF", 0.0)
+    fleet.apply(_wire(mav, mav.command_ack_encode(400, mavlink2.MAV_RESULT_DENIED)), 0.5)
+    assert [(c.label, c.result) for c in vehicle.commands] == [
+        ("ARM", "DENIED"),
+        ("TAKEOFF", "pending"),
+    ]
+
+
+def test_param_value_bytewise_and_set_confirmation() -> None:
+    assert (
+        decode_param_value(
+            encode_param_value(7, mavlink2.MAV_PARAM_TYPE_INT32), mavlink2.MAV_PARAM_TYPE_INT32
+        )
+        == 7.0
+    )
+    fleet = Fleet()
+    mav = _codec(1)
+    wire = encode_param_value(5, mavlink2.MAV_PARAM_TYPE_INT32)
+    fleet.apply(
+        _wire(
+            mav,
+            mav.param_value_encode(b"COM_OBL_RC_ACT", wire, mavlink2.MAV_PARAM_TYPE_INT32, 2, 0),
+        ),
+        0.0,
+    )
+    vehicle = fleet.by_sysid[1]
+    assert vehicle.params["COM_OBL_RC_ACT"].value == 5.0
+    vehicle.param_set_sent("COM_OBL_RC_ACT", 4.0)
+    fleet.apply(
+        _wire(
+            mav,
+            mav.param_value_encode(b"COM_OBL_RC_ACT", wire, mavlink2.MAV_PARAM_TYPE_INT32, 2, 0),
+        ),
+        0.1,
+    )
+    assert vehicle.params["COM_OBL_RC_ACT"].note == "rejected (kept 5)"
+
+
+def test_command_encodings() -> None:
+    from quadlink.mavlink import px4_modes
+
+    mode = commands.set_mode(1, px4_modes.AUTO_LOITER)
+    assert (mode.command, mode.params) == (176, (1.0, 4.0, 3.0))
+    assert commands.parse_rate("attitude 50")[0] == mavlink2.MAVLINK_MSG_ID_ATTITUDE
+    assert commands.set_message_rate(1, 30, "ATTITUDE", 0.0).params == (30.0, -1.0)
+    for bad in ("ATTITUDE", "NOPE 5", "ATTITUDE fast", "ATTITUDE -1"):
+        try:
+            commands.parse_rate(bad)
+        except ValueError as exc:
+            assert "\n" not in str(exc)
+        else:
+            raise AssertionError(f"{bad!r} accepted")
+
+
+def test_tlog_reads_back_with_mavutil(tmp_path: Path) -> None:
+    path = tmp_path / "s.tlog"
+    writer = TlogWriter(path)
+    mav = _codec(1)
+    for i in range(5):
+        msg = mav.attitude_encode(i, 0.1 * i, 0.0, 0.0, 0, 0, 0)
+        msg.pack(mav)
+        writer.write(msg, 1_700_000_000.0 + i)
+    writer.close()
+    log = mavutil.mavlink_connection(str(path), dialect="common")
+    got = [log.recv_match(type="ATTITUDE") for _ in range(5)]
+    assert [m.time_boot_ms for m in got] == [0, 1, 2, 3, 4]
+    assert [m._timestamp for m in got] == [1_700_000_000.0 + i for i in range(5)]
+    assert log.recv_match() is None
+
+
+def test_cli_bad_url_is_one_line_and_exit_2() -> None:
+    for url in ("bogus", "udpin:1.2.3.4:14550"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "quadlink.cli", "gcs", "--url", url],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert proc.stderr.startswith("quadlink gcs: ")
+
+
+def test_gcs_and_sitl_never_import_each_other() -> None:
+    code = (
+        "import sys, gcs.app, gcs.cli, gcs.loadgen; "
+        "assert not [m for m in sys.modules if m == 'sitl' or m.startswith('sitl.')]"
+    )
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=60)
+    for path in (REPO / "sitl").rglob("*.py"):
+        assert "import gcs" not in path.read_text() and "from gcs" not in path.read_text()
