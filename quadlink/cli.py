@@ -16,6 +16,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("sitl.paper", "reproduce the paper's Section IV regulation results"),
     "sitl": ("sitl.cli", "run the simulated PX4-style vehicle over MAVLink/UDP"),
     "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),
+    "gcs": ("gcs.cli", "terminal ground station (Textual)"),
 }
 
 

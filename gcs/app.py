@@ -1,0 +1,356 @@
+"""The Textual app: composition of the model, the reader and the views.
+
+``make_app(config)`` is the factory tests use (posting's ``make_posting``). The app holds
+no vehicle state itself: a timer at ``refresh_hz`` copies what the visible view needs
+out of the model under the reader's lock and hands it down. That timer is the coalescing
+point: the link may bring 1000 messages a second, the screen is drawn 10 times.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.text import Text
+from textual.app import App, ComposeResult, SystemCommand
+from textual.binding import Binding
+from textual.containers import Grid
+from textual.screen import Screen
+from textual.widgets import Footer, Static, TabbedContent, TabPane
+
+from gcs import commands
+from gcs.model import Fleet, VehicleModel
+from gcs.reader import ParamSetRequest, Reader, RecordRequest, Request
+from gcs.widgets.dashboard import (
+    AttitudePanel,
+    ControllerPanel,
+    PositionPanel,
+    RotorPanel,
+    SetpointPanel,
+    StatusPanel,
+)
+from gcs.widgets.dialogs import ConfirmScreen, InputScreen, PickScreen
+from gcs.widgets.link import LinkView
+from gcs.widgets.messages import MessagesView
+from gcs.widgets.params import ParamsView
+from gcs.widgets.plots import PlotsView
+from quadlink.io.connection import open_connection
+from quadlink.mavlink import px4_modes
+
+#: Width from which the dashboard uses three columns instead of two.
+WIDE_COLUMNS = 150
+
+
+@dataclass(frozen=True, slots=True)
+class GcsConfig:
+    """How ``quadlink gcs`` connects and draws."""
+
+    url: str = "udpin:0.0.0.0:14550"
+    """MAVLink connection string (as QGC: listen on 14550), or ``zenoh:`` for the bridge."""
+    system_id: int | None = None
+    """Vehicle to show first; None: the first one heard."""
+    tlog_path: Path | None = None
+    """Record the session to this .tlog from the start."""
+    refresh_hz: float = 10.0
+    """Screen refresh rate; independent of the telemetry rate."""
+    own_system_id: int = 255
+    """GCS identity (QGC's 255/190, contract §1)."""
+    own_component_id: int = 190
+
+
+class GcsApp(App[None]):
+    """Terminal ground station; see docs/gcs.md for the keys."""
+
+    CSS_PATH = "gcs.tcss"
+    TITLE = "quadlink gcs"
+    BINDINGS = [
+        Binding("a", "arm", "Arm"),
+        Binding("d", "disarm", "Disarm"),
+        Binding("t", "takeoff", "Takeoff"),
+        Binding("l", "land", "Land"),
+        Binding("h", "hold", "Hold"),
+        Binding("m", "mode", "Mode"),
+        Binding("r", "rate", "Rate", show=False),
+        Binding("v", "next_vehicle", "Vehicle"),
+        Binding("R", "record", "Rec", show=False),
+        Binding("1", "tab('dash')", "Dash", show=False),
+        Binding("2", "tab('plots')", "Plots", show=False),
+        Binding("3", "tab('link')", "Link", show=False),
+        Binding("4", "tab('msgs')", "Msgs", show=False),
+        Binding("5", "tab('params')", "Params", show=False),
+        Binding("q", "quit", "Quit"),
+    ]
+
+    def __init__(self, config: GcsConfig, connection: Any) -> None:
+        super().__init__()
+        self.config = config
+        self.fleet = Fleet(config.own_system_id)
+        self.lock = threading.Lock()
+        self.reader = Reader(connection, self.fleet, self.lock, tlog_path=config.tlog_path)
+        self.selected_sysid: int | None = config.system_id
+        self.link_text = str(getattr(connection, "endpoint", config.url))
+        self.shown_samples: deque[tuple[float, int, float]] = deque(maxlen=10_000)
+        """(refresh time, ATTITUDE time_boot_ms, its receive time) at each dashboard draw:
+        the age of the newest sample on screen, for the load test and ``quadlink bench``."""
+        self.refreshes = 0
+
+    # -- layout ------------------------------------------------------------------------------
+
+    def compose(self) -> ComposeResult:
+        yield Static(id="topbar")
+        with TabbedContent(initial="dash"):
+            with TabPane("Dash", id="dash"), Grid(id="dash-grid"):
+                yield StatusPanel(id="p-status")
+                yield AttitudePanel(id="p-attitude")
+                yield PositionPanel(id="p-position")
+                yield SetpointPanel(id="p-setpoint")
+                yield RotorPanel(id="p-rotors")
+                yield ControllerPanel(id="p-controller")
+            with TabPane("Plots", id="plots"):
+                yield PlotsView(id="plots-view")
+            with TabPane("Link", id="link"):
+                yield LinkView(id="link-view")
+            with TabPane("Msgs", id="msgs"):
+                yield MessagesView(id="msgs-view")
+            with TabPane("Params", id="params"):
+                yield ParamsView(id="params-view")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.reader.start()
+        self.set_interval(1.0 / self.config.refresh_hz, self.refresh_views)
+        self._fit_columns(self.size.width)
+
+    def on_unmount(self) -> None:
+        self.reader.stop()
+
+    def on_resize(self, event: Any) -> None:
+        self._fit_columns(event.size.width)
+
+    def _fit_columns(self, width: int) -> None:
+        self.query_one("#dash-grid", Grid).set_class(width >= WIDE_COLUMNS, "wide")
+
+    # -- drawing -----------------------------------------------------------------------------
+
+    def current_vehicle(self) -> VehicleModel | None:
+        """The vehicle on screen (the first listed until the user picks one)."""
+        vehicles = self.fleet.vehicles()
+        for vehicle in vehicles:
+            if vehicle.system_id == self.selected_sysid:
+                return vehicle
+        if vehicles and (self.selected_sysid is None or self.config.system_id is None):
+            self.selected_sysid = vehicles[0].system_id
+            return vehicles[0]
+        return None
+
+    def refresh_views(self) -> None:
+        now_s = time.monotonic()
+        active = self.query_one(TabbedContent).active
+        with self.lock:
+            vehicle = self.current_vehicle()
+            self._draw_topbar(vehicle, now_s)
+            if active == "dash":
+                for panel in self.query("#dash-grid > *"):
+                    panel.show(vehicle, now_s)  # type: ignore[attr-defined]
+            elif active == "plots":
+                self.query_one(PlotsView).show(vehicle, now_s)
+            elif active == "link":
+                self.query_one(LinkView).show(vehicle, now_s, self._link_extra())
+            elif active == "params":
+                self.query_one(ParamsView).show(vehicle, now_s)
+            # the log appends only new lines: keep it current even when hidden
+            self.query_one(MessagesView).show(vehicle, now_s)
+            if vehicle is not None and vehicle.attitude_stamp_ms >= 0:
+                rx_s = vehicle.types["ATTITUDE"].last_s
+                self.shown_samples.append((now_s, vehicle.attitude_stamp_ms, rx_s))
+        self.refreshes += 1
+
+    def _link_extra(self) -> str:
+        recording = self.reader.recording
+        return f"REC {recording.name}" if recording else ""
+
+    def _draw_topbar(self, vehicle: VehicleModel | None, now_s: float) -> None:
+        t = Text()
+        t.append(" quadlink gcs ", style="bold reverse")
+        t.append(f" {self.link_text} ", style="dim")
+        listed = self.fleet.vehicles()
+        if not listed:
+            t.append(" waiting for heartbeat…", style="italic yellow")
+        for v in listed:
+            stale = v.heartbeat_age_s(now_s) > 3.0
+            style = "bold reverse" if vehicle is v else ""
+            style += " red" if stale else ""
+            t.append(f" [{v.system_id}] " if vehicle is v else f" {v.system_id} ", style=style)
+        if vehicle is not None:
+            t.append(f" {vehicle.mode} ", style="bold")
+            t.append(
+                "ARMED" if vehicle.armed else "disarmed",
+                style="bold red" if vehicle.armed else "green",
+            )
+        if self.reader.recording:
+            t.append("  ● REC", style="bold red")
+        if self.reader.error:
+            t.append(f"  {self.reader.error}", style="bold red")
+        self.query_one("#topbar", Static).update(t)
+
+    # -- commands ----------------------------------------------------------------------------
+
+    def _send(self, make: Any, *args: Any) -> bool:
+        vehicle = self.current_vehicle()
+        if vehicle is None:
+            self.notify("no vehicle to command yet", severity="warning")
+            return False
+        request: Request = make(vehicle.system_id, *args)
+        self.reader.submit(request)
+        self.notify(
+            f"sent {getattr(request, 'label', 'request')} to {vehicle.system_id}", timeout=2
+        )
+        return True
+
+    def action_arm(self) -> None:
+        self._confirm("Arm vehicle?", commands.arm)
+
+    def action_disarm(self) -> None:
+        self._confirm("Disarm vehicle? (refused in the air)", commands.disarm)
+
+    def _confirm(self, question: str, make: Any) -> None:
+        vehicle = self.current_vehicle()
+        if vehicle is None:
+            self.notify("no vehicle to command yet", severity="warning")
+            return
+        sysid = vehicle.system_id
+
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self.reader.submit(make(sysid))
+
+        self.push_screen(ConfirmScreen(f"{question}  (system {sysid})"), answered)
+
+    def action_takeoff(self) -> None:
+        self._send(commands.takeoff)
+
+    def action_land(self) -> None:
+        self._send(commands.land)
+
+    def action_hold(self) -> None:
+        self._send(commands.hold)
+
+    def action_rtl(self) -> None:
+        self._send(commands.return_to_launch)
+
+    def action_mode(self) -> None:
+        names = [m.name for m in commands.PICKABLE_MODES]
+
+        def picked(name: str | None) -> None:
+            mode = px4_modes.mode_by_name(name) if name else None
+            if mode is not None:
+                self._send(commands.set_mode, mode)
+
+        self.push_screen(PickScreen("Flight mode", names), picked)
+
+    def action_rate(self) -> None:
+        def entered(text: str | None) -> None:
+            if not text:
+                return
+            try:
+                msg_id, name, rate_hz = commands.parse_rate(text)
+            except ValueError as exc:
+                self.notify(str(exc), severity="error")
+                return
+            self._send(commands.set_message_rate, msg_id, name, rate_hz)
+
+        self.push_screen(
+            InputScreen("Message rate: MESSAGE HZ (0 stops it)", placeholder="ATTITUDE 50"), entered
+        )
+
+    def action_next_vehicle(self) -> None:
+        ids = [v.system_id for v in self.fleet.vehicles()]
+        if not ids:
+            return
+        i = ids.index(self.selected_sysid) if self.selected_sysid in ids else -1
+        self.select_vehicle(ids[(i + 1) % len(ids)])
+
+    def select_vehicle(self, system_id: int) -> None:
+        self.selected_sysid = system_id
+        self.notify(f"vehicle {system_id}", timeout=1.5)
+
+    def action_record(self) -> None:
+        if self.reader.recording:
+            self.reader.submit(RecordRequest(None))
+            self.notify("recording stopped")
+        else:
+            path = Path(time.strftime("quadlink-%Y%m%d-%H%M%S.tlog"))
+            self.reader.submit(RecordRequest(path))
+            self.notify(f"recording to {path}")
+
+    def action_tab(self, tab: str) -> None:
+        self.query_one(TabbedContent).active = tab
+
+    def on_params_view_edit_requested(self, event: ParamsView.EditRequested) -> None:
+        vehicle = self.current_vehicle()
+        if vehicle is None or event.name not in vehicle.params:
+            return
+        sysid, name = vehicle.system_id, event.name
+        current = vehicle.params[name].value
+
+        def entered(text: str | None) -> None:
+            if text is None or not text.strip():
+                return
+            try:
+                value = float(text)
+            except ValueError:
+                self.notify(f"{name}: {text!r} is not a number", severity="error")
+                return
+            if not math.isfinite(value):
+                self.notify(f"{name}: value must be finite", severity="error")
+                return
+            self.set_param(sysid, name, value)
+
+        self.push_screen(InputScreen(f"{name} on system {sysid}", f"{current:g}"), entered)
+
+    def set_param(self, system_id: int, name: str, value: float) -> None:
+        self.reader.submit(ParamSetRequest(system_id, name, value))
+
+    def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
+        yield from super().get_system_commands(screen)
+        yield SystemCommand("Arm", "arm the vehicle (asks first)", self.action_arm)
+        yield SystemCommand("Disarm", "disarm the vehicle (asks first)", self.action_disarm)
+        yield SystemCommand("Takeoff", "AUTO.TAKEOFF to MIS_TAKEOFF_ALT", self.action_takeoff)
+        yield SystemCommand("Land", "AUTO.LAND here", self.action_land)
+        yield SystemCommand("Hold", "AUTO.LOITER: hold position", self.action_hold)
+        yield SystemCommand("Return to launch", "AUTO.RTL", self.action_rtl)
+        for mode in commands.PICKABLE_MODES:
+            yield SystemCommand(
+                f"Mode {mode.name}", "DO_SET_MODE", lambda m=mode: self._send(commands.set_mode, m)
+            )
+        yield SystemCommand("Set message rate", "SET_MESSAGE_INTERVAL", self.action_rate)
+        yield SystemCommand("Record .tlog (start/stop)", "record the session", self.action_record)
+        for v in self.fleet.vehicles():
+            yield SystemCommand(
+                f"Vehicle {v.system_id}",
+                f"show system {v.system_id}",
+                lambda s=v.system_id: self.select_vehicle(s),
+            )
+        for tab, title in (
+            ("dash", "Dashboard"),
+            ("plots", "Plots"),
+            ("link", "Link"),
+            ("msgs", "Messages"),
+            ("params", "Parameters"),
+        ):
+            yield SystemCommand(f"Show {title}", "switch tab", lambda t=tab: self.action_tab(t))
+
+
+def make_app(config: GcsConfig, connection: Any = None) -> GcsApp:
+    """Build the app; opens ``config.url`` unless a connection is given (raises LinkError)."""
+    if connection is None:
+        connection = open_connection(
+            config.url, source_system=config.own_system_id, source_component=config.own_component_id
+        )
+    return GcsApp(config, connection)

@@ -1,0 +1,67 @@
+"""``quadlink gcs``: argument parsing and one-line errors around the Textual app."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from quadlink.io.connection import LinkError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="quadlink gcs",
+        description="Terminal ground station: telemetry, plots, link health, commands, "
+        "parameters. Keys: a arm, d disarm, t takeoff, l land, h hold, m mode, r rate, "
+        "v next vehicle, R record, 1-5 tabs, ctrl+p command palette, q quit.",
+    )
+    p.add_argument(
+        "--url",
+        default="udpin:0.0.0.0:14550",
+        help="MAVLink connection string (default udpin:0.0.0.0:14550, as QGC); "
+        "udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600, zenoh:[PREFIX]",
+    )
+    p.add_argument(
+        "--sysid",
+        type=int,
+        default=None,
+        help="vehicle system id to show first (default: the first heard)",
+    )
+    p.add_argument("--tlog", type=Path, default=None, help="record the session to this .tlog")
+    p.add_argument(
+        "--refresh-hz",
+        type=float,
+        default=10.0,
+        help="screen refresh rate, independent of telemetry (default 10)",
+    )
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.sysid is not None and not 1 <= args.sysid <= 255:
+        print(f"quadlink gcs: --sysid must be 1..255, got {args.sysid}", file=sys.stderr)
+        return 2
+    if not 0.5 <= args.refresh_hz <= 60:
+        print("quadlink gcs: --refresh-hz must be between 0.5 and 60", file=sys.stderr)
+        return 2
+    if args.tlog is not None:
+        try:
+            args.tlog.open("ab").close()
+        except OSError as exc:
+            print(f"quadlink gcs: cannot write {args.tlog}: {exc.strerror}", file=sys.stderr)
+            return 2
+    from gcs.app import GcsConfig, make_app  # textual only for those who run the GCS
+
+    config = GcsConfig(
+        url=args.url, system_id=args.sysid, tlog_path=args.tlog, refresh_hz=args.refresh_hz
+    )
+    try:
+        app = make_app(config)
+    except LinkError as exc:
+        print(f"quadlink gcs: {exc}", file=sys.stderr)
+        return 2
+    app.run()
+    return 0

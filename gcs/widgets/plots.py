@@ -1,0 +1,104 @@
+"""Scrolling time series of the selected vehicle, one group (altitude/attitude/controls) at a time.
+
+The model keeps every sample; this view draws only the last ``window_s`` seconds, and only
+when the app refreshes it (10-20 Hz), so the drawing cost is fixed whatever the message
+rate. Sparkline buckets the samples into the widget's width itself.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual.widgets import Label, Sparkline, Static
+
+from gcs.model import PLOT_GROUPS, VehicleModel
+from gcs.widgets.dashboard import fmt
+
+#: Units for the series names (the model's names carry them; this is the label text).
+_LABELS = {
+    "alt_m": "altitude (m, rel. home)",
+    "climb_m_s": "climb (m/s)",
+    "roll_deg": "roll (°)",
+    "pitch_deg": "pitch (°)",
+    "yaw_deg": "yaw (°)",
+    "thrust": "thrust setpoint (0..1)",
+    "rotor1_us": "rotor 1 (µs)",
+    "rotor2_us": "rotor 2 (µs)",
+    "rotor3_us": "rotor 3 (µs)",
+    "rotor4_us": "rotor 4 (µs)",
+}
+
+#: Plot windows offered by + and - (seconds of history).
+WINDOWS_S = (5.0, 10.0, 20.0, 60.0)
+
+
+class PlotsView(Vertical):
+    """All series of one group, stacked; ``g`` cycles the group, ``+``/``-`` the window."""
+
+    BINDINGS = [
+        ("g", "next_group", "Plot group"),
+        ("plus,equals_sign", "wider", "Wider"),
+        ("minus", "narrower", "Narrower"),
+    ]
+    can_focus = True
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__(**kwargs)  # type: ignore[arg-type]
+        self.group = "altitude"
+        self.window_s = 20.0
+        self._built_for = ""
+
+    def compose(self) -> ComposeResult:
+        yield Static(id="plot-title")
+        yield Vertical(id="plot-rows")
+
+    def action_next_group(self) -> None:
+        names = list(PLOT_GROUPS)
+        self.group = names[(names.index(self.group) + 1) % len(names)]
+
+    def action_wider(self) -> None:
+        i = WINDOWS_S.index(self.window_s)
+        self.window_s = WINDOWS_S[min(i + 1, len(WINDOWS_S) - 1)]
+
+    def action_narrower(self) -> None:
+        i = WINDOWS_S.index(self.window_s)
+        self.window_s = WINDOWS_S[max(i - 1, 0)]
+
+    def _rebuild(self) -> None:
+        rows = self.query_one("#plot-rows", Vertical)
+        rows.remove_children()
+        for name in PLOT_GROUPS[self.group]:
+            rows.mount(Label(id=f"lbl-{name}", classes="plot-label"))
+            rows.mount(Sparkline([], id=f"spk-{name}", summary_function=max))
+        self._built_for = self.group
+
+    def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
+        if self._built_for != self.group:
+            self._rebuild()
+            return  # the new widgets mount before the next refresh
+        groups = " ".join(f"[b]{g}[/b]" if g == self.group else g for g in PLOT_GROUPS)
+        self.query_one("#plot-title", Static).update(
+            f"{groups}   window {self.window_s:g} s   [dim]g: group  +/-: window[/dim]"
+        )
+        if vehicle is None:
+            return
+        start_s = now_s - self.window_s
+        for name in PLOT_GROUPS[self.group]:
+            series = vehicle.series[name]
+            t_s = list(series.t_s)
+            values = list(series.v)[bisect.bisect_left(t_s, start_s) :]
+            try:
+                spark = self.query_one(f"#spk-{name}", Sparkline)
+                label = self.query_one(f"#lbl-{name}", Label)
+            except Exception:  # noqa: BLE001 - mid-rebuild
+                return
+            spark.data = values
+            if values:
+                label.update(
+                    f"{_LABELS[name]}  [b]{fmt(values[-1], '.2f')}[/b]  "
+                    f"[dim]min {min(values):.2f} max {max(values):.2f}[/dim]"
+                )
+            else:
+                label.update(f"{_LABELS[name]}  [dim]no data[/dim]")

@@ -1,0 +1,276 @@
+"""The GCS app driven by Textual's pilot against a real ``quadlink sitl`` on loopback.
+
+The SITL also streams to an independent pymavlink observer (``--out``), so what the app
+shows and what it made the vehicle do are checked against the vehicle itself.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import re
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+from sitl_harness import SitlProcess, free_udp_port, start_sitl, wait_for
+
+from gcs.app import GcsApp, GcsConfig, make_app
+from gcs.widgets.dashboard import PositionPanel, StatusPanel
+from gcs.widgets.link import LinkView
+
+
+class Rig:
+    def __init__(self, sitl: SitlProcess, gcs_port: int, observer: mavutil.mavfile) -> None:
+        self.sitl = sitl
+        self.gcs_port = gcs_port
+        self.observer = observer
+
+    def app(self, **kwargs: object) -> GcsApp:
+        return make_app(GcsConfig(url=f"udpin:127.0.0.1:{self.gcs_port}", **kwargs))  # type: ignore[arg-type]
+
+
+def _rig(extra: list[str]) -> Iterator[Rig]:
+    gcs_port, obs_port = free_udp_port(), free_udp_port()
+    observer = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{obs_port}", source_system=254, source_component=190, dialect="common"
+    )
+    sitl = start_sitl(
+        [
+            "--gcs",
+            f"127.0.0.1:{gcs_port}",
+            "--api",
+            "none",
+            "--gcs-local-port",
+            "0",
+            "--bind",
+            "127.0.0.1",
+            "--out",
+            f"udpout:127.0.0.1:{obs_port}",
+            *extra,
+        ]
+    )
+    try:
+        yield Rig(sitl, gcs_port, observer)
+    finally:
+        sitl.stop()
+        observer.close()
+
+
+@pytest.fixture
+def rig() -> Iterator[Rig]:
+    yield from _rig([])
+
+
+@pytest.fixture
+def fast_rig() -> Iterator[Rig]:
+    yield from _rig(["--speedup", "4"])
+
+
+async def until(pilot: object, cond: Callable[[], object], timeout_s: float, what: str) -> None:
+    """Let the app run until ``cond()`` holds; fail with ``what`` after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        await pilot.pause(0.05)  # type: ignore[attr-defined]
+
+
+def fresh(conn: mavutil.mavfile, kind: str) -> object:
+    """The next ``kind`` after everything already queued on ``conn`` is thrown away."""
+    while conn.recv_match(blocking=False) is not None:
+        pass
+    return wait_for(conn, kind, 5)
+
+
+def text_of(app: GcsApp, widget_type: type) -> str:
+    return str(app.query_one(widget_type).render())
+
+
+def test_dashboard_shows_mode_and_altitude_then_arm_and_takeoff(fast_rig: Rig) -> None:
+    async def body() -> None:
+        app = fast_rig.app()
+        async with app.run_test(size=(80, 24)) as pilot:
+            await until(pilot, lambda: "POSCTL" in text_of(app, StatusPanel), 10, "POSCTL shown")
+            assert "DISARMED" in text_of(app, StatusPanel)
+            assert re.search(r"Alt\s+0\.\d\d m", text_of(app, PositionPanel))
+            await pilot.press("a")
+            assert not app.current_vehicle().armed  # a confirmation first, nothing sent yet
+            await pilot.press("y")
+            await until(pilot, lambda: app.current_vehicle().armed, 5, "armed in heartbeat")
+            arm = [c for c in app.current_vehicle().commands if c.label == "ARM"]
+            assert [c.result for c in arm] == ["ACCEPTED"]
+            wait_for(fast_rig.observer, "HEARTBEAT", 5, lambda m: m.base_mode & 128)
+            await until(pilot, lambda: "ARMED" in text_of(app, StatusPanel), 2, "ARMED shown")
+            await pilot.press("t")
+            await until(
+                pilot,
+                lambda: "AUTO.LOITER" in text_of(app, StatusPanel),
+                20,
+                "takeoff completes into Hold",
+            )
+            await until(pilot, lambda: app.current_vehicle().alt_m > 2.3, 5, "altitude 2.5 m")
+            shown = float(re.search(r"Alt\s+([-\d.]+) m", text_of(app, PositionPanel))[1])
+            truth = fresh(fast_rig.observer, "GLOBAL_POSITION_INT").relative_alt / 1000
+            assert abs(shown - truth) < 0.2 and 2.2 < shown < 2.8
+
+    asyncio.run(body())
+
+
+def test_parameter_edit_reaches_the_vehicle(rig: Rig) -> None:
+    async def body() -> None:
+        app = rig.app()
+        async with app.run_test(size=(80, 24)) as pilot:
+            vehicle = lambda: app.current_vehicle()  # noqa: E731
+            await until(
+                pilot,
+                lambda: (
+                    vehicle()
+                    and vehicle().param_count
+                    and len(vehicle().params) == vehicle().param_count
+                ),
+                10,
+                "all params",
+            )
+            await pilot.press("5")
+            await pilot.click("#param-filter")
+            await pilot.press(*"takeoff", "enter")  # filter, then Enter moves to the table
+            await until(pilot, lambda: app.query_one("#param-table").row_count == 1, 2, "filter")
+            await pilot.press("enter")  # edit the highlighted row
+            await until(pilot, lambda: app.screen.query("#answer"), 2, "edit dialog")
+            answer = app.screen.query_one("#answer")
+            answer.value = ""
+            await pilot.press(*"4.25", "enter")
+            await until(
+                pilot,
+                lambda: vehicle().params["MIS_TAKEOFF_ALT"].note == "confirmed",
+                5,
+                "PARAM_VALUE confirmation",
+            )
+            assert vehicle().params["MIS_TAKEOFF_ALT"].value == pytest.approx(4.25)
+            await until(
+                pilot,
+                lambda: (
+                    "confirmed" in str(app.query_one("#param-table").get_row("MIS_TAKEOFF_ALT"))
+                ),
+                2,
+                "row shows it",
+            )
+        # read back on an independent link
+        obs = rig.observer
+        wait_for(obs, "HEARTBEAT", 5)
+        obs.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
+        reply = wait_for(obs, "PARAM_VALUE", 5, lambda m: m.param_id == "MIS_TAKEOFF_ALT")
+        assert reply.param_value == pytest.approx(4.25)
+
+    asyncio.run(body())
+
+
+def test_link_panel_counts_messages_and_rates(rig: Rig) -> None:
+    async def body() -> None:
+        app = rig.app()
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("3")
+            vehicle = lambda: app.current_vehicle()  # noqa: E731
+            # rates are refreshed once a second; wait for two refreshes of real counting
+            await until(
+                pilot,
+                lambda: (
+                    vehicle()
+                    and vehicle().types.get("ATTITUDE")
+                    and vehicle().types["ATTITUDE"].count > 250
+                ),
+                10,
+                "250 ATTITUDE",
+            )
+            table = app.query_one("#link-types")
+            await until(pilot, lambda: "ATTITUDE" in table.rows, 2, "ATTITUDE row")
+            await until(pilot, lambda: int(table.get_row("ATTITUDE")[1]) > 250, 2, "drawn")
+            row = table.get_row("ATTITUDE")
+            assert int(row[1]) <= vehicle().types["ATTITUDE"].count
+            assert 70 <= float(row[2]) <= 130, row  # the SITL streams ATTITUDE at 100 Hz
+            heartbeats = vehicle().types["HEARTBEAT"].count
+            assert 1 <= heartbeats <= 6
+            summary = str(app.query_one("#link-summary").render())
+            assert "lost 0 (0.0 %)" in summary, summary
+            # the inspector shows the highlighted type's last message, field by field
+            table.move_cursor(row=list(table.rows).index("ATTITUDE"))
+            await until(
+                pilot,
+                lambda: "rollspeed" in str(app.query_one("#inspector").render()),
+                2,
+                "inspector fields",
+            )
+            assert isinstance(app.query_one(LinkView), LinkView)
+
+    asyncio.run(body())
+
+
+def test_main_screen_snapshot_at_80x24_and_200x50(rig: Rig, tmp_path: Path) -> None:
+    async def body(size: tuple[int, int]) -> str:
+        app = rig.app()
+        async with app.run_test(size=size) as pilot:
+            await until(pilot, lambda: "POSCTL" in text_of(app, StatusPanel), 10, "POSCTL")
+            await until(
+                pilot, lambda: "M4" in str(app.query_one("#p-rotors").render()), 5, "rotors"
+            )
+            await pilot.pause()
+            path = app.save_screenshot(path=str(tmp_path), filename=f"main{size[0]}.svg")
+            assert app.query_one("#dash-grid").has_class("wide") is (size[0] >= 150)
+            # every panel fits: its region lies inside the screen
+            for panel in app.query("#dash-grid > *"):
+                r = panel.region
+                assert r.width >= 30 and r.height >= 6 and r.bottom <= size[1] - 1, (panel, r)
+        return Path(path).read_text().replace("&#160;", " ")
+
+    for size in ((80, 24), (200, 50)):
+        svg = asyncio.run(body(size))
+        for label in (
+            "quadlink gcs",
+            "Status",
+            "Attitude",
+            "Position",
+            "Setpoint vs measured",
+            "Rotors",
+            "POSCTL",
+            "DISARMED",
+            "ON_GROUND",
+            "Arm",
+            "Takeoff",
+            "roll",
+        ):
+            assert label in svg, (size, label)
+
+
+def test_tlog_recording_reads_back_with_mavutil(rig: Rig, tmp_path: Path) -> None:
+    path = tmp_path / "session.tlog"
+
+    async def body() -> None:
+        app = rig.app(tlog_path=path)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await until(
+                pilot,
+                lambda: (
+                    app.current_vehicle() is not None
+                    and app.current_vehicle().types["HEARTBEAT"].count >= 2
+                ),
+                5,
+                "2 heartbeats",
+            )
+
+    t0 = time.time()
+    asyncio.run(body())
+    log = mavutil.mavlink_connection(str(path), dialect="common")
+    seen: dict[tuple[int, str], int] = {}
+    stamps = []
+    while (msg := log.recv_match()) is not None:
+        key = (msg.get_srcSystem(), msg.get_type())
+        seen[key] = seen.get(key, 0) + 1
+        stamps.append(msg._timestamp)
+    assert seen[(1, "HEARTBEAT")] >= 2 and seen[(1, "ATTITUDE")] > 50
+    assert seen[(255, "HEARTBEAT")] >= 1  # our own heartbeat is recorded too
+    assert seen[(255, "PARAM_REQUEST_LIST")] == 1
+    assert stamps == sorted(stamps) and t0 - 1 < stamps[0] and stamps[-1] < time.time() + 1
+    assert not any(math.isnan(s) for s in stamps)
