@@ -22,7 +22,7 @@ import numpy as np
 
 from quadlink.control.hosmc import PAPER_GAINS, HosmcGains
 from quadlink.control.supertwisting import SuperTwistingGains
-from quadlink.frames import euler_ned_to_nwu, euler_to_quaternion, quaternion_to_euler, wrap_angle
+from quadlink.frames import euler_ned_to_nwu, quaternion_to_euler, wrap_angle
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
 from quadlink.model import (
@@ -33,23 +33,18 @@ from quadlink.model import (
     VX,
     VY,
     VZ,
-    P,
-    Q,
     QuadParams,
-    R,
     X,
     Y,
     Z,
 )  # fmt: skip
 from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
+from sitl.messages import TelemetryBuilder
 from sitl.parameters import INT32, ParameterTable, ParamSpec, gain_param_names
 from sitl.plant import ModelOptions, Quadrotor
 from sitl.telemetry import DEFAULT_RATES_HZ, StreamScheduler
 
 M = mavlink2
-EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius; flat-earth offsets around home
-#: Earth field at PX4's default SITL home (Zurich), gauss, NED (WMM, rounded).
-MAG_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)
 #: PX4's force-arm/disarm magic number in COMPONENT_ARM_DISARM param2 (MAVSDK kill/QGC force).
 FORCE_MAGIC = (21196.0, 2989.0)
 #: Vendor command that advances a lockstep vehicle: param1 = simulated seconds (NaN or 0:
@@ -76,28 +71,6 @@ OFFBOARD_LOSS_ACTIONS: dict[int, str] = {
     0: "Position", 1: "Altitude", 2: "Stabilized", 3: "Return", 4: "Land", 5: "Hold",
     6: "Terminate", 7: "Disarm",
 }  # fmt: skip
-
-# SYS_STATUS sensor bits this vehicle has (contract §2.3: present = enabled = healthy).
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_AHRS
-    | M.MAV_SYS_STATUS_SENSOR_BATTERY
-)  # fmt: skip
-_PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
-
-CAPABILITIES = (
-    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-)  # fmt: skip
-#: flight_sw_version: major<<24 | minor<<16 | patch<<8 | type (255 = official). Says PX4
-#: 1.15 to clients that switch behaviour on the version.
-FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 
 # SET_ATTITUDE_TARGET type_mask bits (common.xml ATTITUDE_TARGET_TYPEMASK).
 _IGN_ROLL_RATE = 1
@@ -336,7 +309,8 @@ class Vehicle:
         self.autopilot = Autopilot(config.quad, config.gains, config.outer)
         self.params = ParameterTable(vehicle_parameter_specs(config))
         self.params.observe(self._on_param_changed)
-        self._builder_table = self._builders()
+        self.telemetry = TelemetryBuilder(self)
+        self._builder_table = self.telemetry.builders()
         self.streams = StreamScheduler(self._builder_table.keys(),
                                        max_rate_hz=config.physics_rate_hz)  # fmt: skip
         self._outbox: list[Outgoing] = []
@@ -349,16 +323,16 @@ class Vehicle:
         self.landed = self.plant.on_ground
         self.has_taken_off = False
         self._landed_since_s = 0.0
-        self._armed_since_s = 0.0
+        self.armed_since_s = 0.0
         self._prev_velocity = (0.0, 0.0, 0.0)
-        self._accel_nwu = (0.0, 0.0, 0.0)
+        self.accel_nwu_m_s2 = (0.0, 0.0, 0.0)
         self._feasible = True
 
         # Setpoints of the position-holding modes (paper frame) and the z ramp.
         self.z_ref = ZReference(float(self.plant.state[Z]))
         self._hold_xy = (float(self.plant.state[X]), float(self.plant.state[Y]))
         self._hold_psi = float(self.plant.state[PSI])
-        self._rtl_phase = 0
+        self.rtl_phase = 0
         self._takeoff_target_m = 0.0
         self._takeoff_rel_m: float | None = None
         # Offboard.
@@ -423,7 +397,7 @@ class Vehicle:
         self.now_s = self._step_count * dt
         v = (state[VX], state[VY], state[VZ])
         pv = self._prev_velocity
-        self._accel_nwu = ((v[0] - pv[0]) / dt, (v[1] - pv[1]) / dt, (v[2] - pv[2]) / dt)
+        self.accel_nwu_m_s2 = ((v[0] - pv[0]) / dt, (v[1] - pv[1]) / dt, (v[2] - pv[2]) / dt)
         self._prev_velocity = v
         self._detect_landing()
         self._check_timers()
@@ -448,7 +422,7 @@ class Vehicle:
 
     def emit_heartbeat(self) -> None:
         """An extra HEARTBEAT now (a lockstep runner's keep-alive while time stands still)."""
-        self._emit(self.heartbeat_message())
+        self._emit(self.telemetry.heartbeat())
 
     def statustext(self, severity: int, text: str) -> None:
         """STATUSTEXT to every link (50 chars; longer texts are cut, not chunked)."""
@@ -548,18 +522,18 @@ class Vehicle:
         ap = self.autopilot
         home_x, home_y_ned, _ = self.home_ned_m
         home_xy = (home_x, -home_y_ned)
-        if self._rtl_phase == 0:  # climb to the return altitude
+        if self.rtl_phase == 0:  # climb to the return altitude
             self.z_ref.target_m = max(self.z_ref.target_m, self.params["RTL_RETURN_ALT"])
             self.z_ref.advance(up, down, dt)
             if self.z_ref.settled and abs(state[Z] - self.z_ref.z_m) < 0.3:
-                self._rtl_phase = 1
+                self.rtl_phase = 1
             phi, theta = self._hold_position_tilt(state, self._hold_psi)
-        elif self._rtl_phase == 1:  # fly home
+        elif self.rtl_phase == 1:  # fly home
             self._hold_xy = home_xy
             self.z_ref.advance(up, down, dt)
             phi, theta = self._hold_position_tilt(state, self._hold_psi)
             if math.hypot(state[X] - home_xy[0], state[Y] - home_xy[1]) < 0.5:
-                self._rtl_phase = 2
+                self.rtl_phase = 2
                 self.statustext(SEV_INFO, "RTL: landing at home")
         else:  # land
             if self.landed:
@@ -646,7 +620,7 @@ class Vehicle:
                     return
             else:
                 limit = self.params["COM_DISARM_PRFLT"]
-                if limit > 0.0 and now - max(self._armed_since_s, self._landed_since_s) >= limit:
+                if limit > 0.0 and now - max(self.armed_since_s, self._landed_since_s) >= limit:
                     self._disarm("Disarmed by auto preflight disarming")
                     return
         if self.mode is modes.AUTO_TAKEOFF and self.z_ref.settled and self._takeoff_target_m > 0:
@@ -698,7 +672,7 @@ class Vehicle:
             self.statustext(SEV_CRITICAL, reason)
             return M.MAV_RESULT_DENIED
         self.armed = True
-        self._armed_since_s = self.now_s
+        self.armed_since_s = self.now_s
         self.has_taken_off = not self.landed
         self.autopilot.reset()
         state = self.plant.state
@@ -766,7 +740,7 @@ class Vehicle:
             self._offboard_ref_angles = (float(state[PHI]), float(state[THETA]),
                                          float(state[PSI]))  # fmt: skip
         if mode is modes.AUTO_RTL:
-            self._rtl_phase = 0
+            self.rtl_phase = 0
         if announce:
             self.statustext(SEV_INFO, f"Mode: {mode.name}")
 
@@ -915,14 +889,14 @@ class Vehicle:
             return M.MAV_RESULT_ACCEPTED, [M.MAVLink_message_interval_message(
                 msg_id, self.streams.interval_us(msg_id))]  # fmt: skip
         if c == M.MAV_CMD_REQUEST_MESSAGE:
-            builder = self._requestable().get(int(_finite_or(p[0], -1)))
+            builder = self.telemetry.requestable().get(int(_finite_or(p[0], -1)))
             if builder is None:
                 return M.MAV_RESULT_UNSUPPORTED, []
             return M.MAV_RESULT_ACCEPTED, [builder()]
         if c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            return M.MAV_RESULT_ACCEPTED, [self._msg_autopilot_version()]
+            return M.MAV_RESULT_ACCEPTED, [self.telemetry.autopilot_version()]
         if c == M.MAV_CMD_GET_HOME_POSITION:
-            return M.MAV_RESULT_ACCEPTED, [self._msg_home_position()]
+            return M.MAV_RESULT_ACCEPTED, [self.telemetry.home_position()]
         if c == M.MAV_CMD_RUN_PREARM_CHECKS:
             reason = self.prearm_failure()
             self.statustext(SEV_INFO if reason is None else SEV_CRITICAL,
@@ -1066,241 +1040,6 @@ class Vehicle:
             self._emit(M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                               msg.get_srcComponent()), link)  # fmt: skip
 
-    # ==== telemetry ===============================================================
-
-    def _builders(self) -> dict[int, Callable[[], MavlinkMessage]]:
-        return {
-            M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat_message,
-            M.MAVLINK_MSG_ID_SYS_STATUS: self._msg_sys_status,
-            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._msg_extended_sys_state,
-            M.MAVLINK_MSG_ID_ATTITUDE: self._msg_attitude,
-            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._msg_attitude_quaternion,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._msg_local_position_ned,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._msg_global_position_int,
-            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._msg_gps_raw_int,
-            M.MAVLINK_MSG_ID_HIGHRES_IMU: self._msg_highres_imu,
-            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._msg_battery_status,
-            M.MAVLINK_MSG_ID_HOME_POSITION: self._msg_home_position,
-            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._msg_servo_output_raw,
-            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self._msg_actuator_output_status,
-            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._msg_attitude_target,
-            M.MAVLINK_MSG_ID_VFR_HUD: self._msg_vfr_hud,
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._msg_system_time,
-        }
-
-    def _requestable(self) -> dict[int, Callable[[], MavlinkMessage]]:
-        out = self._builders()
-        out[M.MAVLINK_MSG_ID_AUTOPILOT_VERSION] = self._msg_autopilot_version
-        return out
-
-    @property
-    def time_boot_ms(self) -> int:
-        return int(round(self.now_s * 1000.0)) & 0xFFFFFFFF
-
-    @property
-    def time_usec(self) -> int:
-        return int(round(self.now_s * 1e6))
-
-    def attitude_ned(self) -> tuple[float, float, float]:
-        s = self.plant.state
-        return float(s[PHI]), float(-s[THETA]), wrap_angle(float(-s[PSI]))
-
-    def body_rates_frd(self) -> tuple[float, float, float]:
-        s = self.plant.state
-        return float(s[P]), float(-s[Q]), float(-s[R])
-
-    def position_ned(self) -> tuple[float, float, float]:
-        s = self.plant.state
-        return float(s[X]), float(-s[Y]), float(-s[Z])
-
-    def velocity_ned(self) -> tuple[float, float, float]:
-        s = self.plant.state
-        return float(s[VX]), float(-s[VY]), float(-s[VZ])
-
-    def _latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
-        lat0 = self.config.home_lat_deg
-        lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
-        lon = self.config.home_lon_deg + math.degrees(
-            east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))
-        )
-        return int(round(lat * 1e7)), int(round(lon * 1e7))
-
-    @property
-    def landed_state(self) -> int:
-        if self.landed or (not self.armed and self.plant.on_ground):
-            return M.MAV_LANDED_STATE_ON_GROUND
-        if self.mode is modes.AUTO_TAKEOFF and self.armed:
-            return M.MAV_LANDED_STATE_TAKEOFF
-        if self.mode is modes.AUTO_LAND or (self.mode is modes.AUTO_RTL and self._rtl_phase == 2):
-            return M.MAV_LANDED_STATE_LANDING
-        return M.MAV_LANDED_STATE_IN_AIR
-
-    def heartbeat_message(self) -> MavlinkMessage:
-        """HEARTBEAT as PX4 encodes it (HEARTBEAT.hpp; contract §1.1)."""
-        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self.armed:
-            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        mode = self.mode
-        if mode in (modes.MANUAL, modes.STABILIZED, modes.ALTCTL, modes.POSCTL):
-            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-        else:  # AUTO_* and OFFBOARD
-            base |= (M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-                     | M.MAV_MODE_FLAG_GUIDED_ENABLED)  # fmt: skip
-        if not self.armed:
-            status = M.MAV_STATE_STANDBY
-        elif self.failsafe:
-            status = M.MAV_STATE_CRITICAL
-        else:
-            status = M.MAV_STATE_ACTIVE
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                           mode.custom_mode, status, 3)  # fmt: skip
-
-    def _msg_sys_status(self) -> MavlinkMessage:
-        present = _SENSORS | _PREARM
-        health = _SENSORS | (0 if self.armed or self.prearm_failure() else _PREARM)
-        # No geofence: absent, but its health bit set, as clients read a clear bit as a breach.
-        health |= M.MAV_SYS_STATUS_GEOFENCE
-        voltage_mv, current_ca, remaining = self._battery()
-        return M.MAVLink_sys_status_message(present, present, health, 100, voltage_mv,
-                                            current_ca, remaining, 0, 0, 0, 0, 0, 0)  # fmt: skip
-
-    def _battery(self) -> tuple[int, int, int]:
-        """A 4S battery: voltage sags with thrust, charge drops with armed time."""
-        flight_s = (self.now_s - self._armed_since_s) if self.armed else 0.0
-        remaining = max(20, 100 - int(flight_s / 30.0))
-        load = self._thrust_fraction()
-        voltage = 16.8 - 0.012 * (100 - remaining) - 0.4 * load
-        current_a = 0.5 + 20.0 * load if self.armed else 0.3
-        return int(voltage * 1000), int(current_a * 100), remaining
-
-    def _thrust_fraction(self) -> float:
-        """Collective thrust asked for, as 0..1 of the maximum (U1 may ask for less than 0)."""
-        return min(1.0, max(0.0, self.autopilot.thrust_n / self.config.quad.max_thrust_n))
-
-    def _msg_extended_sys_state(self) -> MavlinkMessage:
-        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state)
-
-    def _msg_attitude(self) -> MavlinkMessage:
-        roll, pitch, yaw = self.attitude_ned()
-        p, q, r = self.body_rates_frd()
-        return M.MAVLink_attitude_message(self.time_boot_ms, roll, pitch, yaw, p, q, r)
-
-    def _msg_attitude_quaternion(self) -> MavlinkMessage:
-        roll, pitch, yaw = self.attitude_ned()
-        p, q, r = self.body_rates_frd()
-        w, x, y, z = euler_to_quaternion(roll, pitch, yaw)
-        return M.MAVLink_attitude_quaternion_message(self.time_boot_ms, w, x, y, z, p, q, r,
-                                                     [0.0, 0.0, 0.0, 0.0])  # fmt: skip
-
-    def _msg_local_position_ned(self) -> MavlinkMessage:
-        return M.MAVLink_local_position_ned_message(self.time_boot_ms, *self.position_ned(),
-                                                    *self.velocity_ned())  # fmt: skip
-
-    def _msg_global_position_int(self) -> MavlinkMessage:
-        n, e, d = self.position_ned()
-        vn, ve, vd = self.velocity_ned()
-        lat, lon = self._latlon_e7(n, e)
-        alt_mm = int(round((self.config.home_alt_m - d) * 1000))
-        rel_mm = int(round((self.home_ned_m[2] - d) * 1000))
-        hdg = int(round(math.degrees(self.attitude_ned()[2]) * 100)) % 36000
-        return M.MAVLink_global_position_int_message(
-            self.time_boot_ms, lat, lon, alt_mm, rel_mm, _i16(vn * 100), _i16(ve * 100),
-            _i16(vd * 100), hdg)  # fmt: skip
-
-    def _msg_gps_raw_int(self) -> MavlinkMessage:
-        n, e, d = self.position_ned()
-        vn, ve, vd = self.velocity_ned()
-        lat, lon = self._latlon_e7(n, e)
-        speed = math.hypot(vn, ve)
-        cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if speed > 0.2 else 65535
-        return M.MAVLink_gps_raw_int_message(
-            self.time_usec,
-            M.GPS_FIX_TYPE_3D_FIX,
-            lat,
-            lon,
-            int(round((self.config.home_alt_m - d) * 1000)),
-            70,
-            90,
-            int(speed * 100),
-            cog,
-            12,
-        )
-        # fmt: skip
-
-    def _msg_highres_imu(self) -> MavlinkMessage:
-        """Specific force and rates in body FRD (≈ [0, 0, -g] at rest), field, baro."""
-        s = self.plant.state
-        g = self.config.quad.gravity_m_s2
-        ax, ay, az = self._accel_nwu
-        f_world = (ax, ay, az + g)  # NWU: specific force = a - g_vec, g_vec = (0, 0, -g)
-        phi, theta, psi = float(s[PHI]), float(s[THETA]), float(s[PSI])
-        fb = _world_to_body(f_world, phi, theta, psi)  # FLU
-        mag_nwu = (MAG_FIELD_NED_GAUSS[0], -MAG_FIELD_NED_GAUSS[1], -MAG_FIELD_NED_GAUSS[2])
-        mb = _world_to_body(mag_nwu, phi, theta, psi)
-        p, q, r = self.body_rates_frd()
-        alt = self.config.home_alt_m + float(s[Z])
-        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-        return M.MAVLink_highres_imu_message(
-            self.time_usec, fb[0], -fb[1], -fb[2], p, q, r, mb[0], -mb[1], -mb[2],
-            pressure_hpa, 0.0, alt, 20.0, 0b1101111111111, 0)  # fmt: skip
-
-    def _msg_battery_status(self) -> MavlinkMessage:
-        voltage_mv, current_ca, remaining = self._battery()
-        cell = voltage_mv // 4
-        voltages = [cell] * 4 + [65535] * 6
-        return M.MAVLink_battery_status_message(
-            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, voltages, current_ca,
-            -1, -1, remaining)  # fmt: skip
-
-    def _msg_home_position(self) -> MavlinkMessage:
-        n, e, d = self.home_ned_m
-        lat, lon = self._latlon_e7(n, e)
-        alt_mm = int(round((self.config.home_alt_m - d) * 1000))
-        return M.MAVLink_home_position_message(lat, lon, alt_mm, n, e, d, [1.0, 0.0, 0.0, 0.0],
-                                               0.0, 0.0, 0.0, self.time_usec)  # fmt: skip
-
-    def _pwm(self) -> list[int]:
-        w_max = self.config.quad.max_rotor_speed_rad_s
-        return [int(1000 + 1000 * min(1.0, max(0.0, abs(w) / w_max)))
-                for w in self.plant.rotor_speeds_rad_s] if self.armed else [900] * 4  # fmt: skip
-
-    def _msg_servo_output_raw(self) -> MavlinkMessage:
-        pwm = self._pwm()
-        return M.MAVLink_servo_output_raw_message(self.time_usec & 0xFFFFFFFF, 0, *pwm,
-                                                  *([0] * 4))  # fmt: skip
-
-    def _msg_actuator_output_status(self) -> MavlinkMessage:
-        """Rotor speeds in rad/s (not normalised): the plant's real input."""
-        speeds = [float(w) for w in self.plant.rotor_speeds_rad_s] + [0.0] * 28
-        return M.MAVLink_actuator_output_status_message(self.time_usec, 0b1111, speeds)
-
-    def _msg_attitude_target(self) -> MavlinkMessage:
-        ref = self.autopilot.reference
-        roll, pitch, yaw = float(ref[PHI]), float(-ref[THETA]), wrap_angle(float(-ref[PSI]))
-        q = list(euler_to_quaternion(roll, pitch, yaw))
-        thrust = self._thrust_fraction()
-        rates = (float(ref[P]), float(-ref[Q]), float(-ref[R]))
-        return M.MAVLink_attitude_target_message(self.time_boot_ms, 0, q, *rates, thrust)
-
-    def _msg_vfr_hud(self) -> MavlinkMessage:
-        vn, ve, vd = self.velocity_ned()
-        speed = math.hypot(vn, ve)
-        heading = int(round(math.degrees(self.attitude_ned()[2]))) % 360
-        throttle = int(round(100 * self._thrust_fraction()))
-        alt = self.config.home_alt_m - self.position_ned()[2]
-        return M.MAVLink_vfr_hud_message(speed, speed, heading, throttle, alt, -vd)
-
-    def _msg_system_time(self) -> MavlinkMessage:
-        unix_us = int((self.config.boot_unix_time_s + self.now_s) * 1e6)
-        return M.MAVLink_system_time_message(unix_us, self.time_boot_ms)
-
-    def _msg_autopilot_version(self) -> MavlinkMessage:
-        sysid = self.config.system_id
-        uid = 0x51_4C_00_00_00_00_00_00 | sysid  # "QL" + sysid: stable per instance
-        return M.MAVLink_autopilot_version_message(
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"quadlink"), [0] * 8, [0] * 8,
-            0, 0, uid)  # fmt: skip
-
 
 # ==== helpers =========================================================================
 
@@ -1315,25 +1054,6 @@ def _deadband(value: float, width: float) -> float:
     if abs(value) <= width:
         return 0.0
     return math.copysign((abs(value) - width) / (1.0 - width), value)
-
-
-def _i16(value: float) -> int:
-    return max(-32768, min(32767, int(round(value))))
-
-
-def _world_to_body(
-    v: tuple[float, float, float], phi: float, theta: float, psi: float
-) -> tuple[float, float, float]:
-    """R^T v for the paper's R = Rz(psi) Ry(theta) Rx(phi) (NWU world -> FLU body)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    x, y, z = v
-    # rows of R^T are the columns of R
-    bx = cp * ct * x + sp * ct * y - st * z
-    by = (cp * st * sf - sp * cf) * x + (sp * st * sf + cp * cf) * y + ct * sf * z
-    bz = (cp * st * cf + sp * sf) * x + (sp * st * cf - cp * sf) * y + ct * cf * z
-    return bx, by, bz
 
 
 def decode_attitude_target(msg: MavlinkMessage) -> AttitudeSetpoint | None:

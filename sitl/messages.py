@@ -1,0 +1,315 @@
+"""The vehicle's outgoing messages, built from its state on demand.
+
+``TelemetryBuilder`` reads a ``Vehicle`` (never changes it) and turns the paper-frame
+plant state into MAVLink's NED/FRD messages with simulated-time stamps. Kept apart from
+the state machine so the encoding rules (PX4's HEARTBEAT, SYS_STATUS health bits,
+specific force in HIGHRES_IMU) sit in one place.
+
+Frames: roll = phi, pitch = -theta, yaw = -psi; positions and velocities (x, -y, -z); the
+paper's model identifies body rates with Euler-angle rates (eq. 2.37), so rollspeed = phi',
+pitchspeed = -theta', yawspeed = -psi'.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from quadlink.frames import euler_to_quaternion, wrap_angle
+from quadlink.mavlink import px4_modes as modes
+from quadlink.mavlink.codec import MavlinkMessage, mavlink2
+from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, R, X, Y, Z
+
+if TYPE_CHECKING:
+    from sitl.vehicle import Vehicle
+
+M = mavlink2
+EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius; flat-earth offsets around home
+#: Earth field at PX4's default SITL home (Zurich), gauss, NED (WMM, rounded).
+MAG_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)
+
+# SYS_STATUS sensor bits this vehicle has (contract §2.3: present = enabled = healthy).
+_SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_SENSOR_BATTERY
+)  # fmt: skip
+_PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+)  # fmt: skip
+#: flight_sw_version: major<<24 | minor<<16 | patch<<8 | type (255 = official). Says PX4
+#: 1.15 to clients that switch behaviour on the version.
+FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
+
+
+class TelemetryBuilder:
+    """Builds each message the vehicle streams or sends on request."""
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        self.v = vehicle
+
+    def builders(self) -> dict[int, Callable[[], MavlinkMessage]]:
+        return {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self._msg_sys_status,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._msg_extended_sys_state,
+            M.MAVLINK_MSG_ID_ATTITUDE: self._msg_attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._msg_attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._msg_local_position_ned,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._msg_global_position_int,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._msg_gps_raw_int,
+            M.MAVLINK_MSG_ID_HIGHRES_IMU: self._msg_highres_imu,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._msg_battery_status,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._msg_servo_output_raw,
+            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self._msg_actuator_output_status,
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._msg_attitude_target,
+            M.MAVLINK_MSG_ID_VFR_HUD: self._msg_vfr_hud,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._msg_system_time,
+        }
+
+    def requestable(self) -> dict[int, Callable[[], MavlinkMessage]]:
+        out = self.builders()
+        out[M.MAVLINK_MSG_ID_AUTOPILOT_VERSION] = self.autopilot_version
+        return out
+
+    @property
+    def time_boot_ms(self) -> int:
+        return int(round(self.v.now_s * 1000.0)) & 0xFFFFFFFF
+
+    @property
+    def time_usec(self) -> int:
+        return int(round(self.v.now_s * 1e6))
+
+    def attitude_ned(self) -> tuple[float, float, float]:
+        s = self.v.plant.state
+        return float(s[PHI]), float(-s[THETA]), wrap_angle(float(-s[PSI]))
+
+    def body_rates_frd(self) -> tuple[float, float, float]:
+        s = self.v.plant.state
+        return float(s[P]), float(-s[Q]), float(-s[R])
+
+    def position_ned(self) -> tuple[float, float, float]:
+        s = self.v.plant.state
+        return float(s[X]), float(-s[Y]), float(-s[Z])
+
+    def velocity_ned(self) -> tuple[float, float, float]:
+        s = self.v.plant.state
+        return float(s[VX]), float(-s[VY]), float(-s[VZ])
+
+    def _latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
+        lat0 = self.v.config.home_lat_deg
+        lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
+        lon = self.v.config.home_lon_deg + math.degrees(
+            east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))
+        )
+        return int(round(lat * 1e7)), int(round(lon * 1e7))
+
+    @property
+    def landed_state(self) -> int:
+        if self.v.landed or (not self.v.armed and self.v.plant.on_ground):
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if self.v.mode is modes.AUTO_TAKEOFF and self.v.armed:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        landing_home = self.v.mode is modes.AUTO_RTL and self.v.rtl_phase == 2
+        if self.v.mode is modes.AUTO_LAND or landing_home:
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    def heartbeat(self) -> MavlinkMessage:
+        """HEARTBEAT as PX4 encodes it (HEARTBEAT.hpp; contract §1.1)."""
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.v.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        mode = self.v.mode
+        if mode in (modes.MANUAL, modes.STABILIZED, modes.ALTCTL, modes.POSCTL):
+            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        else:  # AUTO_* and OFFBOARD
+            base |= (M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+                     | M.MAV_MODE_FLAG_GUIDED_ENABLED)  # fmt: skip
+        if not self.v.armed:
+            status = M.MAV_STATE_STANDBY
+        elif self.v.failsafe:
+            status = M.MAV_STATE_CRITICAL
+        else:
+            status = M.MAV_STATE_ACTIVE
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                           mode.custom_mode, status, 3)  # fmt: skip
+
+    def _msg_sys_status(self) -> MavlinkMessage:
+        present = _SENSORS | _PREARM
+        health = _SENSORS | (0 if self.v.armed or self.v.prearm_failure() else _PREARM)
+        # No geofence: absent, but its health bit set, as clients read a clear bit as a breach.
+        health |= M.MAV_SYS_STATUS_GEOFENCE
+        voltage_mv, current_ca, remaining = self._battery()
+        return M.MAVLink_sys_status_message(present, present, health, 100, voltage_mv,
+                                            current_ca, remaining, 0, 0, 0, 0, 0, 0)  # fmt: skip
+
+    def _battery(self) -> tuple[int, int, int]:
+        """A 4S battery: voltage sags with thrust, charge drops with armed time."""
+        flight_s = (self.v.now_s - self.v.armed_since_s) if self.v.armed else 0.0
+        remaining = max(20, 100 - int(flight_s / 30.0))
+        load = self._thrust_fraction()
+        voltage = 16.8 - 0.012 * (100 - remaining) - 0.4 * load
+        current_a = 0.5 + 20.0 * load if self.v.armed else 0.3
+        return int(voltage * 1000), int(current_a * 100), remaining
+
+    def _thrust_fraction(self) -> float:
+        """Collective thrust asked for, as 0..1 of the maximum (U1 may ask for less than 0)."""
+        return min(1.0, max(0.0, self.v.autopilot.thrust_n / self.v.config.quad.max_thrust_n))
+
+    def _msg_extended_sys_state(self) -> MavlinkMessage:
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state)
+
+    def _msg_attitude(self) -> MavlinkMessage:
+        roll, pitch, yaw = self.attitude_ned()
+        p, q, r = self.body_rates_frd()
+        return M.MAVLink_attitude_message(self.time_boot_ms, roll, pitch, yaw, p, q, r)
+
+    def _msg_attitude_quaternion(self) -> MavlinkMessage:
+        roll, pitch, yaw = self.attitude_ned()
+        p, q, r = self.body_rates_frd()
+        w, x, y, z = euler_to_quaternion(roll, pitch, yaw)
+        return M.MAVLink_attitude_quaternion_message(self.time_boot_ms, w, x, y, z, p, q, r,
+                                                     [0.0, 0.0, 0.0, 0.0])  # fmt: skip
+
+    def _msg_local_position_ned(self) -> MavlinkMessage:
+        return M.MAVLink_local_position_ned_message(self.time_boot_ms, *self.position_ned(),
+                                                    *self.velocity_ned())  # fmt: skip
+
+    def _msg_global_position_int(self) -> MavlinkMessage:
+        n, e, d = self.position_ned()
+        vn, ve, vd = self.velocity_ned()
+        lat, lon = self._latlon_e7(n, e)
+        alt_mm = int(round((self.v.config.home_alt_m - d) * 1000))
+        rel_mm = int(round((self.v.home_ned_m[2] - d) * 1000))
+        hdg = int(round(math.degrees(self.attitude_ned()[2]) * 100)) % 36000
+        return M.MAVLink_global_position_int_message(
+            self.time_boot_ms, lat, lon, alt_mm, rel_mm, _i16(vn * 100), _i16(ve * 100),
+            _i16(vd * 100), hdg)  # fmt: skip
+
+    def _msg_gps_raw_int(self) -> MavlinkMessage:
+        n, e, d = self.position_ned()
+        vn, ve, vd = self.velocity_ned()
+        lat, lon = self._latlon_e7(n, e)
+        speed = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if speed > 0.2 else 65535
+        return M.MAVLink_gps_raw_int_message(
+            self.time_usec,
+            M.GPS_FIX_TYPE_3D_FIX,
+            lat,
+            lon,
+            int(round((self.v.config.home_alt_m - d) * 1000)),
+            70,
+            90,
+            int(speed * 100),
+            cog,
+            12,
+        )
+        # fmt: skip
+
+    def _msg_highres_imu(self) -> MavlinkMessage:
+        """Specific force and rates in body FRD (≈ [0, 0, -g] at rest), field, baro."""
+        s = self.v.plant.state
+        g = self.v.config.quad.gravity_m_s2
+        ax, ay, az = self.v.accel_nwu_m_s2
+        f_world = (ax, ay, az + g)  # NWU: specific force = a - g_vec, g_vec = (0, 0, -g)
+        phi, theta, psi = float(s[PHI]), float(s[THETA]), float(s[PSI])
+        fb = _world_to_body(f_world, phi, theta, psi)  # FLU
+        mag_nwu = (MAG_FIELD_NED_GAUSS[0], -MAG_FIELD_NED_GAUSS[1], -MAG_FIELD_NED_GAUSS[2])
+        mb = _world_to_body(mag_nwu, phi, theta, psi)
+        p, q, r = self.body_rates_frd()
+        alt = self.v.config.home_alt_m + float(s[Z])
+        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return M.MAVLink_highres_imu_message(
+            self.time_usec, fb[0], -fb[1], -fb[2], p, q, r, mb[0], -mb[1], -mb[2],
+            pressure_hpa, 0.0, alt, 20.0, 0b1101111111111, 0)  # fmt: skip
+
+    def _msg_battery_status(self) -> MavlinkMessage:
+        voltage_mv, current_ca, remaining = self._battery()
+        cell = voltage_mv // 4
+        voltages = [cell] * 4 + [65535] * 6
+        return M.MAVLink_battery_status_message(
+            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, voltages, current_ca,
+            -1, -1, remaining)  # fmt: skip
+
+    def home_position(self) -> MavlinkMessage:
+        n, e, d = self.v.home_ned_m
+        lat, lon = self._latlon_e7(n, e)
+        alt_mm = int(round((self.v.config.home_alt_m - d) * 1000))
+        return M.MAVLink_home_position_message(lat, lon, alt_mm, n, e, d, [1.0, 0.0, 0.0, 0.0],
+                                               0.0, 0.0, 0.0, self.time_usec)  # fmt: skip
+
+    def _pwm(self) -> list[int]:
+        w_max = self.v.config.quad.max_rotor_speed_rad_s
+        if not self.v.armed:
+            return [900] * 4
+        return [
+            int(1000 + 1000 * min(1.0, abs(w) / w_max)) for w in self.v.plant.rotor_speeds_rad_s
+        ]
+
+    def _msg_servo_output_raw(self) -> MavlinkMessage:
+        pwm = self._pwm()
+        return M.MAVLink_servo_output_raw_message(self.time_usec & 0xFFFFFFFF, 0, *pwm,
+                                                  *([0] * 4))  # fmt: skip
+
+    def _msg_actuator_output_status(self) -> MavlinkMessage:
+        """Rotor speeds in rad/s (not normalised): the plant's real input."""
+        speeds = [float(w) for w in self.v.plant.rotor_speeds_rad_s] + [0.0] * 28
+        return M.MAVLink_actuator_output_status_message(self.time_usec, 0b1111, speeds)
+
+    def _msg_attitude_target(self) -> MavlinkMessage:
+        ref = self.v.autopilot.reference
+        roll, pitch, yaw = float(ref[PHI]), float(-ref[THETA]), wrap_angle(float(-ref[PSI]))
+        q = list(euler_to_quaternion(roll, pitch, yaw))
+        thrust = self._thrust_fraction()
+        rates = (float(ref[P]), float(-ref[Q]), float(-ref[R]))
+        return M.MAVLink_attitude_target_message(self.time_boot_ms, 0, q, *rates, thrust)
+
+    def _msg_vfr_hud(self) -> MavlinkMessage:
+        vn, ve, vd = self.velocity_ned()
+        speed = math.hypot(vn, ve)
+        heading = int(round(math.degrees(self.attitude_ned()[2]))) % 360
+        throttle = int(round(100 * self._thrust_fraction()))
+        alt = self.v.config.home_alt_m - self.position_ned()[2]
+        return M.MAVLink_vfr_hud_message(speed, speed, heading, throttle, alt, -vd)
+
+    def _msg_system_time(self) -> MavlinkMessage:
+        unix_us = int((self.v.config.boot_unix_time_s + self.v.now_s) * 1e6)
+        return M.MAVLink_system_time_message(unix_us, self.time_boot_ms)
+
+    def autopilot_version(self) -> MavlinkMessage:
+        sysid = self.v.config.system_id
+        uid = 0x51_4C_00_00_00_00_00_00 | sysid  # "QL" + sysid: stable per instance
+        return M.MAVLink_autopilot_version_message(
+            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"quadlink"), [0] * 8, [0] * 8,
+            0, 0, uid)  # fmt: skip
+
+
+def _i16(value: float) -> int:
+    return max(-32768, min(32767, int(round(value))))
+
+
+def _world_to_body(
+    v: tuple[float, float, float], phi: float, theta: float, psi: float
+) -> tuple[float, float, float]:
+    """R^T v for the paper's R = Rz(psi) Ry(theta) Rx(phi) (NWU world -> FLU body)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    x, y, z = v
+    # rows of R^T are the columns of R
+    bx = cp * ct * x + sp * ct * y - st * z
+    by = (cp * st * sf - sp * cf) * x + (sp * st * sf + cp * cf) * y + ct * sf * z
+    bz = (cp * st * cf + sp * sf) * x + (sp * st * cf - cp * sf) * y + ct * cf * z
+    return bx, by, bz
