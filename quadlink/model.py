@@ -89,6 +89,18 @@ class QuadParams:
         return 4.0 * self.max_rotor_thrust_n
 
     @property
+    def max_roll_pitch_torque_n_m(self) -> float:
+        """Torque about x or y with one rotor at full speed and its opposite stopped:
+        l b w_max^2 (eq. 2.22-2.23)."""
+        return self.arm_length_m * self.max_rotor_thrust_n
+
+    @property
+    def max_yaw_torque_at_hover_n_m(self) -> float:
+        """Yaw torque available while holding hover thrust: one rotor pair carries all of
+        it, the other stops, so U4 = d (sum w^2) = d m g / b (eq. 2.21, 2.24)."""
+        return self.yaw_drag_coeff_n_m_s2 * self.hover_thrust_n / self.lift_coeff_n_s2
+
+    @property
     def hover_thrust_n(self) -> float:
         """Collective thrust that balances gravity when level, m g."""
         return self.mass_kg * self.gravity_m_s2

@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from quadlink.analysis import settling_time, settling_time_relative, total_variation_rate
+from quadlink.cliutil import OneLineArgumentParser
 from quadlink.control.hosmc import CHANNEL_NAMES, CHANNEL_STATE_INDEX, PAPER_GAINS, HosmcGains
 from quadlink.control.supertwisting import SaturationOn
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, QuadParams
@@ -216,7 +217,7 @@ def to_json(results: Sequence[VariantResult]) -> dict[str, Any]:
 
 
 def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
+    parser = OneLineArgumentParser(
         prog="quadlink paper",
         description="Reproduce the paper's Section IV regulation results (eq. 3.17, Table I/II, "
         "Euler at 1 ms).",

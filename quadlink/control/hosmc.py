@@ -19,7 +19,7 @@ import numpy as np
 
 from quadlink.control.supertwisting import SaturationOn, SuperTwistingGains, super_twisting_step
 from quadlink.jit import kernel
-from quadlink.model import PHI, PSI, STATE_SIZE, THETA, Z
+from quadlink.model import PHI, PSI, STATE_SIZE, THETA, Z, QuadParams
 
 #: State index of each channel's controlled coordinate; its rate is the next index.
 CHANNEL_STATE_INDEX = (Z, PHI, THETA, PSI)
@@ -65,6 +65,24 @@ class HosmcGains:
 
 #: Table I of the paper.
 PAPER_GAINS = HosmcGains()
+
+
+def actuator_limited_gains(params: QuadParams, gains: HosmcGains = PAPER_GAINS) -> HosmcGains:
+    """Table I gains with U_M set to what the rotors can give (Levant's |U| > U_M rule).
+
+    Eq. 3.3's U_M bounds the control; set to the actuator limit it is an anti-windup:
+    while the rotors cannot deliver U the integral term bleeds off instead of winding up.
+    Without it the psi loop (alpha = 1 N m/s against at most 0.054 N m of yaw torque)
+    overshoots a 90 deg turn into a limit cycle. U1 is bounded by the thrust margin
+    above the hover feed-forward the flight modes add.
+    """
+    limits = (
+        params.max_thrust_n - params.hover_thrust_n,
+        params.max_roll_pitch_torque_n_m,
+        params.max_roll_pitch_torque_n_m,
+        params.max_yaw_torque_at_hover_n_m,
+    )
+    return gains.with_saturation(limits, SaturationOn.TOTAL)
 
 
 @kernel

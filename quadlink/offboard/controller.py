@@ -14,11 +14,11 @@ normalised collective thrust). The vehicle's own inner loop tracks the attitude.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from quadlink.control.hosmc import PAPER_GAINS
-from quadlink.control.supertwisting import SuperTwisting, SuperTwistingGains
+from quadlink.control.supertwisting import SaturationOn, SuperTwisting, SuperTwistingGains
 from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.model import PAPER_PARAMS
 from quadlink.offboard.scenarios import Target
@@ -111,6 +111,10 @@ class OffboardController:
         """'feedforward': hover thrust fed forward, integral from 0 (normal flight).
         'bumpless': no feed-forward, integral set so the first thrust is the hover
         thrust: the paper's reading that gives its 140 s (docs/paper.md)."""
+        if z_start == "feedforward" and math.isinf(z_gains.u_max):
+            # Anti-windup: the loop's share of thrust is bounded by the margin above hover.
+            margin = vehicle.max_thrust_n - vehicle.hover_thrust_n
+            z_gains = replace(z_gains, u_max=margin, saturation_on=SaturationOn.TOTAL)
         self.z_loop = SuperTwisting(z_gains)
         self._started = False
 

@@ -1,0 +1,125 @@
+"""``quadlink offboard``: fly a vehicle with the paper's HOSMC by streaming setpoints.
+
+Exit status: 0 flown and handed back; 1 the vehicle never showed up, refused, or the
+link failed (one line on stderr); 2 bad command line; 130 Ctrl-C (vehicle handed back).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from quadlink.cliutil import OneLineArgumentParser
+from quadlink.io.connection import LinkError, open_connection
+from quadlink.offboard import scenarios
+from quadlink.offboard.controller import VehicleModel
+from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig
+
+SCENARIOS = ("paper", "hover", "step", "waypoints")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = OneLineArgumentParser(
+        prog="quadlink offboard",
+        description="Fly a PX4-style vehicle in OFFBOARD with the super-twisting altitude loop "
+        "and an x/y position cascade, streaming SET_ATTITUDE_TARGET.",
+    )
+    p.add_argument("--url", default="udpin:0.0.0.0:14540",
+                   help="MAVLink connection string (default udpin:0.0.0.0:14540, the offboard "
+                        "API port; also udpout:, tcp:, /dev/ttyUSB0,57600, zenoh:)")  # fmt: skip
+    p.add_argument("--sysid", type=int, default=None, help="target system id (default: first seen)")
+    p.add_argument("--scenario", choices=SCENARIOS, default="hover")
+    p.add_argument("--waypoints", type=Path, metavar="FILE",
+                   help="JSON list of waypoints for --scenario waypoints")  # fmt: skip
+    p.add_argument("--altitude", type=float, default=2.5, help="hover altitude, m (default 2.5)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="scenario seconds to fly (default: the scenario's own)")  # fmt: skip
+    p.add_argument("--rate", type=float, default=100.0, metavar="HZ",
+                   help="setpoint and telemetry rate (default 100; up to 1000)")  # fmt: skip
+    p.add_argument("--lockstep", action="store_true",
+                   help="the vehicle runs --lockstep: set --rate to its lockstep rate (250 Hz "
+                        "for the default 4 ms period)")  # fmt: skip
+    p.add_argument("--max-thrust", type=float, default=None, metavar="N",
+                   help="collective thrust at normalised 1.0 (default: the vehicle's "
+                        "QL_THR_MAX_N parameter)")  # fmt: skip
+    p.add_argument("--mass", type=float, default=None, metavar="KG",
+                   help="vehicle mass (default: QL_MASS_KG)")  # fmt: skip
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="how long to wait for the vehicle's heartbeat (default 10)")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print the flight's figures as JSON")
+    return p
+
+
+def _scenario(args: argparse.Namespace, parser: argparse.ArgumentParser) -> scenarios.Scenario:
+    if args.scenario == "paper":
+        return scenarios.paper()
+    if args.scenario == "hover":
+        return scenarios.hover(args.altitude)
+    if args.scenario == "step":
+        return scenarios.step()
+    if args.waypoints is None:
+        parser.error("--scenario waypoints needs --waypoints FILE")
+    try:
+        return scenarios.waypoints(scenarios.load_waypoints(args.waypoints))
+    except ValueError as exc:
+        parser.error(str(exc))
+    raise AssertionError("unreachable")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
+        parser.error("--rate must be between 1 and 1000 Hz")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        parser.error("--duration must be a positive number of seconds")
+    if (args.max_thrust is None) != (args.mass is None):
+        parser.error("give --max-thrust and --mass together (or neither, to ask the vehicle)")
+    scenario = _scenario(args, parser)
+    vehicle = None
+    if args.max_thrust is not None:
+        try:
+            vehicle = VehicleModel(mass_kg=args.mass, max_thrust_n=args.max_thrust)
+        except ValueError as exc:
+            parser.error(str(exc))
+    config = ProgramConfig(
+        scenario=scenario,
+        rate_hz=args.rate,
+        duration_s=args.duration,
+        lockstep=args.lockstep,
+        heartbeat_timeout_s=args.timeout,
+        vehicle=vehicle,
+        z_start="bumpless" if args.scenario == "paper" else "feedforward",
+        target_system=args.sysid,
+    )
+    try:
+        conn = open_connection(args.url)
+    except LinkError as exc:
+        print(f"quadlink offboard: {exc}", file=sys.stderr)
+        return 2 if "connection string" in str(exc) else 1
+    program = OffboardProgram(conn, config)
+    status = 0
+    try:
+        program.connect()
+        summary = program.fly()
+    except KeyboardInterrupt:
+        program.hand_back()
+        print("quadlink offboard: interrupted; vehicle handed back", file=sys.stderr)
+        summary, status = program.flight.summary(lockstep=config.lockstep), 130
+    except (LinkError, FlightError) as exc:
+        program.hand_back()
+        print(f"quadlink offboard: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        conn.close()
+    if args.json:
+        print(json.dumps({"scenario": scenario.name, **summary}, indent=2))
+    else:
+        settle = summary.get("settle_2pct_s", {})
+        print(f"{scenario.name}: {summary['setpoints']} setpoints in {summary['wall_s']:.1f} s; "
+              f"settle 2% {settle}; handed back in {summary['handback']}")  # fmt: skip
+    return status

@@ -1,0 +1,391 @@
+"""The offboard program: connect, hand-shake as PX4 expects, fly a scenario, hand back.
+
+This is the I/O shell around ``OffboardController``: it owns the MAVLink connection and
+the wall clock, nothing else. The loop is telemetry-driven: each fresh pair of ATTITUDE
+and LOCAL_POSITION_NED (requested at the loop rate) yields one SET_ATTITUDE_TARGET, so
+the same code runs in real time and against a lockstep vehicle, where every setpoint
+advances the simulation by one period and the run is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from quadlink.io.connection import LinkError, MavConnection
+from quadlink.mavlink import px4_modes
+from quadlink.offboard.controller import Estimate, OffboardController, Setpoint, VehicleModel
+from quadlink.offboard.metrics import FlightLog
+from quadlink.offboard.scenarios import Scenario
+
+M = mavlink2
+#: SET_ATTITUDE_TARGET type_mask: ignore the three body rates, use attitude and thrust.
+IGNORE_BODY_RATES = (
+    M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+)
+#: MAVSDK's command defaults (mavlink_command_sender.h): 0.5 s per try, 3 retries.
+COMMAND_TIMEOUT_S = 0.5
+COMMAND_RETRIES = 3
+#: PX4 wants setpoints streaming before OFFBOARD is accepted (> 2 Hz; docs "Offboard
+#: mode"); we stream this long first.
+PRE_STREAM_S = 0.5
+#: "On the ground" for ending a landing scenario without a landed state from the vehicle:
+#: within the paper's fixed settling band (0.01 m) and still.
+GROUND_ALTITUDE_M = 0.01
+GROUND_SPEED_M_S = 0.1
+
+
+class FlightError(Exception):
+    """The vehicle refused or never confirmed a step; str() is one line for the user."""
+
+
+@dataclass(frozen=True, slots=True)
+class ProgramConfig:
+    scenario: Scenario
+    rate_hz: float = 100.0
+    """Setpoint (and requested telemetry) rate."""
+    duration_s: float | None = None
+    """Scenario seconds to fly (None: the scenario's own duration)."""
+    lockstep: bool = False
+    """The vehicle runs in lockstep: no wall-clock pacing, and no end-to-end latency."""
+    heartbeat_timeout_s: float = 10.0
+    vehicle: VehicleModel | None = None
+    """None: ask the vehicle (QL_THR_MAX_N, QL_MASS_KG) and fall back to quadlink's SITL."""
+    z_start: Literal["feedforward", "bumpless"] = "feedforward"
+    target_system: int | None = None
+
+
+@dataclass(slots=True)
+class Telemetry:
+    """The latest of each message the loop needs, with when it arrived (wall, perf_counter)."""
+
+    attitude: Any = None
+    position: Any = None
+    heartbeat: Any = None
+    landed_state: int = M.MAV_LANDED_STATE_UNDEFINED
+    arrived_s: float = 0.0
+    timesync_offset_ns: float | None = None
+    """vehicle clock - our clock (monotonic) at the shortest TIMESYNC round trip yet."""
+    timesync_rtt_ns: float = math.inf
+    acks: dict[int, int] = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return bool(hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> str:
+        hb = self.heartbeat
+        mode = None if hb is None else px4_modes.mode_from_custom_mode(hb.custom_mode)
+        return "?" if mode is None else mode.name
+
+    def estimate(self) -> Estimate:
+        p, a = self.position, self.attitude
+        return Estimate(p.x, p.y, p.z, p.vx, p.vy, p.vz, a.roll, a.pitch, a.yaw)
+
+    @property
+    def stamp_ms(self) -> int:
+        """Vehicle time of the estimate: the newer of its two messages."""
+        return max(self.attitude.time_boot_ms, self.position.time_boot_ms)
+
+    def fresh_since(self, attitude_ms: int, position_ms: int) -> bool:
+        """Both messages are newer than the ones last used: one setpoint per update."""
+        return self.attitude.time_boot_ms > attitude_ms and self.position.time_boot_ms > position_ms
+
+
+class OffboardProgram:
+    """Flies one scenario on one vehicle over one connection."""
+
+    def __init__(
+        self,
+        conn: MavConnection,
+        config: ProgramConfig,
+        *,
+        log: Callable[[str], None] = lambda line: print(line, file=sys.stderr),
+    ) -> None:
+        self.conn = conn
+        self.config = config
+        self.say = log
+        self.tm = Telemetry()
+        self.controller: OffboardController | None = None
+        self.flight = FlightLog()
+        self._last_setpoint: Setpoint | None = None
+        self._in_offboard = False
+        self._keepalive_wall_s = 0.0
+        self._keepalive_stamp_ms = -1
+
+    # --- receiving ---------------------------------------------------------------
+
+    def pump(self, timeout_s: float) -> bool:
+        """Read everything waiting (up to ``timeout_s`` for the first); True if any."""
+        got = False
+        msg = self.conn.recv(timeout_s)
+        while msg is not None:
+            got = True
+            self._apply(msg)
+            msg = self.conn.recv(0.0)
+        return got
+
+    def _apply(self, msg: Any) -> None:
+        if msg.get_srcSystem() != self.conn.target_system:
+            return
+        kind = msg.get_type()
+        tm = self.tm
+        now = time.perf_counter()
+        if kind == "ATTITUDE":
+            tm.attitude, tm.arrived_s = msg, now
+        elif kind == "LOCAL_POSITION_NED":
+            tm.position, tm.arrived_s = msg, now
+        elif kind == "HEARTBEAT" and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
+            tm.heartbeat = msg
+        elif kind == "EXTENDED_SYS_STATE":
+            tm.landed_state = msg.landed_state
+        elif kind == "COMMAND_ACK":
+            tm.acks[msg.command] = msg.result
+        elif kind == "PARAM_VALUE":
+            tm.params[msg.param_id] = msg.param_value
+        elif kind == "TIMESYNC" and msg.tc1 != 0:
+            ours = time.monotonic_ns()
+            rtt = ours - msg.ts1
+            if 0 < rtt <= tm.timesync_rtt_ns:  # NTP's rule: the shortest trip is truest
+                tm.timesync_rtt_ns = rtt
+                tm.timesync_offset_ns = msg.tc1 - (msg.ts1 + rtt / 2)
+        elif kind == "STATUSTEXT":
+            self.say(f"vehicle: {msg.text}")
+
+    # --- commands ----------------------------------------------------------------
+
+    def command(self, command: int, *params: float, keep_streaming: bool = False) -> int:
+        """COMMAND_LONG with MAVSDK's retries; returns the ACK result (FlightError if none)."""
+        values = [*params, *([math.nan] * (7 - len(params)))]
+        for attempt in range(COMMAND_RETRIES + 1):
+            self.tm.acks.pop(command, None)
+            self.conn.mav.command_long_send(self.conn.target_system, self.conn.target_component,
+                                            command, attempt, *values)  # fmt: skip
+            deadline = time.monotonic() + COMMAND_TIMEOUT_S
+            while time.monotonic() < deadline:
+                if keep_streaming:
+                    self._keep_alive()
+                self.pump(0.02)
+                if command in self.tm.acks:
+                    return self.tm.acks[command]
+        raise FlightError(f"no COMMAND_ACK for command {command} after {COMMAND_RETRIES + 1} tries")
+
+    def set_mode(self, mode: str, *, keep_streaming: bool = False) -> None:
+        """DO_SET_MODE to a PX4 mode, confirmed by the ACK and then the heartbeat."""
+        px4 = px4_modes.mode_by_name(mode)
+        assert px4 is not None, mode
+        result = self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              px4.main, px4.sub, keep_streaming=keep_streaming)  # fmt: skip
+        if result != M.MAV_RESULT_ACCEPTED:
+            raise FlightError(f"vehicle refused mode {mode} (result {result})")
+        self._await(lambda: self.tm.mode == mode, f"mode {mode}", keep_streaming)
+
+    def arm(self) -> None:
+        """Arm, confirmed by the ACK (as MAVSDK's action.arm); the heartbeat that shows
+        it is checked by the flight loop, which must not wait for it."""
+        result = self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, keep_streaming=True)
+        if result != M.MAV_RESULT_ACCEPTED:
+            raise FlightError(f"vehicle refused to arm (result {result})")
+
+    def _await(self, condition: Callable[[], bool], what: str, keep_streaming: bool) -> None:
+        deadline = time.monotonic() + 3.0  # three heartbeats
+        while time.monotonic() < deadline:
+            if condition():
+                return
+            if keep_streaming:
+                self._keep_alive()
+            self.pump(0.02)
+        raise FlightError(f"vehicle acknowledged but never reported {what}")
+
+    def request_interval(self, message_id: int, rate_hz: float) -> None:
+        result = self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate_hz)
+        if result != M.MAV_RESULT_ACCEPTED:
+            self.say(f"warning: vehicle refused {rate_hz:g} Hz for message {message_id}")
+
+    def read_param(self, name: str, timeout_s: float = 1.0) -> float | None:
+        self.tm.params.pop(name, None)
+        self.conn.mav.param_request_read_send(self.conn.target_system, self.conn.target_component,
+                                              name.encode(), -1)  # fmt: skip
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and name not in self.tm.params:
+            self.pump(0.05)
+        return self.tm.params.get(name)
+
+    # --- setpoints ----------------------------------------------------------------
+
+    def _send(self, sp: Setpoint, stamp_ms: int) -> None:
+        self.conn.mav.set_attitude_target_send(
+            stamp_ms, self.conn.target_system, self.conn.target_component, IGNORE_BODY_RATES,
+            sp.quaternion, 0.0, 0.0, 0.0, sp.thrust_norm,
+        )  # fmt: skip
+        self._last_setpoint = sp
+
+    def _keep_alive(self) -> None:
+        """Resend the last setpoint at the loop rate, never faster. Against a lockstep
+        vehicle every setpoint is a step, so resend only once the last step's telemetry
+        is in (or after 0.2 s, for a lost datagram): a flood would queue seconds of stale
+        setpoints in front of the real ones."""
+        now = time.perf_counter()
+        stamp = self.tm.stamp_ms if self.tm.attitude and self.tm.position else -1
+        if self.config.lockstep:
+            if stamp <= self._keepalive_stamp_ms and now - self._keepalive_wall_s < 0.2:
+                return
+        elif now - self._keepalive_wall_s < 1.0 / self.config.rate_hz:
+            return
+        self._keepalive_wall_s, self._keepalive_stamp_ms = now, stamp
+        self._resend_setpoint()
+
+    def _resend_setpoint(self) -> None:
+        """Keep PX4's offboard watchdog fed while waiting (a held, level, hover setpoint)."""
+        sp = self._last_setpoint
+        if sp is None:
+            model = self.controller.vehicle if self.controller else VehicleModel()
+            thrust = model.hover_thrust_n if self.tm.position is not None and (
+                -self.tm.position.z > GROUND_ALTITUDE_M) else 0.0  # fmt: skip
+            sp = Setpoint(0.0, 0.0, self._yaw_now(), thrust, thrust / model.max_thrust_n, 0.0)
+        self._send(sp, self.tm.attitude.time_boot_ms if self.tm.attitude else 0)
+
+    def _yaw_now(self) -> float:
+        return self.tm.attitude.yaw if self.tm.attitude is not None else 0.0
+
+    # --- the flight ---------------------------------------------------------------
+
+    def connect(self) -> None:
+        hb = self.conn.wait_vehicle(self.config.heartbeat_timeout_s,
+                                    system_id=self.config.target_system)  # fmt: skip
+        self.tm.heartbeat = hb
+        self.say(f"vehicle {self.conn.target_system} found: {self.tm.mode}")
+        for message_id in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
+            self.request_interval(message_id, self.config.rate_hz)
+        self.request_interval(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0)
+        self.controller = OffboardController(self._vehicle_model(), z_start=self.config.z_start)
+
+    def _vehicle_model(self) -> VehicleModel:
+        if self.config.vehicle is not None:
+            return self.config.vehicle
+        max_thrust = self.read_param("QL_THR_MAX_N")
+        mass = self.read_param("QL_MASS_KG")
+        if max_thrust is None or mass is None:
+            self.say("warning: vehicle has no QL_THR_MAX_N/QL_MASS_KG; assuming quadlink's SITL")
+            return VehicleModel()
+        return VehicleModel(mass_kg=mass, max_thrust_n=max_thrust)
+
+    def fly(self) -> dict[str, Any]:
+        """Arm, OFFBOARD, fly, hand back; returns the flight's figures."""
+        assert self.controller is not None, "connect() first"
+        self._wait_estimate(5.0)
+        self._pre_stream()
+        # OFFBOARD first, then arm: the loop is in charge from the instant the motors
+        # start (and a vehicle held at its initial state is released right under it).
+        self.set_mode("OFFBOARD", keep_streaming=True)
+        self._in_offboard = True
+        if not self.tm.armed:
+            self.arm()
+        self.say("OFFBOARD: flying " + self.config.scenario.name)
+        try:
+            self._loop()
+        finally:
+            self.hand_back()
+        return self.flight.summary(lockstep=self.config.lockstep)
+
+    def _wait_estimate(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while self.tm.attitude is None or self.tm.position is None:
+            if time.monotonic() > deadline:
+                raise FlightError("vehicle sends no ATTITUDE/LOCAL_POSITION_NED (no position?)")
+            if self.config.lockstep:
+                self._keep_alive()
+            self.pump(0.05)
+
+    def _pre_stream(self) -> None:
+        """Stream setpoints for PRE_STREAM_S of *vehicle* time, one per telemetry update,
+        so a lockstep vehicle does not race ahead (and auto-disarm) while we warm up."""
+        start_ms = self.tm.stamp_ms
+        wall_deadline = time.monotonic() + 5.0
+        while self.tm.stamp_ms - start_ms < PRE_STREAM_S * 1000.0:
+            if time.monotonic() > wall_deadline:
+                raise FlightError("vehicle time does not advance while setpoints stream")
+            self._keep_alive()
+            self.pump(1.0 / self.config.rate_hz)
+
+    def _loop(self) -> None:
+        cfg, ctrl, tm = self.config, self.controller, self.tm
+        assert ctrl is not None
+        duration = cfg.duration_s if cfg.duration_s is not None else cfg.scenario.duration_s
+        start_ms = tm.stamp_ms
+        used_ms = -1
+        used_att_ms = used_pos_ms = -1
+        period_ms = 1000.0 / cfg.rate_hz
+        wall_start = time.perf_counter()
+        self._timesync()
+        on_ground_since: float | None = None
+        armed_seen = False
+        while True:
+            if not tm.fresh_since(used_att_ms, used_pos_ms):
+                if not self.pump(0.2):
+                    if cfg.lockstep:
+                        self._resend_setpoint()  # a lost datagram must not stall lockstep
+                    elif time.perf_counter() - tm.arrived_s > 1.0:
+                        raise FlightError("telemetry stopped for 1 s: link lost?")
+                continue
+            t_s = (tm.stamp_ms - start_ms) / 1000.0
+            if t_s > duration:
+                break
+            armed_seen = armed_seen or tm.armed
+            if not armed_seen and time.perf_counter() - wall_start > 3.0:
+                raise FlightError("vehicle acknowledged arming but never reported armed")
+            if tm.mode != "OFFBOARD" or (armed_seen and not tm.armed):
+                raise FlightError(f"vehicle left OFFBOARD at t = {t_s:.1f} s (now {tm.mode}, "
+                                  f"{'armed' if tm.armed else 'disarmed'})")  # fmt: skip
+            dt = (tm.stamp_ms - used_ms) / 1000.0 if used_ms >= 0 else period_ms / 1000.0
+            used_ms = tm.stamp_ms
+            used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
+            est = tm.estimate()
+            target = cfg.scenario.target(t_s)
+            sp = ctrl.update(est, target, min(max(dt, 1e-4), 0.1))
+            self._send(sp, used_ms)
+            sent = time.perf_counter()
+            self.flight.record(t_s, est, target, sp, sent, tm.arrived_s, used_ms,
+                               tm.timesync_offset_ns, tm.timesync_rtt_ns)  # fmt: skip
+            if target.land:
+                near = tm.landed_state == M.MAV_LANDED_STATE_ON_GROUND or (
+                    -est.down_m < GROUND_ALTITUDE_M and abs(est.v_down_m_s) < GROUND_SPEED_M_S
+                )
+                on_ground_since = (on_ground_since or t_s) if near else None
+                if on_ground_since is not None and t_s - on_ground_since > 1.0 and \
+                        t_s > 0.5 * duration:  # fmt: skip
+                    self.say(f"on the ground at t = {t_s:.1f} s")
+                    break
+            if int(t_s) != int(t_s - dt):
+                self._timesync()
+        self.flight.wall_s = time.perf_counter() - wall_start
+
+    def _timesync(self) -> None:
+        self.conn.mav.timesync_send(0, time.monotonic_ns())
+
+    def hand_back(self) -> None:
+        """Never leave the vehicle armed in OFFBOARD with setpoints stopped: Land if it is
+        on the ground (it then disarms), Hold otherwise; both confirmed, streams kept up."""
+        if not self._in_offboard:
+            return
+        on_ground = self.tm.landed_state == M.MAV_LANDED_STATE_ON_GROUND or (
+            self.tm.position is not None and -self.tm.position.z < GROUND_ALTITUDE_M)  # fmt: skip
+        mode = "AUTO.LAND" if on_ground else "AUTO.LOITER"
+        try:
+            self.set_mode(mode, keep_streaming=True)
+            self._in_offboard = False
+            self.flight.handback = mode
+            self.say(f"handed back in {mode}")
+        except (FlightError, LinkError, OSError) as exc:
+            self.say(f"hand-back to {mode} failed: {exc}; the vehicle's failsafe takes over")
