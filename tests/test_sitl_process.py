@@ -222,3 +222,21 @@ def test_bad_command_line_is_one_line_and_exit_2(args: list[str]) -> None:
 def test_sigterm_exits_cleanly(sitl: SitlProcess) -> None:
     out = sitl.stop()
     assert sitl.proc.returncode == 0 and "STOPPED" in out
+
+
+def test_initial_paper_starts_from_eq_3_17_and_holds_until_armed(gcs_port: int) -> None:
+    proc = start_sitl(["--gcs", f"127.0.0.1:{gcs_port}", "--gcs-local-port", "0", "--api",
+                       "none", "--speedup", str(SPEEDUP), "--initial", "paper"])  # fmt: skip
+    try:
+        conn = connect(gcs_port)
+        conn.wait_heartbeat(timeout=10)
+        first = wait_for(conn, "LOCAL_POSITION_NED", 5)
+        later = wait_for(conn, "LOCAL_POSITION_NED", 5, lambda m: m.time_boot_ms > 2000)
+        for m in (first, later):  # z = 6 m rising at 1 m/s, frozen until arming
+            assert (m.z, m.vz) == pytest.approx((-6.0, -1.0))
+        att = wait_for(conn, "ATTITUDE", 5)
+        assert (att.roll, att.pitch, att.yaw) == pytest.approx((0.174, -0.174, -0.174))
+        assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        wait_for(conn, "ATTITUDE", 10, lambda m: abs(m.roll) < 0.02 and abs(m.pitch) < 0.02)
+    finally:
+        proc.kill()

@@ -370,3 +370,24 @@ def test_px4_mode_table() -> None:
     assert modes.mode_from_custom_mode(0x00030000) is modes.POSCTL
     assert modes.mode_by_name("loiter") is modes.AUTO_LOITER
     assert modes.mode_by_name("AUTO.LAND") is modes.AUTO_LAND
+
+
+def test_the_core_stays_sans_io() -> None:
+    """The state machine, its parts and the codec never touch sockets, threads or clocks:
+    only sitl/runner.py, sitl/cli.py and quadlink/io/ do."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    forbidden = {"socket", "asyncio", "threading", "time", "select", "selectors", "signal"}
+    for rel in ("sitl/vehicle.py", "sitl/messages.py", "sitl/autopilot.py", "sitl/parameters.py",
+                "sitl/telemetry.py", "quadlink/mavlink/codec.py",
+                "quadlink/mavlink/px4_modes.py"):  # fmt: skip
+        tree = ast.parse((root / rel).read_text())
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name.split(".")[0] for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module.split(".")[0]]
+            assert not forbidden & set(names), f"{rel} imports {forbidden & set(names)}"
