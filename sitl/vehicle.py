@@ -161,12 +161,16 @@ def vehicle_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
     quad = config.quad
     outer = config.outer
     specs: list[ParamSpec] = []
-    for name, g in zip(("Z", "PHI", "THE", "PSI"), config.gains.channels(), strict=True):
+    channels = (("Z", "altitude z"), ("PHI", "roll phi"), ("THE", "pitch theta"),
+                ("PSI", "yaw psi"))  # fmt: skip
+    for (name, what), g in zip(channels, config.gains.channels(), strict=True):
         lam, alpha, c = gain_param_names(name)
         specs += [
-            ParamSpec(lam, g.lam, f"HOSMC {name} lambda (eq. 3.3)", minimum=0.0, maximum=1e4),
-            ParamSpec(alpha, g.alpha, f"HOSMC {name} alpha (eq. 3.3)", minimum=0.0, maximum=1e4),
-            ParamSpec(c, g.surface_c_per_s, f"HOSMC {name} surface c", minimum=0.0,
+            ParamSpec(lam, g.lam, f"HOSMC {what}: lambda of eq. 3.3 (Table I)", minimum=0.0,
+                      maximum=1e4),
+            ParamSpec(alpha, g.alpha, f"HOSMC {what}: alpha of eq. 3.3 (Table I)", minimum=0.0,
+                      maximum=1e4),
+            ParamSpec(c, g.surface_c_per_s, f"HOSMC {what}: sliding surface c", minimum=0.0,
                       maximum=1e3, unit="1/s"),
         ]  # fmt: skip
     specs += [

@@ -8,6 +8,7 @@ Simulated time runs faster than real time; rates are measured on the vehicle's o
 
 from __future__ import annotations
 
+import signal
 import socket
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from pymavlink import mavutil
 from sitl_harness import (
     REPO,
     SitlProcess,
@@ -240,3 +242,27 @@ def test_initial_paper_starts_from_eq_3_17_and_holds_until_armed(gcs_port: int) 
         wait_for(conn, "ATTITUDE", 10, lambda m: abs(m.roll) < 0.02 and abs(m.pitch) < 0.02)
     finally:
         proc.kill()
+
+
+def test_extra_udpin_and_udpout_endpoints() -> None:
+    listen, out = free_udp_port(), free_udp_port()
+    proc = start_sitl(["--gcs", "none", "--api", "none", "--in", f"udpin:127.0.0.1:{listen}",
+                       "--out", f"udpout:127.0.0.1:{out}", "--speedup", str(SPEEDUP)])  # fmt: skip
+    try:
+        assert proc.ports["in0"] == listen and f"->127.0.0.1:{out}" in proc.ready_line
+        sink = connect(out)  # udpout: the vehicle talks first
+        assert sink.wait_heartbeat(timeout=10)
+        # udpin: silent until a client talks, then it answers that client.
+        client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=255,
+                                            source_component=190, dialect="common")  # fmt: skip
+        client.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        assert client.wait_heartbeat(timeout=10).autopilot == M.MAV_AUTOPILOT_PX4
+        assert command(client, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=(1, 1)) == 0
+    finally:
+        proc.kill()
+
+
+def test_ctrl_c_exits_cleanly(sitl: SitlProcess) -> None:
+    sitl.proc.send_signal(signal.SIGINT)
+    out, err = sitl.proc.communicate(timeout=10)
+    assert sitl.proc.returncode == 0 and "STOPPED" in out and "Traceback" not in err
