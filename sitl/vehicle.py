@@ -562,7 +562,7 @@ class Vehicle:
                 assert pos.velocity_m_s is not None
                 vx, vy, vz = pos.velocity_m_s
                 self._hold_xy = (float(state[X]), float(state[Y]))
-                self.z_ref.target_m = self.z_ref.z_m + vz * dt * 2.0
+                self.z_ref.target_m = self.z_ref.z_m + vz * dt  # ramps at vz
                 phi, theta = ap.velocity_to_tilt(state, vx, vy, psi)
             if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
                 return ap.idle()

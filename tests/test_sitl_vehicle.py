@@ -391,3 +391,31 @@ def test_the_core_stays_sans_io() -> None:
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module.split(".")[0]]
             assert not forbidden & set(names), f"{rel} imports {forbidden & set(names)}"
+
+
+def test_offboard_position_and_velocity_setpoints(client: Client) -> None:
+    v = client.vehicle
+
+    def position(x: float, y: float, z: float):  # noqa: ANN202 - NED, yaw 0
+        return M.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b0000_1001_1111_1000, x, y, z, 0, 0, 0, 0, 0, 0,
+            0.0, 0.0)  # fmt: skip
+
+    client.send(position(1.0, 2.0, -3.0))
+    assert client.set_mode(modes.OFFBOARD) == M.MAV_RESULT_ACCEPTED
+    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    for _ in range(300):  # 15 s at 20 Hz
+        client.send(position(1.0, 2.0, -3.0))
+        client.advance(0.05)
+    lpos = client.take("LOCAL_POSITION_NED")[-1]
+    assert (lpos.x, lpos.y, lpos.z) == pytest.approx((1.0, 2.0, -3.0), abs=0.1)
+    # Velocity only: 0.5 m/s north, 0.2 m/s up (NED vz = -0.2) for 4 s.
+    velocity = M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b0000_1101_1100_0111, 0, 0, 0, 0.5, 0.0, -0.2, 0, 0, 0,
+        0.0, 0.0)  # fmt: skip
+    for _ in range(80):
+        client.send(velocity)
+        client.advance(0.05)
+    lpos = client.take("LOCAL_POSITION_NED")[-1]
+    assert lpos.vx == pytest.approx(0.5, abs=0.1) and lpos.vz == pytest.approx(-0.2, abs=0.05)
+    assert v.mode is modes.OFFBOARD
