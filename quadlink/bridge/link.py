@@ -58,7 +58,7 @@ class ZenohConnection(MavConnection):
         except BridgeError as exc:
             raise LinkError(f"{endpoint}: {exc}") from None
         self._queue: DropOldestQueue[Any] = DropOldestQueue(_QUEUE_SIZE)
-        self._publisher = self._session.declare_publisher(self.keys.raw_in, express=True)
+        self._publisher = self._session.declare_publisher(self.keys.raw_in)
         self._subscriber = self._session.declare_subscriber(self.keys.raw_out, self._queue.put)
         self.mav: mavlink2.MAVLink = mavlink2.MAVLink(
             _ZenohWriter(self._publisher), srcSystem=source_system, srcComponent=source_component

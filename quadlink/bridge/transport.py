@@ -47,6 +47,8 @@ Address = tuple[str, int]
 
 #: Largest UDP payload we read (MAVLink 2 frames are at most 280 bytes; be generous).
 _UDP_MAX = 65535
+#: Receive buffer asked for: about 4000 small datagrams on Linux.
+_RCVBUF = 4 * 1024 * 1024
 
 
 class BridgeError(Exception):
@@ -121,6 +123,8 @@ class UdpLink:
         self._max_peers = max_peers
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
+            # Room for a telemetry burst while Zenoh is busy (the kernel caps it at rmem_max).
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _RCVBUF)
             if endpoint.kind == "udpin":
                 self._sock.bind((endpoint.host, endpoint.port))
                 self._peers: tuple[Address, ...] = ()
@@ -252,8 +256,9 @@ class Bridge:
         if pub is None:
             if len(self._pubs) >= 4096:  # a flood of distinct (sysid, compid, name) keys
                 return None
+            # Batched (not express): as fast at 1 kHz, and no drops in a 10 kHz burst.
             pub = self._session.declare_publisher(
-                key, express=True, congestion_control=zenoh.CongestionControl.DROP
+                key, congestion_control=zenoh.CongestionControl.DROP
             )
             self._pubs[key] = pub
         return pub
