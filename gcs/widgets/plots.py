@@ -2,7 +2,7 @@
 
 The model keeps every sample; this view draws only the last ``window_s`` seconds, and only
 when the app refreshes it (10-20 Hz), so the drawing cost is fixed whatever the message
-rate. Sparkline buckets the samples into the widget's width itself.
+rate; ``Chart`` bins the samples into its width by time.
 """
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ import bisect
 
 from textual.app import ComposeResult
 from textual.containers import Vertical
-from textual.widgets import Label, Sparkline, Static
+from textual.widgets import Label, Static
 
 from gcs.model import PLOT_GROUPS, VehicleModel
+from gcs.widgets.chart import Chart
 from gcs.widgets.dashboard import fmt
 
 #: Units for the series names (the model's names carry them; this is the label text).
@@ -29,6 +30,8 @@ _LABELS = {
     "rotor3_us": "rotor 3 (µs)",
     "rotor4_us": "rotor 4 (µs)",
 }
+
+_COLORS = ("green", "cyan", "magenta", "yellow", "bright_blue")
 
 #: Plot windows offered by + and - (seconds of history).
 WINDOWS_S = (5.0, 10.0, 20.0, 60.0)
@@ -69,9 +72,9 @@ class PlotsView(Vertical):
     def _rebuild(self) -> None:
         rows = self.query_one("#plot-rows", Vertical)
         rows.remove_children()
-        for name in PLOT_GROUPS[self.group]:
+        for i, name in enumerate(PLOT_GROUPS[self.group]):
             rows.mount(Label(id=f"lbl-{name}", classes="plot-label"))
-            rows.mount(Sparkline([], id=f"spk-{name}", summary_function=max))
+            rows.mount(Chart(_COLORS[i % len(_COLORS)], id=f"chart-{name}"))
         self._built_for = self.group
 
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
@@ -88,13 +91,14 @@ class PlotsView(Vertical):
         for name in PLOT_GROUPS[self.group]:
             series = vehicle.series[name]
             t_s = list(series.t_s)
-            values = list(series.v)[bisect.bisect_left(t_s, start_s) :]
+            values = list(series.v)
             try:
-                spark = self.query_one(f"#spk-{name}", Sparkline)
+                chart = self.query_one(f"#chart-{name}", Chart)
                 label = self.query_one(f"#lbl-{name}", Label)
             except Exception:  # noqa: BLE001 - mid-rebuild
                 return
-            spark.data = values
+            chart.plot(t_s, values, now_s, self.window_s)
+            values = values[bisect.bisect_left(t_s, start_s) :]
             if values:
                 label.update(
                     f"{_LABELS[name]}  [b]{fmt(values[-1], '.2f')}[/b]  "
