@@ -266,3 +266,15 @@ def test_ctrl_c_exits_cleanly(sitl: SitlProcess) -> None:
     sitl.proc.send_signal(signal.SIGINT)
     out, err = sitl.proc.communicate(timeout=10)
     assert sitl.proc.returncode == 0 and "STOPPED" in out and "Traceback" not in err
+
+
+def test_port_in_use_is_one_line_and_exit_1() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("0.0.0.0", 0))
+        port = taken.getsockname()[1]
+        result = subprocess.run(
+            [sys.executable, "-m", "quadlink.cli", "sitl", "--gcs-local-port", str(port),
+             "--api", "none"], cwd=REPO, capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+    assert result.returncode == 1 and "READY" not in result.stdout
+    assert len(result.stderr.strip().splitlines()) == 1 and "cannot bind" in result.stderr
