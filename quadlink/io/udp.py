@@ -15,6 +15,10 @@ from dataclasses import dataclass
 
 Address = tuple[str, int]
 
+#: Bytes asyncio may hold back when the socket buffer is full before sends are dropped:
+#: a datagram link drops under overload instead of queueing without bound.
+MAX_BUFFERED_BYTES = 1 << 20
+
 
 @dataclass(frozen=True, slots=True)
 class UdpEndpointSpec:
@@ -88,6 +92,9 @@ class UdpEndpoint(asyncio.DatagramProtocol):
     def send(self, data: bytes) -> None:
         transport = self._transport
         if transport is None or transport.is_closing():
+            return
+        if transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:
+            self.send_errors += 1  # the kernel is not taking more: drop, as a radio would
             return
         for addr in self.destinations():
             try:
