@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from quadlink.control.hosmc import PAPER_GAINS, HosmcGains
+from quadlink.control.hosmc import HosmcGains, actuator_limited_gains
 from quadlink.control.supertwisting import SuperTwistingGains
 from quadlink.frames import euler_ned_to_nwu, quaternion_to_euler, wrap_angle
 from quadlink.mavlink import px4_modes as modes
@@ -95,7 +95,8 @@ class VehicleConfig:
     """Plant and inner-loop rate; also the fastest any stream can go."""
     quad: QuadParams = PAPER_PARAMS
     model: ModelOptions = field(default_factory=ModelOptions)
-    gains: HosmcGains = PAPER_GAINS
+    gains: HosmcGains = field(default_factory=lambda: actuator_limited_gains(PAPER_PARAMS))
+    """Table I with U_M at the rotors' limits (anti-windup; see actuator_limited_gains)."""
     outer: OuterLoopGains = field(default_factory=OuterLoopGains)
     initial_state: tuple[float, ...] | None = None
     """Paper-frame 12-state to start from; None: at rest on the ground at home."""

@@ -1,0 +1,160 @@
+"""``quadlink offboard`` flying a real ``quadlink sitl`` over loopback UDP."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sitl_harness import REPO, SitlProcess, connect, free_udp_port, start_sitl, wait_for
+
+from quadlink.mavlink.px4_modes import mode_from_custom_mode
+from sitl.paper import VARIANTS, run_variant
+
+LOCKSTEP_RATE_HZ = "250"  # the SITL's default 4 ms lockstep period
+
+
+def _offboard_cmd(api_port: int, *args: str) -> list[str]:
+    return [sys.executable, "-m", "quadlink.cli", "offboard", "--url",
+            f"udpin:127.0.0.1:{api_port}", *args]  # fmt: skip
+
+
+def _run_offboard(api_port: int, *args: str, timeout_s: float = 240) -> dict:  # type: ignore[type-arg]
+    proc = subprocess.run(_offboard_cmd(api_port, *args, "--json"), cwd=REPO,
+                          capture_output=True, text=True, timeout=timeout_s)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+@pytest.fixture
+def vehicle(request: pytest.FixtureRequest) -> Iterator[tuple[SitlProcess, int, int]]:
+    """A SITL on free loopback ports: (process, api port, gcs port). Extra CLI args come
+    from ``@pytest.mark.parametrize('vehicle', [[...]], indirect=True)``."""
+    api, gcs = free_udp_port(), free_udp_port()
+    extra = list(getattr(request, "param", []))
+    sitl = start_sitl(["--api", f"127.0.0.1:{api}", "--gcs", f"127.0.0.1:{gcs}",
+                       "--api-local-port", "0", "--gcs-local-port", "0", "--bind", "127.0.0.1",
+                       *extra])  # fmt: skip
+    try:
+        yield sitl, api, gcs
+    finally:
+        sitl.stop()
+
+
+@pytest.mark.parametrize("vehicle", [["--lockstep", "--initial", "paper"]], indirect=True)
+def test_paper_scenario_over_mavlink_matches_the_in_process_run(vehicle) -> None:  # type: ignore[no-untyped-def]
+    _, api, _ = vehicle
+    flight = _run_offboard(api, "--scenario", "paper", "--lockstep", "--rate", LOCKSTEP_RATE_HZ)
+    in_process = run_variant(VARIANTS["paper-realizable"]).metrics
+    # Same reading, same vehicle model; the z loop runs at 250 Hz instead of 1 kHz.
+    assert flight["settle_2pct_s"]["z"] == pytest.approx(in_process["settle_2pct_s"]["z"], rel=0.02)
+    for angle in ("phi", "theta", "psi"):
+        assert flight["settle_2pct_s"][angle] < 2.0
+    assert flight["peak_abs"]["U1"] < 12.0
+    assert flight["handback"] == "AUTO.LAND"
+    assert flight["final"]["z_m"] < 0.01
+
+
+@pytest.mark.parametrize("vehicle", [["--lockstep"]], indirect=True)
+def test_hover_holds_altitude_for_30_simulated_seconds(vehicle) -> None:  # type: ignore[no-untyped-def]
+    _, api, gcs = vehicle
+    flight = _run_offboard(api, "--scenario", "hover", "--altitude", "2.5", "--duration", "42",
+                           "--lockstep", "--rate", LOCKSTEP_RATE_HZ)  # fmt: skip
+    assert flight["altitude_error_last_30s_m"]["max"] < 0.05  # the stated band: +-5 cm
+    assert flight["sim_s"] == pytest.approx(42.0, abs=0.1)
+    assert flight["handback"] == "AUTO.LOITER"
+    gcs_link = connect(gcs)
+    hb = wait_for(gcs_link, "HEARTBEAT", 10.0, lambda m: m.get_srcComponent() == 1)
+    assert mode_from_custom_mode(hb.custom_mode).name == "AUTO.LOITER"
+    assert hb.base_mode & 128, "handed back armed in Hold, not dropped"
+
+
+@pytest.mark.parametrize("vehicle", [["--lockstep"]], indirect=True)
+def test_flies_to_waypoints_from_a_file(vehicle, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    _, api, _ = vehicle
+    path = tmp_path / "square.json"
+    path.write_text(json.dumps([
+        {"north_m": 2.0, "east_m": 0.0, "altitude_m": 2.0, "hold_s": 3},
+        {"north_m": 2.0, "east_m": 2.0, "altitude_m": 3.0, "yaw_deg": 90, "hold_s": 6},
+    ]))  # fmt: skip
+    flight = _run_offboard(api, "--scenario", "waypoints", "--waypoints", str(path),
+                           "--lockstep", "--rate", LOCKSTEP_RATE_HZ)  # fmt: skip
+    assert flight["final"]["z_m"] == pytest.approx(3.0, abs=0.05)
+    assert abs(flight["final"]["psi_err_rad"]) < 0.02
+
+
+def _watch_mode(link, timeout_s: float, wanted) -> tuple[str, int]:  # type: ignore[no-untyped-def]
+    """Until a vehicle heartbeat's mode satisfies ``wanted``: (mode, vehicle time ms)."""
+    deadline = time.monotonic() + timeout_s
+    last_ms = 0
+    while time.monotonic() < deadline:
+        msg = link.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.2)
+        if msg is None:
+            continue
+        if msg.get_type() == "ATTITUDE":
+            last_ms = msg.time_boot_ms
+        elif msg.get_srcComponent() == 1:
+            mode = mode_from_custom_mode(msg.custom_mode)
+            if mode is not None and wanted(mode.name):
+                return mode.name, last_ms
+    raise AssertionError("mode never reached")
+
+
+def test_killing_the_offboard_program_trips_the_failsafe(vehicle) -> None:  # type: ignore[no-untyped-def]
+    _, api, gcs = vehicle
+    gcs_link = connect(gcs)
+    proc = subprocess.Popen(_offboard_cmd(api, "--scenario", "hover", "--duration", "60"),
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    try:
+        _watch_mode(gcs_link, 20.0, lambda m: m == "OFFBOARD")
+        wait_for(gcs_link, "LOCAL_POSITION_NED", 10.0, lambda m: m.z < -1.0)
+        last = wait_for(gcs_link, "ATTITUDE", 2.0)
+        proc.kill()
+        killed_ms = last.time_boot_ms
+    finally:
+        proc.kill()
+        proc.wait()
+    mode, at_ms = _watch_mode(gcs_link, 5.0, lambda m: m != "OFFBOARD")
+    assert mode in ("AUTO.LOITER", "AUTO.LAND")
+    # COM_OF_LOSS_T is 1 s; the heartbeat that shows the change comes at most 1 s later.
+    assert (at_ms - killed_ms) / 1000.0 < 1.0 + 1.0 + 0.1
+
+
+def test_ctrl_c_hands_the_vehicle_back_in_hold(vehicle) -> None:  # type: ignore[no-untyped-def]
+    _, api, gcs = vehicle
+    gcs_link = connect(gcs)
+    proc = subprocess.Popen(_offboard_cmd(api, "--scenario", "hover", "--duration", "60"),
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    try:
+        _watch_mode(gcs_link, 20.0, lambda m: m == "OFFBOARD")
+        wait_for(gcs_link, "LOCAL_POSITION_NED", 10.0, lambda m: m.z < -1.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=15)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == 130, err
+    assert "handed back in AUTO.LOITER" in err and "Traceback" not in err
+    mode, _ = _watch_mode(gcs_link, 5.0, lambda m: m != "OFFBOARD")
+    assert mode == "AUTO.LOITER"
+
+
+@pytest.mark.parametrize("args,code,needle", [
+    (["--url", "udpin:localhost"], 2, "needs HOST:PORT"),
+    (["--url", "bogus"], 2, "bad connection string"),
+    (["--rate", "5000"], 2, "--rate"),
+    (["--scenario", "waypoints"], 2, "--waypoints"),
+    (["--url", "udpin:127.0.0.1:9", "--timeout", "1"], 1, "no heartbeat"),
+])  # fmt: skip
+def test_user_mistakes_get_one_line(args: list[str], code: int, needle: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "quadlink.cli", "offboard", *args], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == code
+    assert needle in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) <= 2
