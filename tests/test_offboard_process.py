@@ -108,8 +108,12 @@ def _watch_mode(link, timeout_s: float, wanted) -> tuple[str, int]:  # type: ign
 def test_killing_the_offboard_program_trips_the_failsafe(vehicle) -> None:  # type: ignore[no-untyped-def]
     _, api, gcs = vehicle
     gcs_link = connect(gcs)
-    proc = subprocess.Popen(_offboard_cmd(api, "--scenario", "hover", "--duration", "60"),
-                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    proc = subprocess.Popen(
+        _offboard_cmd(api, "--scenario", "hover", "--duration", "60"),
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:
         _watch_mode(gcs_link, 20.0, lambda m: m == "OFFBOARD")
         wait_for(gcs_link, "LOCAL_POSITION_NED", 10.0, lambda m: m.z < -1.0)
