@@ -62,11 +62,12 @@ class BridgeProcess:
         return self.proc.returncode, "".join(self.stderr)
 
 
-def start_bridge(*extra: str, timeout_s: float = 30.0) -> BridgeProcess:
+def start_bridge(*extra: str, url: str | None = None, timeout_s: float = 30.0) -> BridgeProcess:
+    """A bridge on a free Zenoh port; on a free UDP port too unless ``url`` says otherwise."""
     udp, tcp = free_udp_port(), free_tcp_port()
     endpoint = f"tcp/127.0.0.1:{tcp}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "quadlink.cli", "bridge", "--url", f"udpin:127.0.0.1:{udp}",
+        [sys.executable, "-m", "quadlink.cli", "bridge", "--url", url or f"udpin:127.0.0.1:{udp}",
          "--zenoh-listen", endpoint, *extra],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=dict(os.environ, PYTHONUNBUFFERED="1"),

@@ -135,11 +135,26 @@ class UdpLink:
             self._sock.close()
             raise BridgeError(f"cannot open {endpoint}: {exc.strerror or exc}") from None
         self._fixed = self._peers
+        self._codec = MavlinkCodec(255, 190)  # decode only: the ids are never sent
         self.send_errors = 0
 
     @property
     def local_port(self) -> int:
         return self._sock.getsockname()[1]
+
+    def read(self, timeout_s: float) -> tuple[list[bytes], list[MavlinkMessage]] | None:
+        """One datagram as (raw samples, decoded messages), or None after ``timeout_s``.
+
+        The raw sample is the datagram itself, so frames of unknown ids and signatures pass.
+        """
+        data = self.recv(timeout_s)
+        if data is None:
+            return None
+        return [data], self._codec.decode(data)
+
+    @property
+    def undecodable(self) -> int:
+        return self._codec.counters.dropped
 
     def recv(self, timeout_s: float) -> bytes | None:
         """One datagram, or None after ``timeout_s``."""
@@ -168,6 +183,66 @@ class UdpLink:
 
     def close(self) -> None:
         self._sock.close()
+
+
+class StreamLink:
+    """TCP or serial MAVLink through pymavlink's mavutil (ports, baud, reconnects).
+
+    A byte stream has no datagram boundaries, so a parser keeps its state across reads
+    and each valid frame is one raw sample (frames the common dialect cannot check are
+    dropped and counted: on a stream they cannot be told from noise).
+    """
+
+    def __init__(self, endpoint: Endpoint) -> None:
+        from pymavlink import mavutil
+
+        self.endpoint = endpoint
+        try:
+            self._conn: Any = mavutil.mavlink_connection(
+                endpoint.mavutil_string(), baud=endpoint.baud, dialect="common",
+                autoreconnect=endpoint.kind == "tcp", source_system=255, source_component=190,
+            )  # fmt: skip
+        except ImportError as exc:
+            raise BridgeError(f"{endpoint}: needs {exc.name} (pip install pyserial)") from None
+        except Exception as exc:  # noqa: BLE001 - serial.SerialException, socket errors, ...
+            raise BridgeError(f"cannot open {endpoint}: {_one_line(exc)}") from None
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.undecodable = 0
+        self.send_errors = 0
+
+    @property
+    def local_port(self) -> int:
+        return self.endpoint.port
+
+    def read(self, timeout_s: float) -> tuple[list[bytes], list[MavlinkMessage]] | None:
+        """The frames completed by the next chunk of bytes, or None after ``timeout_s``."""
+        try:
+            if not self._conn.select(timeout_s):
+                return None
+            data = self._conn.recv(4096)
+        except OSError:
+            return None  # a dropped TCP peer: mavutil reconnects on the next read
+        if not data:
+            return None
+        good: list[MavlinkMessage] = []
+        for msg in self._parser.parse_buffer(bytes(data)) or []:
+            if msg.get_type() == "BAD_DATA":
+                self.undecodable += 1
+            else:
+                good.append(msg)
+        return [bytes(m.get_msgbuf()) for m in good], good
+
+    def send(self, data: bytes) -> int:
+        try:
+            self._conn.write(data)
+        except OSError:
+            self.send_errors += 1
+            return 0
+        return 1
+
+    def close(self) -> None:
+        self._conn.close()
 
 
 @dataclass(frozen=True, slots=True)
@@ -224,10 +299,10 @@ class Bridge:
             endpoint = parse_endpoint(config.url)
         except ValueError as exc:
             raise BridgeError(str(exc)) from None
-        if endpoint.kind not in ("udpin", "udpout"):
-            raise BridgeError(f"{endpoint}: the bridge speaks MAVLink over UDP only (for now)")
-        self._link = UdpLink(endpoint)
-        self._codec = MavlinkCodec(config.source_system, config.source_component)
+        if endpoint.kind == "zenoh":
+            raise BridgeError("--url is the MAVLink side: a UDP, TCP or serial link, not zenoh:")
+        udp = endpoint.kind in ("udpin", "udpout")
+        self._link: UdpLink | StreamLink = UdpLink(endpoint) if udp else StreamLink(endpoint)
         try:
             self._session = open_session(config.zenoh)
         except BridgeError:
@@ -281,12 +356,14 @@ class Bridge:
         next_check = 0.0
         try:
             while not stop.is_set():
-                data = self._link.recv(0.1)
+                got = self._link.read(0.1)
                 now = self._clock()
-                if data is not None:
-                    self.counters.frames_up += 1
-                    raw_pub.put(data)
-                    for msg in self._codec.decode(data):
+                if got is not None:
+                    raw, messages = got
+                    for data in raw:
+                        self.counters.frames_up += 1
+                        raw_pub.put(data)
+                    for msg in messages:
                         self._publish_decoded(out_pub, msg, now)
                 if now >= next_check:
                     next_check = now + 0.1
@@ -362,11 +439,11 @@ class Bridge:
     def summary(self) -> str:
         c = self.counters
         return (
-            f"bridge: {c.frames_up} datagrams / {c.messages_up} messages up, "
+            f"bridge: {c.frames_up} raw samples / {c.messages_up} messages up, "
             f"{c.raw_down} raw + {c.json_down} JSON down, {c.bad_json} bad JSON, "
             f"{self._inbound.dropped} inbound dropped, {c.no_peer} with no vehicle to send to, "
-            f"{self._codec.counters.dropped} undecodable"
+            f"{self._link.undecodable} undecodable"
         )
 
 
-__all__ = ["Bridge", "BridgeConfig", "BridgeError", "DropOldestQueue", "UdpLink", "mavlink2"]
+__all__ = ["Bridge", "BridgeConfig", "BridgeError", "DropOldestQueue", "StreamLink", "UdpLink"]
