@@ -257,6 +257,20 @@ def test_two_vehicles_are_told_apart_by_key_and_liveliness(
         hbs.wait(lambda s: by_key.setdefault(str(s.key_expr), body(s)["header"]["system_id"])
                  and len(by_key) == 2, 10, "heartbeats of both vehicles")  # fmt: skip
         assert by_key == {"mavlink/1/1/HEARTBEAT": 1, "mavlink/2/1/HEARTBEAT": 2}
+        # One bridge port, two vehicles: a command reaches the one it targets, not the other.
+        pub = peer.declare_publisher("mavlink/in")
+        matched = threading.Event()
+        listener = pub.declare_matching_listener(lambda st: st.matching and matched.set())
+        assert matched.wait(10) or pub.matching_status
+        arm = {"type": "COMMAND_LONG", "target_system": 2, "target_component": 1,
+               "command": M.MAV_CMD_COMPONENT_ARM_DISARM, "param1": 1}  # fmt: skip
+        pub.put(json.dumps({"message": arm}))
+        armed = lambda s: bool(body(s)["message"]["base_mode"]["bits"] & ARMED)  # noqa: E731
+        hbs.wait(lambda s: str(s.key_expr) == "mavlink/2/1/HEARTBEAT" and armed(s), 5,
+                 "vehicle 2 armed")  # fmt: skip
+        one = hbs.wait(lambda s: str(s.key_expr) == "mavlink/1/1/HEARTBEAT", 5, "vehicle 1 HB")
+        assert not armed(one)
+        listener.undeclare()
         second.stop()
         gone = alive.wait(lambda s: s.kind == zenoh.SampleKind.DELETE, 10, "a token withdrawn")
         assert str(gone.key_expr) == "mavlink/2/alive"
