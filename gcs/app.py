@@ -21,6 +21,7 @@ from rich.text import Text
 from textual.app import App, ComposeResult, SystemCommand
 from textual.binding import Binding
 from textual.containers import Grid
+from textual.css.query import NoMatches
 from textual.screen import Screen
 from textual.widgets import Footer, Static, TabbedContent, TabPane
 
@@ -39,12 +40,13 @@ from gcs.widgets.dialogs import ConfirmScreen, InputScreen, PickScreen
 from gcs.widgets.link import LinkView
 from gcs.widgets.messages import MessagesView
 from gcs.widgets.params import ParamsView
-from gcs.widgets.plots import PlotsView
+from gcs.widgets.plots import PlotsView, TrendsPanel
 from quadlink.io.connection import open_connection
 from quadlink.mavlink import px4_modes
 
-#: Width from which the dashboard uses three columns instead of two.
+#: Terminal size from which the dashboard uses three columns and shows trend charts.
 WIDE_COLUMNS = 150
+TALL_ROWS = 40
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,6 +64,44 @@ class GcsConfig:
     own_system_id: int = 255
     """GCS identity (QGC's 255/190, contract §1)."""
     own_component_id: int = 190
+
+
+class MainScreen(Screen[None]):
+    """Top bar, the tabs, the footer. Queried through ``app.main`` so refreshes keep
+    working while a dialog is on top."""
+
+    def compose(self) -> ComposeResult:
+        yield Static(id="topbar")
+        with TabbedContent(initial="dash"):
+            with TabPane("Dash", id="dash"), Grid(id="dash-grid"):
+                yield StatusPanel(id="p-status")
+                yield AttitudePanel(id="p-attitude")
+                yield PositionPanel(id="p-position")
+                yield SetpointPanel(id="p-setpoint")
+                yield RotorPanel(id="p-rotors")
+                yield ControllerPanel(id="p-controller")
+                yield TrendsPanel(id="p-trends")
+            with TabPane("Plots", id="plots"):
+                yield PlotsView(id="plots-view")
+            with TabPane("Link", id="link"):
+                yield LinkView(id="link-view")
+            with TabPane("Msgs", id="msgs"):
+                yield MessagesView(id="msgs-view")
+            with TabPane("Params", id="params"):
+                yield ParamsView(id="params-view")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self._fit_layout(self.app.size.width, self.app.size.height)
+
+    def on_resize(self, event: Any) -> None:
+        self._fit_layout(event.size.width, event.size.height)
+
+    def _fit_layout(self, width: int, height: int) -> None:
+        """No media queries in TCSS: pick the dashboard layout from the terminal size."""
+        grid = self.query_one("#dash-grid", Grid)
+        grid.set_class(width >= WIDE_COLUMNS, "wide")
+        grid.set_class(width >= WIDE_COLUMNS and height >= TALL_ROWS, "tall")
 
 
 class GcsApp(App[None]):
@@ -99,42 +139,22 @@ class GcsApp(App[None]):
         """(refresh time, ATTITUDE time_boot_ms, its receive time) at each dashboard draw:
         the age of the newest sample on screen, for the load test and ``quadlink bench``."""
         self.refreshes = 0
+        self.main = MainScreen()
+        self._refresh_timer: Any = None
 
     # -- layout ------------------------------------------------------------------------------
 
-    def compose(self) -> ComposeResult:
-        yield Static(id="topbar")
-        with TabbedContent(initial="dash"):
-            with TabPane("Dash", id="dash"), Grid(id="dash-grid"):
-                yield StatusPanel(id="p-status")
-                yield AttitudePanel(id="p-attitude")
-                yield PositionPanel(id="p-position")
-                yield SetpointPanel(id="p-setpoint")
-                yield RotorPanel(id="p-rotors")
-                yield ControllerPanel(id="p-controller")
-            with TabPane("Plots", id="plots"):
-                yield PlotsView(id="plots-view")
-            with TabPane("Link", id="link"):
-                yield LinkView(id="link-view")
-            with TabPane("Msgs", id="msgs"):
-                yield MessagesView(id="msgs-view")
-            with TabPane("Params", id="params"):
-                yield ParamsView(id="params-view")
-        yield Footer()
+    def get_default_screen(self) -> Screen:
+        return self.main
 
     def on_mount(self) -> None:
         self.reader.start()
-        self.set_interval(1.0 / self.config.refresh_hz, self.refresh_views)
-        self._fit_columns(self.size.width)
+        self._refresh_timer = self.set_interval(1.0 / self.config.refresh_hz, self.refresh_views)
 
     def on_unmount(self) -> None:
+        if self._refresh_timer is not None:
+            self._refresh_timer.stop()
         self.reader.stop()
-
-    def on_resize(self, event: Any) -> None:
-        self._fit_columns(event.size.width)
-
-    def _fit_columns(self, width: int) -> None:
-        self.query_one("#dash-grid", Grid).set_class(width >= WIDE_COLUMNS, "wide")
 
     # -- drawing -----------------------------------------------------------------------------
 
@@ -150,22 +170,28 @@ class GcsApp(App[None]):
         return None
 
     def refresh_views(self) -> None:
+        try:
+            self._refresh_views()
+        except NoMatches:
+            pass  # the main screen is still being built, or already torn down
+
+    def _refresh_views(self) -> None:
         now_s = time.monotonic()
-        active = self.query_one(TabbedContent).active
+        active = self.main.query_one(TabbedContent).active
         with self.lock:
             vehicle = self.current_vehicle()
             self._draw_topbar(vehicle, now_s)
             if active == "dash":
-                for panel in self.query("#dash-grid > *"):
+                for panel in self.main.query("#dash-grid > *"):
                     panel.show(vehicle, now_s)  # type: ignore[attr-defined]
             elif active == "plots":
-                self.query_one(PlotsView).show(vehicle, now_s)
+                self.main.query_one(PlotsView).show(vehicle, now_s)
             elif active == "link":
-                self.query_one(LinkView).show(vehicle, now_s, self._link_extra())
+                self.main.query_one(LinkView).show(vehicle, now_s, self._link_extra())
             elif active == "params":
-                self.query_one(ParamsView).show(vehicle, now_s)
+                self.main.query_one(ParamsView).show(vehicle, now_s)
             # the log appends only new lines: keep it current even when hidden
-            self.query_one(MessagesView).show(vehicle, now_s)
+            self.main.query_one(MessagesView).show(vehicle, now_s)
             if vehicle is not None and vehicle.attitude_stamp_ms >= 0:
                 rx_s = vehicle.types["ATTITUDE"].last_s
                 self.shown_samples.append((now_s, vehicle.attitude_stamp_ms, rx_s))
@@ -197,7 +223,7 @@ class GcsApp(App[None]):
             t.append("  ● REC", style="bold red")
         if self.reader.error:
             t.append(f"  {self.reader.error}", style="bold red")
-        self.query_one("#topbar", Static).update(t)
+        self.main.query_one("#topbar", Static).update(t)
 
     # -- commands ----------------------------------------------------------------------------
 
@@ -290,7 +316,7 @@ class GcsApp(App[None]):
             self.notify(f"recording to {path}")
 
     def action_tab(self, tab: str) -> None:
-        self.query_one(TabbedContent).active = tab
+        self.main.query_one(TabbedContent).active = tab
 
     def on_params_view_edit_requested(self, event: ParamsView.EditRequested) -> None:
         vehicle = self.current_vehicle()

@@ -216,13 +216,26 @@ def test_main_screen_snapshot_at_80x24_and_200x50(rig: Rig, tmp_path: Path) -> N
             await until(
                 pilot, lambda: "M4" in str(app.query_one("#p-rotors").render()), 5, "rotors"
             )
-            await pilot.pause()
+            wide = size[0] >= 150
+
+            def laid_out() -> bool:
+                """Every shown panel fits on screen, in the layout for this size."""
+                grid = app.query_one("#dash-grid")
+                panels = [w for w in app.query("#dash-grid > *") if w.display]
+                return (
+                    grid.has_class("wide") is wide
+                    and app.query_one("#p-trends").display is (size == (200, 50))
+                    and all(
+                        p.region.width >= 30
+                        and p.region.height >= 6
+                        and p.region.bottom <= size[1] - 1
+                        for p in panels
+                    )
+                    and len(panels) == (7 if size == (200, 50) else 6)
+                )
+
+            await until(pilot, laid_out, 3, f"dashboard layout at {size}")
             path = app.save_screenshot(path=str(tmp_path), filename=f"main{size[0]}.svg")
-            assert app.query_one("#dash-grid").has_class("wide") is (size[0] >= 150)
-            # every panel fits: its region lies inside the screen
-            for panel in app.query("#dash-grid > *"):
-                r = panel.region
-                assert r.width >= 30 and r.height >= 6 and r.bottom <= size[1] - 1, (panel, r)
         return Path(path).read_text().replace("&#160;", " ")
 
     for size in ((80, 24), (200, 50)):

@@ -77,18 +77,16 @@ def horizon(roll_deg: float, pitch_deg: float, width: int, height: int) -> Text:
     slope = math.tan(math.radians(max(-80.0, min(80.0, roll_deg))))
     offset_rows = -pitch_deg / HORIZON_DEG_PER_ROW
     mid_row = height // 2
+    centre = (width - 1) / 2
     for r in range(height):
-        y = height / 2 - r - 0.5
         for c in range(width):
-            x = (c - width / 2 + 0.5) * 0.5  # cells are ~2:1, x in row units
-            line_y = offset_rows + slope * x
-            if r == mid_row and abs(c - (width - 1) / 2) <= 2:
-                t.append("━" if abs(c - (width - 1) / 2) > 0.5 else "◆", style="bold yellow")
-            elif abs(y - line_y) < 0.5:
-                t.append(
-                    "─", style="bold white on #1f5fa0" if y > line_y else "bold white on #6b4a2b"
-                )
-            elif y > line_y:
+            x = (c - centre) * 0.5  # cells are ~2:1, x in row units
+            line_row = math.floor(height / 2 - (offset_rows + slope * x))
+            if r == mid_row and abs(c - centre) <= 2:
+                t.append("━" if abs(c - centre) > 0.5 else "◆", style="bold yellow")
+            elif r == line_row:
+                t.append("─", style="bold white on #6b4a2b")
+            elif r < line_row:
                 t.append(" ", style="on #1f5fa0")
             else:
                 t.append(" ", style="on #6b4a2b")
@@ -104,18 +102,19 @@ class AttitudePanel(Panel):
         roll = vehicle.roll_deg if vehicle else math.nan
         pitch = vehicle.pitch_deg if vehicle else math.nan
         yaw = vehicle.yaw_deg if vehicle else math.nan
-        height = max(3, self.content_region.height)
-        width = max(9, min(2 * height * 2 + 1, self.content_region.width - 16))
+        height = max(3, min(15, self.content_region.height))
+        width = max(9, min(4 * height + 1, self.content_region.width - 16))
         box = horizon(roll, pitch, width, height).split("\n")
-        labels = [
-            f" roll  {fmt(roll, '+6.1f', '°')}",
-            f" pitch {fmt(pitch, '+6.1f', '°')}",
-            f" yaw   {fmt(yaw, '+6.1f', '°')}",
-        ]
+        first = max(0, height // 2 - 1)
+        labels = {
+            first: f" roll  {fmt(roll, '+6.1f', '°')}",
+            first + 1: f" pitch {fmt(pitch, '+6.1f', '°')}",
+            first + 2: f" yaw   {fmt(yaw, '+6.1f', '°')}",
+        }
         out = Text()
         for i, line in enumerate(box):
             out.append_text(line)
-            if i < len(labels):
+            if i in labels:
                 out.append(labels[i])
             if i < len(box) - 1:
                 out.append("\n")

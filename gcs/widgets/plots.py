@@ -10,7 +10,7 @@ from __future__ import annotations
 import bisect
 
 from textual.app import ComposeResult
-from textual.containers import Vertical
+from textual.containers import Horizontal, Vertical
 from textual.widgets import Label, Static
 
 from gcs.model import PLOT_GROUPS, VehicleModel
@@ -106,3 +106,30 @@ class PlotsView(Vertical):
                 )
             else:
                 label.update(f"{_LABELS[name]}  [dim]no data[/dim]")
+
+
+class TrendsPanel(Horizontal):
+    """Dashboard strip of short charts, shown only when the terminal is wide and tall."""
+
+    SERIES = (
+        ("alt_m", "altitude m"),
+        ("climb_m_s", "climb m/s"),
+        ("roll_deg", "roll °"),
+        ("pitch_deg", "pitch °"),
+    )
+    WINDOW_S = 30.0
+
+    def compose(self) -> ComposeResult:
+        for i, (name, title) in enumerate(self.SERIES):
+            chart = Chart(_COLORS[i % len(_COLORS)], id=f"trend-{name}", classes="trend")
+            chart.border_title = f"{title} · {self.WINDOW_S:g} s"
+            yield chart
+
+    def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
+        if vehicle is None or not self.display:
+            return
+        for name, _ in self.SERIES:
+            series = vehicle.series[name]
+            self.query_one(f"#trend-{name}", Chart).plot(
+                list(series.t_s), list(series.v), now_s, self.WINDOW_S
+            )
