@@ -208,8 +208,25 @@ def test_link_panel_counts_messages_and_rates(rig: Rig) -> None:
     asyncio.run(body())
 
 
+#: What the main screen must show, at any size (text in the SVG screenshot).
+SCREEN_LABELS = (
+    "quadlink gcs",
+    "Status",
+    "Attitude",
+    "Position",
+    "Setpoint vs measured",
+    "Rotors",
+    "POSCTL",
+    "DISARMED",
+    "ON_GROUND",
+    "Arm",
+    "Takeoff",
+    "roll",
+)
+
+
 def test_main_screen_snapshot_at_80x24_and_200x50(rig: Rig, tmp_path: Path) -> None:
-    async def body(size: tuple[int, int]) -> str:
+    async def body(size: tuple[int, int]) -> None:
         app = rig.app()
         async with app.run_test(size=size) as pilot:
             await until(pilot, lambda: "POSCTL" in text_of(app, StatusPanel), 10, "POSCTL")
@@ -235,26 +252,18 @@ def test_main_screen_snapshot_at_80x24_and_200x50(rig: Rig, tmp_path: Path) -> N
                 )
 
             await until(pilot, laid_out, 3, f"dashboard layout at {size}")
+
+            def missing() -> list[str]:
+                svg = app.export_screenshot().replace("&#160;", " ")
+                return [label for label in SCREEN_LABELS if label not in svg]
+
+            # the footer and borders are drawn a frame or two after the panels' text
+            await until(pilot, lambda: not missing(), 3, f"labels at {size}: {missing()}")
             path = app.save_screenshot(path=str(tmp_path), filename=f"main{size[0]}.svg")
-        return Path(path).read_text().replace("&#160;", " ")
+            assert Path(path).stat().st_size > 10_000
 
     for size in ((80, 24), (200, 50)):
-        svg = asyncio.run(body(size))
-        for label in (
-            "quadlink gcs",
-            "Status",
-            "Attitude",
-            "Position",
-            "Setpoint vs measured",
-            "Rotors",
-            "POSCTL",
-            "DISARMED",
-            "ON_GROUND",
-            "Arm",
-            "Takeoff",
-            "roll",
-        ):
-            assert label in svg, (size, label)
+        asyncio.run(body(size))
 
 
 def test_tlog_recording_reads_back_with_mavutil(rig: Rig, tmp_path: Path) -> None:

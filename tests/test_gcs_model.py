@@ -174,3 +174,13 @@ def test_gcs_and_sitl_never_import_each_other() -> None:
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=60)
     for path in (REPO / "sitl").rglob("*.py"):
         assert "import gcs" not in path.read_text() and "from gcs" not in path.read_text()
+
+
+def test_sliding_variables_from_named_value_float_and_debug_vect() -> None:
+    fleet = Fleet()
+    mav = _codec(1)
+    fleet.apply(_wire(mav, mav.named_value_float_encode(10, b"S_Z", -0.25)), 0.0)
+    fleet.apply(_wire(mav, mav.debug_vect_encode(b"S_ATT", 0, 0.5, 1.5, -2.0)), 0.0)
+    assert fleet.by_sysid[1].named_values == {
+        "S_Z": -0.25, "S_ATT.x": 0.5, "S_ATT.y": 1.5, "S_ATT.z": -2.0,
+    }  # fmt: skip
