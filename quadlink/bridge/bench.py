@@ -77,14 +77,18 @@ class _Arrivals:
         if len(self.items) >= self.expect:
             self.done.set()
 
-    def wait(self, timeout_s: float, idle_s: float = 0.5) -> None:
-        """Until ``expect`` samples came, nothing new came for ``idle_s``, or the timeout."""
+    def wait(self, timeout_s: float, idle_s: float = 0.5, settle_s: float = 0.1) -> None:
+        """Until ``expect`` samples came (then ``settle_s`` more of quiet, for stragglers),
+        nothing new came for ``idle_s``, or the timeout."""
         deadline = time.monotonic() + timeout_s
         count = -1
         while time.monotonic() < deadline and count != len(self.items):
             count = len(self.items)
             if self.done.wait(idle_s):
-                return
+                break
+        while time.monotonic() < deadline and count != len(self.items):
+            count = len(self.items)
+            time.sleep(settle_s)  # not synchronisation: a quiet period that ends the count
 
     def reset(self, expect: int) -> None:
         self.items = []
@@ -193,7 +197,7 @@ def _run_bridged(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
     sender = _Sender(udp)
     try:
         ready.wait(10.0)
-        _wait_routes(sender, raw)
+        _wait_routes(sender, raw, js)
         raw.reset(n_paced)
         js.reset(n_paced)
         sender.send(n_paced, rate_hz)
@@ -228,13 +232,14 @@ def _run_bridged(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def _wait_routes(sender: _Sender, raw: _Arrivals, timeout_s: float = 10.0) -> None:
-    """Send probes until one comes back: the peer and the bridge have met (no sleeping)."""
-    raw.reset(1)
+def _wait_routes(sender: _Sender, *arrivals: _Arrivals, timeout_s: float = 10.0) -> None:
+    """Send probes until one comes back on every key: the peer and the bridge have met."""
+    for a in arrivals:
+        a.reset(1)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         sender.send(1, None, first=-1)
-        if raw.done.wait(0.05):
+        if all(a.done.wait(0.05) for a in arrivals):
             return
     raise RuntimeError("the bench's Zenoh peer never received from the bridge")
 
