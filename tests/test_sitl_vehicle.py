@@ -419,3 +419,19 @@ def test_offboard_position_and_velocity_setpoints(client: Client) -> None:
     lpos = client.take("LOCAL_POSITION_NED")[-1]
     assert lpos.vx == pytest.approx(0.5, abs=0.1) and lpos.vz == pytest.approx(-0.2, abs=0.05)
     assert v.mode is modes.OFFBOARD
+
+
+def test_manual_control_sticks_fly_posctl(client: Client) -> None:
+    v = client.vehicle
+    assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    for _ in range(60):  # 3 s of full throttle: climb
+        client.send(M.MAVLink_manual_control_message(1, 0, 0, 1000, 0, 0))
+        client.advance(0.05)
+    z_after_climb = v.plant.state[Z]
+    assert z_after_climb > 2.0 and not v.landed
+    for _ in range(60):  # 3 s forward stick at mid throttle: fly north, hold altitude
+        client.send(M.MAVLink_manual_control_message(1, 1000, 0, 500, 0, 0))
+        client.advance(0.05)
+    lpos = client.take("LOCAL_POSITION_NED")[-1]
+    assert lpos.vx > 2.0 and abs(lpos.vy) < 0.2
+    assert -lpos.z == pytest.approx(v.z_ref.z_m, abs=0.3)
