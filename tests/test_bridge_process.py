@@ -190,7 +190,9 @@ def test_json_command_on_in_arms_the_vehicle_and_bad_json_is_counted_once(
     pub = peer.declare_publisher("mavlink/in")
     matched = threading.Event()
     listener = pub.declare_matching_listener(lambda st: st.matching and matched.set())
-    assert matched.wait(10) or pub.matching_status, "the bridge never subscribed to mavlink/in"
+    assert matched.wait(10) or pub.matching_status.matching, (
+        "the bridge never subscribed to mavlink/in"
+    )
     hb.wait(lambda s: not body(s)["message"]["base_mode"]["bits"] & ARMED, 10, "disarmed HB")
     for bad in (b"{nope", b'{"message": {"type": "NO_SUCH"}}', b"[]"):
         pub.put(bad)
@@ -261,7 +263,7 @@ def test_two_vehicles_are_told_apart_by_key_and_liveliness(
         pub = peer.declare_publisher("mavlink/in")
         matched = threading.Event()
         listener = pub.declare_matching_listener(lambda st: st.matching and matched.set())
-        assert matched.wait(10) or pub.matching_status
+        assert matched.wait(10) or pub.matching_status.matching
         arm = {"type": "COMMAND_LONG", "target_system": 2, "target_component": 1,
                "command": M.MAV_CMD_COMPONENT_ARM_DISARM, "param1": 1}  # fmt: skip
         pub.put(json.dumps({"message": arm}))

@@ -120,7 +120,7 @@ def test_stream_link_reassembles_frames_and_carries_json_back(
         pub = peer.declare_publisher("mavlink/in")
         matched = threading.Event()
         listener = pub.declare_matching_listener(lambda st: st.matching and matched.set())
-        assert matched.wait(10) or pub.matching_status
+        assert matched.wait(10) or pub.matching_status.matching
         command = {"type": "COMMAND_LONG", "target_system": 7, "target_component": 1,
                    "command": 400, "param1": 1}  # fmt: skip
         pub.put(json.dumps({"header": {"system_id": 250, "component_id": 191}, "message": command}))

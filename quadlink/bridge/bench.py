@@ -4,9 +4,11 @@ One process, all loopback: a pymavlink sender stamps each TIMESYNC with
 ``perf_counter_ns`` and sends it over UDP, either straight to a UDP receiver that
 decodes it (the baseline: what a GCS on the same link would see) or to a bridge running
 in a thread, whose JSON (``<prefix>/1/1/TIMESYNC``) and raw (``<prefix>/raw/out``) samples
-a Zenoh peer receives over ``tcp/127.0.0.1``. Latency is arrival time minus the stamp;
-"added" is bridged minus direct. Throughput is a burst sent as fast as the sender can,
-counted at the receiver. Everything shares one GIL, so the figures are pessimistic.
+a Zenoh peer receives over ``tcp/127.0.0.1``. The peer subscribes to ``<prefix>/out`` as
+well, so the bridge does all its work (it skips JSON nobody subscribes to). Latency is
+arrival time minus the stamp; "added" is bridged minus direct. Throughput is a burst
+sent as fast as the sender can, counted at the receiver. Everything shares one GIL, so
+the figures are pessimistic.
 """
 
 from __future__ import annotations
@@ -189,7 +191,9 @@ def _run_bridged(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
     session = open_session(ZenohOptions(mode="peer", connect=(endpoint,), listen=()))
     raw = _Arrivals(max(n_paced, n_burst))
     js = _Arrivals(max(n_paced, n_burst))
+    everything = _Arrivals(0)  # on <prefix>/out too, so both JSON publications are made
     subs = [
+        session.declare_subscriber(keys.out, lambda s: everything.add(b"")),
         session.declare_subscriber(keys.raw_out, lambda s: raw.add(s.payload.to_bytes())),
         session.declare_subscriber(keys.message(1, 1, "TIMESYNC"),
                                    lambda s: js.add(s.payload.to_bytes())),

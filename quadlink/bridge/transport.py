@@ -380,12 +380,17 @@ class Bridge:
         self.counters.messages_up += 1
         key = self.keys.message(msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
         own = self._publisher(key)
-        payload = self._mapper.dumps(msg)
-        out_pub.put(payload)
-        if own is not None:
-            own.put(payload)
-        else:
-            self._session.put(key, payload)
+        # JSON costs as much as decoding; skip it when nobody subscribes (raw-only clients).
+        to_out = out_pub.matching_status.matching
+        to_own = own is None or own.matching_status.matching
+        if to_out or to_own:
+            payload = self._mapper.dumps(msg)
+            if to_out:
+                out_pub.put(payload)
+            if own is None:
+                self._session.put(key, payload)
+            elif to_own:
+                own.put(payload)
         sysid = self._tracker.observe(msg, now)
         if sysid is not None:
             self.counters.vehicles_seen += 1
