@@ -287,6 +287,7 @@ def test_two_vehicles_are_told_apart_by_key_and_liveliness(
 def test_bad_command_lines_are_one_line_errors() -> None:
     for args, status in (
         (["--url", "bogus:1"], 2),
+        (["--url", "zenoh:mavlink"], 2),
         (["--prefix", "a/*"], 2),
         (["--zenoh-listen", "nonsense"], 2),
         (["--mode", "client"], 2),

@@ -15,10 +15,14 @@ import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, check_locator
 from quadlink.bridge.keys import check_prefix
 from quadlink.mavlink.endpoints import parse_endpoint
+
+if TYPE_CHECKING:  # zenoh is imported only by the user who runs the bridge
+    from quadlink.bridge.transport import BridgeConfig
 
 
 class UsageError(Exception):
@@ -100,12 +104,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p  # fmt: skip
 
 
-def parse_args(argv: Sequence[str]):  # noqa: ANN201 - BridgeConfig (zenoh imported lazily)
+def parse_args(argv: Sequence[str]) -> BridgeConfig:
     from quadlink.bridge.transport import BridgeConfig
 
     args = build_parser().parse_args(list(argv))
     try:
-        parse_endpoint(args.url)
+        if parse_endpoint(args.url).kind == "zenoh":
+            raise ValueError("--url is the MAVLink side (UDP, TCP or serial), not zenoh:")
         prefix = check_prefix(args.prefix)
         connect = tuple(check_locator(e) for e in args.zenoh_connect)
         listen = None if args.zenoh_listen is None else tuple(
@@ -141,7 +146,7 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - BridgeConfig (zenoh impor
     )
 
 
-def run(config) -> int:  # noqa: ANN001 - BridgeConfig
+def run(config: BridgeConfig) -> int:
     """Bridge until SIGINT/SIGTERM; the exit status."""
     from quadlink.bridge.transport import Bridge, BridgeError
 

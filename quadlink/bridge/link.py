@@ -48,7 +48,7 @@ class ZenohConnection(MavConnection):
     def __init__(self, endpoint: Endpoint, *, source_system: int, source_component: int) -> None:
         # MavConnection.__init__ opens mavutil; this link sets the same attributes itself.
         try:
-            options = options_from_query(getattr(endpoint, "zenoh_query", ""))
+            options = options_from_query(endpoint.zenoh_query)
             self.keys = KeySpace(endpoint.zenoh_prefix)
         except ValueError as exc:
             raise LinkError(f"{endpoint}: {exc}") from None
