@@ -8,14 +8,17 @@ module exposes ``main(argv) -> int``.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 #: name -> (module path, one-line help). The module must define ``main(argv) -> int``.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("sitl.paper", "reproduce the paper's Section IV regulation results"),
+    "sweep": ("sitl.sweep", "Monte Carlo of the paper's task over initial states and gains"),
     "sitl": ("sitl.cli", "run the simulated PX4-style vehicle over MAVLink/UDP"),
     "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),
+    "offboard": ("quadlink.offboard.cli", "fly a vehicle with the HOSMC over MAVLink (OFFBOARD)"),
     "gcs": ("gcs.cli", "terminal ground station (Textual)"),
 }
 
@@ -52,6 +55,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(module.main(rest))
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # The reader went away (`quadlink paper | head`): not an error of ours. Point
+        # stdout at /dev/null so the interpreter's final flush does not complain either.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

@@ -42,6 +42,14 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(_cache_dir())
 
 
+#: numba options of every kernel. ``error_model="numpy"``: a division by zero gives
+#: inf/NaN instead of raising, which drops a branch from every division (about 20 % of a
+#: closed-loop step); parameters are validated > 0, so no kernel divides by zero on
+#: valid input. No fast-math: it would let LLVM reorder arithmetic differently in
+#: different call sites, and batch and single runs must agree to the last bit.
+KERNEL_OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy"}
+
+
 def kernel(function: F) -> F:
     """Compile ``function`` in nopython mode, cached on disk across processes."""
-    return numba.njit(cache=True)(function)  # type: ignore[no-any-return]
+    return numba.njit(**KERNEL_OPTIONS)(function)  # type: ignore[no-any-return]

@@ -12,7 +12,7 @@ import numpy as np
 
 from quadlink.control.hosmc import hosmc_step
 from quadlink.jit import kernel
-from sitl.dynamics import step
+from sitl.dynamics import WORK_ROWS, step
 from sitl.mixer import controls_kernel, mix_kernel
 
 
@@ -46,12 +46,13 @@ def _simulate(
 ) -> None:  # fmt: skip
     x = x0.copy()
     integrals = integrals0.copy()
+    work = np.empty((WORK_ROWS, 12))
     states[0] = x
     for k in range(n_steps):
         hosmc_step(x, reference, integrals, gains, thrust_ff_n, dt_s, commanded[k], sigmas[k])
         feasible[k] = mix_kernel(commanded[k], p, saturate, speeds[k])
         controls_kernel(speeds[k], p, applied[k])
-        step(x, speeds[k], p, dt_s, integrator, literal, ground)
+        step(x, speeds[k], p, dt_s, integrator, literal, ground, work)
         states[k + 1] = x
 
 

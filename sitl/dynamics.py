@@ -116,27 +116,34 @@ def apply_ground(x: np.ndarray) -> bool:
     return True
 
 
+#: Rows of the scratch array ``step`` works in (allocated once by the caller: numba
+#: allocations in a 1 kHz inner loop cost more than the arithmetic).
+WORK_ROWS = 6
+
+
+def new_work() -> np.ndarray:
+    """Scratch space for ``step``."""
+    return np.empty((WORK_ROWS, 12))
+
+
 @kernel
 def step(
     x: np.ndarray, speeds: np.ndarray, p: np.ndarray, dt_s: float, integrator: int,
-    literal: bool, ground: bool,
+    literal: bool, ground: bool, work: np.ndarray,
 ) -> bool:  # fmt: skip
     """Advance ``x`` in place by dt with rotor speeds held; returns 'on the ground'.
 
-    ``integrator`` is EULER (the paper's ode1) or RK4 (classic fourth order).
+    ``integrator`` is EULER (the paper's ode1) or RK4 (classic fourth order); ``work`` is
+    ``new_work()`` scratch space.
     """
-    controls = np.empty(4)
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    controls = work[5, :4]
     omega_r = controls_kernel(speeds, p, controls)
-    k1 = np.empty(12)
     derivatives_from_controls(x, controls, omega_r, p, literal, k1)
     if integrator == EULER:
         for i in range(12):
             x[i] += dt_s * k1[i]
     else:
-        k2 = np.empty(12)
-        k3 = np.empty(12)
-        k4 = np.empty(12)
-        tmp = np.empty(12)
         for i in range(12):
             tmp[i] = x[i] + 0.5 * dt_s * k1[i]
         derivatives_from_controls(tmp, controls, omega_r, p, literal, k2)

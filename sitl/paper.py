@@ -21,7 +21,13 @@ import numpy as np
 
 from quadlink.analysis import settling_time, settling_time_relative, total_variation_rate
 from quadlink.cliutil import OneLineArgumentParser
-from quadlink.control.hosmc import CHANNEL_NAMES, CHANNEL_STATE_INDEX, PAPER_GAINS, HosmcGains
+from quadlink.control.hosmc import (
+    CHANNEL_NAMES,
+    CHANNEL_STATE_INDEX,
+    PAPER_GAINS,
+    HosmcGains,
+    actuator_limited_gains,
+)
 from quadlink.control.supertwisting import SaturationOn
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, QuadParams
 from sitl.closed_loop import Trajectory, simulate
@@ -76,6 +82,12 @@ VARIANTS: dict[str, PaperVariant] = {
         ModelOptions(literal_equations=True, rotor_saturation=False, ground_plane=False),
         integral_start="trim",
         gains=PAPER_GAINS.with_saturation(PAPER_PRACTICAL_LIMITS, SaturationOn.TOTAL),
+    ),
+    "vehicle": PaperVariant(
+        "vehicle",
+        "realizable with U_M at the rotors' limits (anti-windup), as the SITL's inner loop",
+        ModelOptions(literal_equations=False, rotor_saturation=True, ground_plane=True),
+        gains=actuator_limited_gains(PAPER_PARAMS),
     ),
     "paper-realizable": PaperVariant(
         "paper-realizable",

@@ -41,7 +41,7 @@ class Quadrotor:
     """One simulated quadrotor."""
 
     __slots__ = ("params", "options", "state", "rotor_speeds_rad_s", "on_ground",
-                 "_p", "_integrator")  # fmt: skip
+                 "_p", "_integrator", "_work")  # fmt: skip
 
     def __init__(
         self,
@@ -59,13 +59,14 @@ class Quadrotor:
         """Resting on the ground plane after the last step."""
         self._p = params.as_array()
         self._integrator = dynamics.INTEGRATORS[options.integrator]
+        self._work = dynamics.new_work()
 
     def step(self, rotor_speeds_rad_s: np.ndarray, dt_s: float) -> None:
         """Advance by ``dt_s`` seconds with these rotor speeds held."""
         self.rotor_speeds_rad_s[:] = rotor_speeds_rad_s
         self.on_ground = dynamics.step(
             self.state, self.rotor_speeds_rad_s, self._p, dt_s, self._integrator,
-            self.options.literal_equations, self.options.ground_plane,
+            self.options.literal_equations, self.options.ground_plane, self._work,
         )  # fmt: skip
 
     def apply_controls(self, controls: np.ndarray, dt_s: float) -> bool:
