@@ -209,6 +209,7 @@ class StreamLink:
         self._parser = mavlink2.MAVLink(None)
         self._parser.robust_parsing = True
         self.undecodable = 0
+        self.read_errors = 0
         self.send_errors = 0
 
     @property
@@ -222,8 +223,11 @@ class StreamLink:
                 return None
             data = self._conn.recv(4096)
         except OSError:
-            return None  # a dropped TCP peer: mavutil reconnects on the next read
+            data = b""  # a dropped TCP peer (mavutil reconnects on the next read), a gone tty
         if not data:
+            # Readable but empty is EOF or an error: back off rather than spin on select.
+            time.sleep(timeout_s)
+            self.read_errors += 1
             return None
         good: list[MavlinkMessage] = []
         for msg in self._parser.parse_buffer(bytes(data)) or []:
