@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),
     "offboard": ("quadlink.offboard.cli", "fly a vehicle with the HOSMC over MAVLink (OFFBOARD)"),
     "gcs": ("gcs.cli", "terminal ground station (Textual)"),
+    "bench": ("quadlink.bench", "measure every speed figure against its baseline"),
 }
 
 

@@ -1,0 +1,405 @@
+"""``quadlink bench``: every speed figure of the project, each beside its baseline, in one run.
+
+Ratios (value / baseline) are what to compare across machines and runs: both sides are
+measured in the same process minutes apart, so a busy or slow machine moves both. Each
+figure is the median of ``repeats`` timings. This module is a composition root like
+``quadlink.cli``: it imports the programs it measures lazily.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import select
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from quadlink.cliutil import OneLineArgumentParser
+
+Figure = dict[str, Any]
+REPO = Path(__file__).resolve().parent.parent
+
+
+def figure(value: float, unit: str, baseline: float, note: str) -> Figure:
+    ratio = value / baseline if baseline and math.isfinite(baseline) else math.nan
+    return {"value": value, "unit": unit, "baseline": baseline, "ratio": ratio, "note": note}
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - started)
+    return statistics.median(times)
+
+
+# --- 1. in-process closed loop ------------------------------------------------------
+
+
+def pure_python_closed_loop(n_steps: int) -> float:
+    """The baseline: eq. 2.37 (as printed) + eq. 3.3 as a straightforward Python loop,
+    no saturation, no ground, u(0) = 0: what ``paper --variant literal`` computes."""
+    m, g, ixx, iyy, izz, jr = 0.5, 9.81, 0.005, 0.005, 0.01, 2.8385e-5
+    k1 = k2 = k3 = 0.3729
+    k4 = k5 = k6 = 5.56e-4
+    b, d, arm = 2.984e-5, 3.3e-7, 0.5
+    x = vx = y = vy = 0.0
+    z, vz, phi, p, th, q, psi, r = 6.0, 1.0, 0.174, 1.74e-3, 0.174, 1.74e-3, 0.174, 1.74e-3
+    u_z = u_phi = u_th = u_psi = 0.0
+    dt = 0.001
+
+    def st(sigma: float, integral: float, lam: float, alpha: float) -> tuple[float, float]:
+        sgn = 1.0 if sigma > 0 else (-1.0 if sigma < 0 else 0.0)
+        return -lam * math.sqrt(abs(sigma)) * sgn + integral, integral - alpha * sgn * dt
+
+    for _ in range(n_steps):
+        u1, u_z = st(3 * z + vz, u_z, 38.0, 1.0)
+        u2, u_phi = st(3 * phi + p, u_phi, 0.5, 1.0)
+        u3, u_th = st(3 * th + q, u_th, 1.0, 1.0)
+        u4, u_psi = st(3 * psi + r, u_psi, 1.0, 1.0)
+        odd, even = 0.5 * (u1 / b + u4 / d), 0.5 * (u1 / b - u4 / d)
+        squares = (0.5 * (odd - u3 / (arm * b)), 0.5 * (even - u2 / (arm * b)),
+                   0.5 * (odd + u3 / (arm * b)), 0.5 * (even + u2 / (arm * b)))  # fmt: skip
+        w = [math.copysign(math.sqrt(abs(s)), s) for s in squares]
+        omega_r = w[0] - w[1] + w[2] - w[3]
+        cf, sf, ct, sth = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
+        cp, sp = math.cos(psi), math.sin(psi)
+        ax = (cf * sth * cp + sp * sf) * u1 / m - k1 / m * vx
+        ay = (cf * sth * sp - sth * cp) * u1 / m - k2 / m * vy
+        az = cf * ct * u1 / m - k3 / m * vz - g
+        pd = (u2 - jr * omega_r * q - (izz - iyy) * q * r - k4 * p * p) / ixx
+        qd = (u3 + jr * omega_r * p - (ixx - izz) * p * r - k5 * q * q) / iyy
+        rd = (u4 - (iyy - ixx) * p * q - k6 * r * r) / izz
+        x, vx, y, vy, z, vz = (
+            x + dt * vx,
+            vx + dt * ax,
+            y + dt * vy,
+            vy + dt * ay,
+            z + dt * vz,
+            vz + dt * az,
+        )
+        phi, p, th, q, psi, r = (
+            phi + dt * p,
+            p + dt * pd,
+            th + dt * q,
+            q + dt * qd,
+            psi + dt * r,
+            r + dt * rd,
+        )
+    return z
+
+
+def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
+    from sitl.paper import VARIANTS, run_variant
+
+    steps = 20_000 if quick else 150_000
+    baseline_steps = 5_000 if quick else 30_000
+    py_s = _median_time(lambda: pure_python_closed_loop(baseline_steps), repeats)
+    py_rate = baseline_steps / py_s
+    out: dict[str, Figure] = {}
+    for integrator in ("euler", "rk4"):
+        base = VARIANTS["literal"]
+        variant = replace(base, options=replace(base.options, integrator=integrator))
+        run_variant(variant, duration_s=0.01)  # compile
+        wall = _median_time(lambda v=variant: run_variant(v, duration_s=steps / 1000.0), repeats)
+        rate = steps / wall
+        out[f"closed_loop_{integrator}_steps_per_s"] = figure(
+            rate, "steps/s", py_rate, "plant + HOSMC at 1 kHz vs a pure-Python loop (Euler)"
+        )
+        out[f"closed_loop_{integrator}_real_time_factor"] = figure(
+            rate * 0.001, "x", 1000.0, "target 1000x real time (150 s flight in 0.15 s)"
+        )
+    return out
+
+
+# --- 2. batch --------------------------------------------------------------------
+
+
+def bench_batch(quick: bool, repeats: int) -> dict[str, Figure]:
+    import numpy as np
+
+    from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
+    from sitl.batch import simulate_batch
+    from sitl.paper import VARIANTS
+
+    v = VARIANTS["realizable"]
+    x0 = np.asarray(PAPER_INITIAL_STATE)
+    out: dict[str, Figure] = {}
+    single_rate = math.nan
+    for n in (1, 100, 10_000):
+        steps = max(20, (200_000 if not quick else 20_000) // n)
+        states = np.tile(x0, (n, 1))
+
+        def run(k: int = steps, states: Any = states, n: int = n) -> None:
+            simulate_batch(states, PAPER_PARAMS.as_array(), v.gains.as_array(),
+                           integrals0=np.zeros((n, 4)), bands=np.full((n, 4), 0.01), dt_s=0.001,
+                           n_steps=k)  # fmt: skip
+
+        run(2)
+        rate = n * steps / _median_time(run, repeats)
+        if n == 1:
+            single_rate = rate
+        target = 10e6 if n == 10_000 else single_rate
+        out[f"batch_n{n}_vehicle_steps_per_s"] = figure(
+            rate,
+            "vehicle-steps/s",
+            target,
+            "target 10 M/s" if n == 10_000 else "vs one vehicle through the same kernel",
+        )
+    return out
+
+
+# --- 3. codec --------------------------------------------------------------------
+
+
+def bench_codec(quick: bool, repeats: int) -> dict[str, Figure]:
+    from quadlink.mavlink.codec import MavlinkCodec, mavlink2
+
+    n = 2_000 if quick else 20_000
+    samples = {
+        "HEARTBEAT": mavlink2.MAVLink_heartbeat_message(2, 12, 81, 196608, 3, 3),
+        "ATTITUDE": mavlink2.MAVLink_attitude_message(1234, 0.1, -0.2, 0.3, 0.01, 0.02, 0.03),
+        "LOCAL_POSITION_NED": mavlink2.MAVLink_local_position_ned_message(
+            1234, 1.0, 2.0, -3.0, 0.1, 0.2, -0.3),
+        "SET_ATTITUDE_TARGET": mavlink2.MAVLink_set_attitude_target_message(
+            1234, 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.42),
+    }  # fmt: skip
+    out: dict[str, Figure] = {}
+    for name, msg in samples.items():
+        enc, raw_enc, dec, raw_dec = _codec_times(MavlinkCodec, mavlink2, msg, n, repeats)
+        out[f"codec_encode_{name}_us"] = figure(
+            enc * 1e6, "us", raw_enc * 1e6, "MavlinkCodec.encode vs msg.pack (pymavlink)"
+        )
+        out[f"codec_decode_{name}_us"] = figure(
+            dec * 1e6, "us", raw_dec * 1e6, "MavlinkCodec.decode vs parse_buffer"
+        )
+    return out
+
+
+def _codec_times(codec_type: Any, dialect: Any, msg: Any, n: int, repeats: int
+                 ) -> tuple[float, float, float, float]:  # fmt: skip
+    """Seconds per message: our encode, pymavlink's pack, our decode, pymavlink's parse."""
+    codec = codec_type(1, 1)
+    raw = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
+    parser = dialect.MAVLink(None)
+    frame = codec.encode(msg)
+    return (
+        _median_time(lambda: [codec.encode(msg) for _ in range(n)], repeats) / n,
+        _median_time(lambda: [msg.pack(raw) for _ in range(n)], repeats) / n,
+        _median_time(lambda: [codec.decode(frame) for _ in range(n)], repeats) / n,
+        _median_time(lambda: [parser.parse_buffer(frame) for _ in range(n)], repeats) / n,
+    )
+
+
+# --- 4. and 5. the SITL as a process -------------------------------------------
+
+
+def _start(args: list[str]) -> tuple[subprocess.Popen[str], str]:
+    proc = subprocess.Popen([sys.executable, "-m", "quadlink.cli", *args], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    assert proc.stdout is not None
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
+        if ready:
+            line = proc.stdout.readline()
+            if line.startswith("READY"):
+                return proc, line
+            if not line:
+                break
+    proc.kill()
+    raise RuntimeError(f"{args[0]} did not become READY: {proc.communicate()[1][-500:]}")
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
+    sim_s = 20.0 if quick else 60.0
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # a GCS that reads and drops
+    sink.bind(("127.0.0.1", 0))
+    sink.setblocking(False)
+    port = sink.getsockname()[1]
+    proc, _ = _start(["sitl", "--speedup", "max", "--duration", str(sim_s), "--gcs",
+                      f"127.0.0.1:{port}", "--api", "none", "--gcs-local-port", "0",
+                      "--bind", "127.0.0.1"])  # fmt: skip
+    started = time.perf_counter()
+    received = 0
+    while proc.poll() is None:
+        select.select([sink], [], [], 0.05)
+        try:
+            while True:
+                sink.recv(4096)
+                received += 1
+        except BlockingIOError:
+            pass
+    wall = time.perf_counter() - started
+    out_text = proc.communicate()[0]
+    sink.close()
+    match = re.search(r"t_sim=([\d.]+)", out_text)
+    t_sim = float(match.group(1)) if match else sim_s
+    return {
+        "sitl_free_running_real_time_factor": figure(
+            t_sim / wall, "x", 100.0, "default telemetry to a GCS, --speedup max; target 100x"),
+        "sitl_free_running_messages_per_s": figure(
+            received / wall, "msg/s", math.nan, "telemetry datagrams the GCS side received"),
+    }  # fmt: skip
+
+
+def _pingpong_server(port_file: str) -> None:
+    """Child side of the UDP floor: answer each 51-byte datagram with two of 40 bytes."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    Path(port_file).write_text(str(sock.getsockname()[1]))
+    reply = bytes(40)
+    while True:
+        data, addr = sock.recvfrom(2048)
+        if data == b"stop":
+            return
+        sock.sendto(reply, addr)
+        sock.sendto(reply, addr)
+
+
+def bench_udp_floor(n: int) -> tuple[float, float, float]:
+    """Round trips/s, p50 and p99 (us) of a bare ping-pong between two Python processes
+    with the lockstep loop's datagram sizes: SET_ATTITUDE_TARGET (51 B) out, ATTITUDE and
+    LOCAL_POSITION_NED (40 B each) back."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        port_file = os.path.join(tmp, "port")
+        child = subprocess.Popen([sys.executable, "-c",
+                                  f"from quadlink.bench import _pingpong_server; "
+                                  f"_pingpong_server({port_file!r})"], cwd=REPO)  # fmt: skip
+        try:
+            deadline = time.monotonic() + 30
+            while not os.path.exists(port_file) or not Path(port_file).read_text():
+                if time.monotonic() > deadline or child.poll() is not None:
+                    raise RuntimeError("ping-pong server did not start")
+                time.sleep(0.01)
+            port = int(Path(port_file).read_text())
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.connect(("127.0.0.1", port))
+            sock.settimeout(2.0)
+            ping = bytes(51)
+            rtts = []
+            started = time.perf_counter()
+            for _ in range(n):
+                t0 = time.perf_counter()
+                sock.send(ping)
+                sock.recv(2048)
+                sock.recv(2048)
+                rtts.append(time.perf_counter() - t0)
+            wall = time.perf_counter() - started
+            sock.send(b"stop")
+            sock.close()
+        finally:
+            child.wait(timeout=10)
+    rtts.sort()
+    return n / wall, rtts[len(rtts) // 2] * 1e6, rtts[int(len(rtts) * 0.99)] * 1e6
+
+
+def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
+    api = _free_udp_port()
+    sitl, _ = _start(["sitl", "--lockstep", "--api", f"127.0.0.1:{api}", "--gcs", "none",
+                      "--api-local-port", "0", "--bind", "127.0.0.1"])  # fmt: skip
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "quadlink.cli", "offboard", "--url", f"udpin:127.0.0.1:{api}",
+             "--scenario", "hover", "--duration", "20" if quick else "60", "--lockstep",
+             "--rate", "250", "--json"],
+            cwd=REPO, capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+    finally:
+        sitl.terminate()
+        sitl.communicate(timeout=10)
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.strip().splitlines()[-1])
+    flight = json.loads(proc.stdout)
+    floor_rate, floor_p50, floor_p99 = bench_udp_floor(5_000 if quick else 20_000)
+    loop = flight["loop_interval_us"]
+    return {
+        "lockstep_steps_per_s": figure(flight["steps_per_s"], "steps/s", floor_rate,
+                                       "SITL + offboard over UDP vs bare UDP ping-pong; "
+                                       "target >= 5000 and ratio >= 0.5"),
+        "lockstep_round_trip_p50_us": figure(loop["p50"], "us", floor_p50, "setpoint to setpoint"),
+        "lockstep_round_trip_p99_us": figure(loop["p99"], "us", floor_p99, "setpoint to setpoint"),
+        "lockstep_real_time_factor": figure(flight["real_time_factor"], "x", math.nan,
+                                            "simulated s per wall s at 4 ms per step"),
+    }  # fmt: skip
+
+
+# --- 6. bridge and 7. GCS, from their own packages --------------------------------
+
+
+def bench_bridge(quick: bool) -> dict[str, Figure]:
+    from quadlink.bridge.bench import bench_bridge as run
+
+    result = run(duration_s=1.0 if quick else 3.0)
+    return {name: {**fig, "note": "Zenoh bridge vs direct UDP (see docs/zenoh.md)"}
+            for name, fig in result["figures"].items()}  # fmt: skip
+
+
+SECTIONS: dict[str, Callable[[bool, int], dict[str, Figure]]] = {
+    "closed_loop": bench_closed_loop,
+    "batch": bench_batch,
+    "codec": bench_codec,
+    "sitl": lambda quick, _repeats: bench_sitl_free_running(quick),
+    "lockstep": lambda quick, _repeats: bench_lockstep_loop(quick),
+    "bridge": lambda quick, _repeats: bench_bridge(quick),
+}
+
+
+def _optional_gcs() -> None:
+    try:
+        from gcs.bench import bench_gcs
+    except ImportError:
+        return
+    SECTIONS["gcs"] = lambda quick, _repeats: bench_gcs(quick)
+
+
+def _fmt(value: float) -> str:
+    if not math.isfinite(value):
+        return "-"
+    return f"{value:,.0f}" if abs(value) >= 100 else f"{value:.3g}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    _optional_gcs()
+    p = OneLineArgumentParser(prog="quadlink bench", description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="shorter runs (a minute or so)")
+    p.add_argument("--json", action="store_true", help='print {"figures": {...}} as JSON')
+    p.add_argument("--only", action="append", choices=sorted(SECTIONS),
+                   help="run only these sections (repeatable)")  # fmt: skip
+    p.add_argument("--repeats", type=int, default=3, help="timings per in-process figure")
+    args = p.parse_args(argv)
+    figures: dict[str, Figure] = {}
+    failures: dict[str, str] = {}
+    for name in args.only or list(SECTIONS):
+        try:
+            figures.update(SECTIONS[name](args.quick, max(1, args.repeats)))
+        except Exception as exc:  # noqa: BLE001 - one broken section must not hide the rest
+            failures[name] = f"{type(exc).__name__}: {exc}"
+            print(f"quadlink bench: {name} failed: {failures[name]}", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"figures": figures, "failed": failures}, indent=2))
+    else:
+        width = max((len(k) for k in figures), default=10)
+        print(f"{'figure':<{width}}  {'value':>14}  {'unit':<16} {'baseline':>14}  {'ratio':>8}")
+        for name, f in figures.items():
+            print(f"{name:<{width}}  {_fmt(f['value']):>14}  {f['unit']:<16} "
+                  f"{_fmt(f['baseline']):>14}  {_fmt(f['ratio']):>8}")  # fmt: skip
+    return 1 if failures else 0
