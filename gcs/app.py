@@ -97,6 +97,17 @@ class MainScreen(Screen[None]):
     def on_resize(self, event: Any) -> None:
         self._fit_layout(event.size.width, event.size.height)
 
+    #: What gets the focus when a tab is shown, so its keys work without a click.
+    FOCUS_ON_TAB = {"plots": "#plots-view", "link": "#link-types", "msgs": "#msgs-view",
+                    "params": "#param-table"}  # fmt: skip
+
+    def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
+        target = self.FOCUS_ON_TAB.get(event.pane.id or "")
+        if target is not None:
+            self.query_one(target).focus()
+        else:
+            self.set_focus(None)
+
     def _fit_layout(self, width: int, height: int) -> None:
         """No media queries in TCSS: pick the dashboard layout from the terminal size."""
         grid = self.query_one("#dash-grid", Grid)
@@ -124,6 +135,7 @@ class GcsApp(App[None]):
         Binding("3", "tab('link')", "Link", show=False),
         Binding("4", "tab('msgs')", "Msgs", show=False),
         Binding("5", "tab('params')", "Params", show=False),
+        Binding("slash", "filter_params", "Filter params", show=False),
         Binding("q", "quit", "Quit"),
     ]
 
@@ -259,7 +271,7 @@ class GcsApp(App[None]):
         self.push_screen(ConfirmScreen(f"{question}  (system {sysid})"), answered)
 
     def action_takeoff(self) -> None:
-        self._send(commands.takeoff)
+        self._confirm("Take off? (arms if disarmed)", commands.takeoff)
 
     def action_land(self) -> None:
         self._send(commands.land)
@@ -317,6 +329,10 @@ class GcsApp(App[None]):
 
     def action_tab(self, tab: str) -> None:
         self.main.query_one(TabbedContent).active = tab
+
+    def action_filter_params(self) -> None:
+        self.action_tab("params")
+        self.main.query_one("#param-filter").focus()
 
     def on_params_view_edit_requested(self, event: ParamsView.EditRequested) -> None:
         vehicle = self.current_vehicle()

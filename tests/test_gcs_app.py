@@ -16,9 +16,12 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 from sitl_harness import SitlProcess, free_udp_port, start_sitl, wait_for
+from textual import events
+from textual.keys import _character_to_key
 
 from gcs.app import GcsApp, GcsConfig, make_app
 from gcs.widgets.dashboard import PositionPanel, StatusPanel
+from gcs.widgets.dialogs import ConfirmScreen
 from gcs.widgets.link import LinkView
 
 
@@ -74,7 +77,31 @@ async def until(pilot: object, cond: Callable[[], object], timeout_s: float, wha
     deadline = time.monotonic() + timeout_s
     while not cond():
         if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+            app = pilot.app  # type: ignore[attr-defined]
+            vehicle = app.current_vehicle()
+            state = (
+                f"mode {vehicle.mode}, armed {vehicle.armed}, commands "
+                f"{[(c.label, c.result, round(c.sent_s, 2)) for c in vehicle.commands]}, "
+                f"log {[(line.text, round(line.time_s, 2)) for line in vehicle.status_log]}"
+                if vehicle
+                else "no vehicle"
+            )
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}; {state}")
+        await pilot.pause(0.05)  # type: ignore[attr-defined]
+
+
+async def press(pilot: object, *keys: str) -> None:
+    """Type keys as the terminal would, without ``Pilot.press``'s wait for CPU idle.
+
+    Pilot waits (up to 1 s, twice per key) for the process to go idle, which it never does
+    while the reader thread takes in a fast SITL's telemetry; here each key is posted
+    and given a few frames.
+    """
+    app = pilot.app  # type: ignore[attr-defined]
+    for key in keys:
+        char = key if len(key) == 1 else None
+        name = _character_to_key(key) if char is not None and not key.isalnum() else key
+        app.post_message(events.Key(name, char))
         await pilot.pause(0.05)  # type: ignore[attr-defined]
 
 
@@ -96,15 +123,17 @@ def test_dashboard_shows_mode_and_altitude_then_arm_and_takeoff(fast_rig: Rig) -
             await until(pilot, lambda: "POSCTL" in text_of(app, StatusPanel), 10, "POSCTL shown")
             assert "DISARMED" in text_of(app, StatusPanel)
             assert re.search(r"Alt\s+0\.\d\d m", text_of(app, PositionPanel))
-            await pilot.press("a")
-            assert not app.current_vehicle().armed  # a confirmation first, nothing sent yet
-            await pilot.press("y")
+            await press(pilot, "a")
+            assert isinstance(app.screen, ConfirmScreen)  # a confirmation first
+            assert not app.current_vehicle().commands  # nothing sent yet
+            await press(pilot, "y")
             await until(pilot, lambda: app.current_vehicle().armed, 5, "armed in heartbeat")
             arm = [c for c in app.current_vehicle().commands if c.label == "ARM"]
+            await until(pilot, lambda: arm[0].result != "pending", 2, "the ARM ack")
             assert [c.result for c in arm] == ["ACCEPTED"]
-            wait_for(fast_rig.observer, "HEARTBEAT", 5, lambda m: m.base_mode & 128)
-            await until(pilot, lambda: "ARMED" in text_of(app, StatusPanel), 2, "ARMED shown")
-            await pilot.press("t")
+            await until(pilot, lambda: re.search(r"\bARMED", text_of(app, StatusPanel)), 2, "ARMED")
+            # take off before COM_DISARM_PRFLT (10 sim s = 2.5 s here) disarms it again
+            await press(pilot, "t", "y")  # takeoff arms a vehicle: it asks first too
             await until(
                 pilot,
                 lambda: "AUTO.LOITER" in text_of(app, StatusPanel),
@@ -112,6 +141,9 @@ def test_dashboard_shows_mode_and_altitude_then_arm_and_takeoff(fast_rig: Rig) -
                 "takeoff completes into Hold",
             )
             await until(pilot, lambda: app.current_vehicle().alt_m > 2.3, 5, "altitude 2.5 m")
+            # the vehicle's own heartbeats on the independent link say armed as well
+            fresh(fast_rig.observer, "HEARTBEAT")
+            wait_for(fast_rig.observer, "HEARTBEAT", 5, lambda m: m.base_mode & 128)
             shown = float(re.search(r"Alt\s+([-\d.]+) m", text_of(app, PositionPanel))[1])
             truth = fresh(fast_rig.observer, "GLOBAL_POSITION_INT").relative_alt / 1000
             assert abs(shown - truth) < 0.2 and 2.2 < shown < 2.8
@@ -134,15 +166,15 @@ def test_parameter_edit_reaches_the_vehicle(rig: Rig) -> None:
                 10,
                 "all params",
             )
-            await pilot.press("5")
-            await pilot.click("#param-filter")
-            await pilot.press(*"takeoff", "enter")  # filter, then Enter moves to the table
+            await press(pilot, "5", "slash")  # as a user would: tab 5, / to filter
+            await press(pilot, *"takeoff", "enter")  # filter, then Enter moves to the table
+            assert app.focused is app.query_one("#param-table")
             await until(pilot, lambda: app.query_one("#param-table").row_count == 1, 2, "filter")
-            await pilot.press("enter")  # edit the highlighted row
+            await press(pilot, "enter")  # edit the highlighted row
             await until(pilot, lambda: app.screen.query("#answer"), 2, "edit dialog")
             answer = app.screen.query_one("#answer")
             answer.value = ""
-            await pilot.press(*"4.25", "enter")
+            await press(pilot, *"4.25", "enter")
             await until(
                 pilot,
                 lambda: vehicle().params["MIS_TAKEOFF_ALT"].note == "confirmed",
@@ -172,7 +204,7 @@ def test_link_panel_counts_messages_and_rates(rig: Rig) -> None:
     async def body() -> None:
         app = rig.app()
         async with app.run_test(size=(80, 24)) as pilot:
-            await pilot.press("3")
+            await press(pilot, "3")
             vehicle = lambda: app.current_vehicle()  # noqa: E731
             # rates are refreshed once a second; wait for two refreshes of real counting
             await until(

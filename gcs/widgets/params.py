@@ -18,8 +18,6 @@ from quadlink.mavlink.codec import mavlink2
 
 
 class ParamsView(Vertical):
-    BINDINGS = [("slash", "focus_filter", "Filter")]
-
     @dataclass
     class EditRequested(Message):
         """The user wants to edit parameter ``name`` (the app owns the link)."""
@@ -42,11 +40,13 @@ class ParamsView(Vertical):
         table.add_column("type", key="type")
         table.add_column("edit", key="note")
 
-    def action_focus_filter(self) -> None:
-        self.query_one("#param-filter", Input).focus()
-
     def on_input_submitted(self, event: Input.Submitted) -> None:
         self.query_one("#param-table", DataTable).focus()
+
+    def on_key(self, event: object) -> None:
+        """Escape leaves the filter for the table (where the app's keys work again)."""
+        if getattr(event, "key", "") == "escape" and self.query_one("#param-filter").has_focus:
+            self.query_one("#param-table", DataTable).focus()
 
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
         if vehicle is None:
