@@ -123,7 +123,7 @@ def open_connection(
             from quadlink.bridge.link import ZenohConnection
         except ImportError:
             raise LinkError("zenoh: links need the Zenoh bridge, which is not installed") from None
-        return ZenohConnection(  # type: ignore[return-value]
+        return ZenohConnection(
             endpoint, source_system=source_system, source_component=source_component
         )
     return MavConnection(endpoint, source_system=source_system, source_component=source_component)
