@@ -134,6 +134,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--duration", type=float, default=None, metavar="S", help="exit after S simulated seconds"
     )
+    p.add_argument(
+        "--param", action="append", default=[], metavar="NAME=VALUE",
+        help="set a parameter at start-up (repeatable), e.g. COM_DISARM_PRFLT=0",
+    )  # fmt: skip
     return p
 
 
@@ -181,7 +185,7 @@ def _fixed_link(
     return UdpEndpointSpec(name, bind, local, remote)
 
 
-def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (VehicleConfig, specs, RunnerConfig)
+def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, params)
     from sitl.runner import RunnerConfig
     from sitl.vehicle import VehicleConfig
 
@@ -235,14 +239,33 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (VehicleConfig, specs, Ru
     runner_config = RunnerConfig(speedup=speedup, lockstep=args.lockstep,
                                  duration_s=args.duration,
                                  accept_mavlink1=not args.no_mavlink1)  # fmt: skip
-    return vehicle_config, specs, runner_config
+    params: list[tuple[str, float]] = []
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            raise UsageError(f"--param expects NAME=VALUE, got {item!r}") from None
+        if not sep or not name.strip():
+            raise UsageError(f"--param expects NAME=VALUE, got {item!r}")
+        params.append((name.strip(), number))
+    return vehicle_config, specs, runner_config, tuple(params)
 
 
-async def _serve(vehicle_config, specs, runner_config) -> int:  # noqa: ANN001
+async def _serve(vehicle_config, specs, runner_config, params) -> int:  # noqa: ANN001
+    from sitl.parameters import SetOutcome
     from sitl.runner import Runner
     from sitl.vehicle import Vehicle
 
     vehicle = Vehicle(vehicle_config)
+    for name, value in params:
+        outcome = vehicle.params.set(name, value, force=True)
+        if outcome != SetOutcome.OK:
+            reasons = {SetOutcome.DOES_NOT_EXIST: "no such parameter",
+                       SetOutcome.OUT_OF_RANGE: "value out of range"}  # fmt: skip
+            reason = reasons.get(outcome, "refused")
+            print(f"quadlink sitl: error: --param {name}={value:g}: {reason}", file=sys.stderr)
+            return 2
     vehicle.advance_to(vehicle.dt_s)  # compile/warm the kernels before we claim READY
     vehicle.drain()
     runner = Runner(vehicle, specs, runner_config)

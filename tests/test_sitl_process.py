@@ -188,6 +188,20 @@ def test_lockstep_steps_only_on_setpoints(gcs_port: int) -> None:
         proc.kill()
 
 
+def test_param_option_sets_start_up_parameters(gcs_port: int) -> None:
+    args = ["--param", "COM_DISARM_PRFLT=0", "--param", "QL_Z_LAM=30", "--api", "none"]
+    proc = start_sitl(["--gcs", f"127.0.0.1:{gcs_port}", "--gcs-local-port", "0", *args])
+    try:
+        conn = connect(gcs_port)
+        conn.wait_heartbeat(timeout=10)
+        for name, value in (("COM_DISARM_PRFLT", 0.0), ("QL_Z_LAM", 30.0)):
+            conn.mav.param_request_read_send(1, 1, name.encode(), -1)
+            got = wait_for(conn, "PARAM_VALUE", 5, lambda m, n=name: m.param_id == n)
+            assert got.param_value == pytest.approx(value)
+    finally:
+        proc.kill()
+
+
 def test_instance_offsets_ports_and_sysid() -> None:
     proc = start_sitl(["--instance", "150", "--duration", "0.5", "--speedup", "5"])
     try:
@@ -214,9 +228,14 @@ def test_gcs_and_api_links_both_stream(gcs_port: int) -> None:
         proc.kill()
 
 
-@pytest.mark.parametrize("args", [["--speedup", "fast"], ["--instance", "-1"],
-                                  ["--out", "tcp:1.2.3.4:5"], ["--gcs", "nohost"],
-                                  ["--no-such-option"]])  # fmt: skip
+BAD_COMMAND_LINES = [
+    ["--speedup", "fast"], ["--instance", "-1"], ["--out", "tcp:1.2.3.4:5"], ["--gcs", "nohost"],
+    ["--no-such-option"], ["--param", "NOPE=1"], ["--param", "MIS_TAKEOFF_ALT=1e9"],
+    ["--param", "X"],
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("args", BAD_COMMAND_LINES)
 def test_bad_command_line_is_one_line_and_exit_2(args: list[str]) -> None:
     result = subprocess.run([sys.executable, "-m", "quadlink.cli", "sitl", *args], cwd=REPO,
                             capture_output=True, text=True, timeout=60)  # fmt: skip
