@@ -23,6 +23,7 @@ from gcs.app import GcsApp, GcsConfig, make_app
 from gcs.widgets.dashboard import PositionPanel, StatusPanel
 from gcs.widgets.dialogs import ConfirmScreen
 from gcs.widgets.link import LinkView
+from gcs.widgets.messages import MessagesView
 
 
 class Rig:
@@ -147,6 +148,13 @@ def test_dashboard_shows_mode_and_altitude_then_arm_and_takeoff(fast_rig: Rig) -
             shown = float(re.search(r"Alt\s+([-\d.]+) m", text_of(app, PositionPanel))[1])
             truth = fresh(fast_rig.observer, "GLOBAL_POSITION_INT").relative_alt / 1000
             assert abs(shown - truth) < 0.2 and 2.2 < shown < 2.8
+            # land with one key; the log tab shows the vehicle's own account of it
+            await press(pilot, "l")
+            await until(pilot, lambda: not app.current_vehicle().armed, 15, "landed, disarmed")
+            await press(pilot, "4")
+            log = app.main.query_one(MessagesView)
+            await until(pilot, lambda: any("Disarmed by landing" in line.text
+                                           for line in log.lines), 2, "log line")  # fmt: skip
 
     asyncio.run(body())
 
@@ -328,3 +336,67 @@ def test_tlog_recording_reads_back_with_mavutil(rig: Rig, tmp_path: Path) -> Non
     assert seen[(255, "PARAM_REQUEST_LIST")] == 1
     assert stamps == sorted(stamps) and t0 - 1 < stamps[0] and stamps[-1] < time.time() + 1
     assert not any(math.isnan(s) for s in stamps)
+
+
+@pytest.fixture
+def two_vehicles() -> Iterator[int]:
+    """Two SITL vehicles (system ids 1 and 2) streaming to one GCS port, as to one QGC."""
+    port = free_udp_port()
+    common = ["--gcs", f"127.0.0.1:{port}", "--api", "none", "--gcs-local-port", "0",
+              "--bind", "127.0.0.1"]  # fmt: skip
+    first = start_sitl([*common, "--sysid", "1"])
+    try:
+        second = start_sitl([*common, "--sysid", "2"])
+        try:
+            yield port
+        finally:
+            second.stop()
+    finally:
+        first.stop()
+
+
+def test_two_vehicles_switch_and_commands_reach_only_the_shown_one(two_vehicles: int) -> None:
+    async def body() -> None:
+        app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{two_vehicles}"))
+        async with app.run_test(size=(80, 24)) as pilot:
+            await until(pilot, lambda: len(app.fleet.vehicles()) == 2, 10, "both vehicles")
+            one, two = app.fleet.vehicles()
+            assert app.current_vehicle() is one  # the first listed, until the user picks
+            await press(pilot, "v")
+            assert app.current_vehicle() is two
+            await until(
+                pilot,
+                lambda: "[2]" in str(app.main.query_one("#topbar").render()),
+                2,
+                "vehicle 2 highlighted",
+            )
+            # message rate from its dialog: ATTITUDE 20 Hz on vehicle 2 only
+            await press(pilot, "r", *"ATTITUDE 20", "enter")
+            await until(
+                pilot,
+                lambda: [c.result for c in two.commands] == ["ACCEPTED"],
+                3,
+                "RATE ack from vehicle 2",
+            )
+            assert two.commands[0].label == "RATE ATTITUDE 20 Hz" and not one.commands
+            # a mode through the command palette
+            await press(pilot, "ctrl+p", *"Mode ALTCTL")
+            await until(
+                pilot,
+                lambda: (
+                    "ALTCTL"
+                    in str(app.screen.query("CommandList").first().get_option_at_index(0).prompt)
+                ),
+                3,
+                "palette offers the mode",
+            )
+            await press(pilot, "enter")
+            await until(pilot, lambda: two.mode == "ALTCTL", 3, "vehicle 2 in ALTCTL")
+            assert one.mode == "POSCTL"
+            # rates are measured over whole seconds: wait for two refreshes after the change
+            ticks = two.types["ATTITUDE"].count
+            await until(pilot, lambda: two.types["ATTITUDE"].count >= ticks + 50, 5, "50 more")
+            await until(pilot, lambda: 15 <= two.types["ATTITUDE"].rate_hz <= 25, 3, "~20 Hz")
+            assert 80 <= one.types["ATTITUDE"].rate_hz <= 120
+
+    asyncio.run(body())
