@@ -3,4 +3,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 QUADLINK_EXTRAS=test . scripts/venv.sh
+# MAVProxy for the interoperability test, without its GUI dependencies (opencv, vtk,
+# wxPython: about 1 GB); headless it needs only pymavlink and pyserial.
+python -m pip install --quiet --disable-pip-version-check --no-deps "MAVProxy==1.8.75"
 python -m pytest "$@"
