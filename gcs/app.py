@@ -235,7 +235,7 @@ class GcsApp(App[None]):
             t.append("  ● REC", style="bold red")
         if self.reader.error:
             t.append(f"  {self.reader.error}", style="bold red")
-        self.main.query_one("#topbar", Static).update(t)
+        self.main.query_one("#topbar", Static).update(t, layout=False)
 
     # -- commands ----------------------------------------------------------------------------
 

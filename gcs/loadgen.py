@@ -10,6 +10,7 @@ For ``quadlink bench`` and the GCS load test; not a vehicle (it answers nothing)
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -52,13 +53,35 @@ def run(url: str, rate_hz: float, duration_s: float, system_id: int) -> int:
         due = int((now - t0) * rate_hz) - sent
         for _ in range(due):
             k = sent % 4
-            ms = stamp_ms(time.monotonic())
+            t = time.monotonic()
+            ms = stamp_ms(t)
+            # values that move (a slow circle with a wobble), so every view redraws
+            phase = t - t0
             if k in (0, 2):
-                mav.attitude_send(ms, 0.1, -0.05, 1.0, 0.0, 0.0, 0.0)
+                mav.attitude_send(
+                    ms,
+                    0.2 * math.sin(phase),
+                    0.1 * math.cos(1.3 * phase),
+                    math.remainder(0.3 * phase, math.tau),
+                    0.0,
+                    0.0,
+                    0.0,
+                )
             elif k == 1:
-                mav.global_position_int_send(ms, 473977420, 85455940, 498000, 10000, 0, 0, 0, 0)
+                alt_mm = int(10_000 + 2_000 * math.sin(0.5 * phase))
+                mav.global_position_int_send(
+                    ms, 473977420, 85455940, 488_000 + alt_mm, alt_mm, 0, 0, 0, 0
+                )
             else:
-                mav.local_position_ned_send(ms, 0.0, 0.0, -10.0, 0.0, 0.0, 0.0)
+                mav.local_position_ned_send(
+                    ms,
+                    5 * math.cos(0.2 * phase),
+                    5 * math.sin(0.2 * phase),
+                    -10.0,
+                    0.0,
+                    0.0,
+                    -math.cos(0.5 * phase),
+                )
             sent += 1
         time.sleep(SLICE_S)  # pacing, not synchronisation
     print(f"SENT {sent} in {time.monotonic() - t0:.2f} s", flush=True)

@@ -37,31 +37,45 @@ def braille_rows(
     """The chart as ``height`` strings of ``width`` braille characters."""
     n_cols, n_dots = width * 2, height * 4
     bits = [[0] * width for _ in range(height)]
-    span = hi - lo or 1.0
-    prev_y: int | None = None
-    prev_col = -2
-    first = bisect.bisect_left(t_s, start_s)
-    col_lo: dict[int, int] = {}
-    col_hi: dict[int, int] = {}
-    for i in range(first, len(t_s)):
-        v = values[i]
-        if math.isnan(v):
-            continue
-        col = min(n_cols - 1, int((t_s[i] - start_s) / window_s * n_cols))
-        y = min(n_dots - 1, max(0, int((v - lo) / span * (n_dots - 1) + 0.5)))
-        if col in col_lo:
-            col_lo[col] = min(col_lo[col], y)
-            col_hi[col] = max(col_hi[col], y)
-        else:
-            col_lo[col] = col_hi[col] = y
-    for col in sorted(col_lo):
-        a, b = col_lo[col], col_hi[col]
-        if prev_y is not None and col - prev_col <= 2:  # join neighbours, not across gaps
-            a, b = min(a, prev_y), max(b, prev_y)
+    scale_x = n_cols / window_s
+    scale_y = (n_dots - 1) / ((hi - lo) or 1.0)
+    top = n_dots - 1
+
+    def draw(col: int, a: int, b: int) -> None:
         for y in range(a, b + 1):
-            row_from_top = n_dots - 1 - y
-            bits[row_from_top // 4][col // 2] |= _DOTS[col % 2][row_from_top % 4]
-        prev_y, prev_col = col_hi[col] if b == col_hi[col] else col_lo[col], col
+            row_from_top = top - y
+            bits[row_from_top >> 2][col >> 1] |= _DOTS[col & 1][row_from_top & 3]
+
+    # t_s is sorted, so bins come in order: keep one open bin, draw it when the next opens
+    col_open, y_lo, y_hi, last_y, prev_y, prev_col = -1, 0, 0, 0, -1, -10
+    for i in range(bisect.bisect_left(t_s, start_s), len(t_s)):
+        v = values[i]
+        if v != v:  # NaN: nothing received for this sample
+            continue
+        col = int((t_s[i] - start_s) * scale_x)
+        if col >= n_cols:
+            col = n_cols - 1
+        y = int((v - lo) * scale_y + 0.5)
+        y = 0 if y < 0 else top if y > top else y
+        if col == col_open:
+            if y < y_lo:
+                y_lo = y
+            elif y > y_hi:
+                y_hi = y
+            last_y = y
+            continue
+        if col_open >= 0:
+            a, b = y_lo, y_hi
+            if prev_y >= 0 and col_open - prev_col <= 2:  # join neighbours, not across gaps
+                a, b = min(a, prev_y), max(b, prev_y)
+            draw(col_open, a, b)
+            prev_y, prev_col = last_y, col_open
+        col_open, y_lo, y_hi, last_y = col, y, y, y
+    if col_open >= 0:
+        a, b = y_lo, y_hi
+        if prev_y >= 0 and col_open - prev_col <= 2:
+            a, b = min(a, prev_y), max(b, prev_y)
+        draw(col_open, a, b)
     return ["".join(chr(0x2800 + b) for b in row) for row in bits]
 
 

@@ -7,6 +7,7 @@ no state of their own beyond what they draw, and never touch the link.
 from __future__ import annotations
 
 import math
+import re
 
 from rich.text import Text
 from textual.widgets import Static
@@ -20,17 +21,31 @@ HORIZON_DEG_PER_ROW = 10.0
 def fmt(value: float, spec: str = ".1f", unit: str = "") -> str:
     """A number for the screen; NaN (never received) shows as a dash."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "—"
+        width = re.match(r"[+\- ]?0?(\d*)", spec)
+        return "—".rjust(int(width[1]) if width and width[1] else 1) + unit
     return f"{value:{spec}}{unit}"
 
 
 class Panel(Static):
-    """A bordered dashboard panel with a title; subclasses implement ``show``."""
+    """A bordered dashboard panel with a title; subclasses implement ``show``.
+
+    Panels have fixed grid cells, so updates skip the relayout (``layout=False``), and are
+    skipped altogether when nothing changed: at 10 Hz, re-laying out and recompositing
+    every panel cost more than reading the link.
+    """
 
     TITLE = ""
 
+    _drawn: object = None
+
     def on_mount(self) -> None:
         self.border_title = self.TITLE
+
+    def draw(self, content: Text | str) -> None:
+        """Update only when the text changed: an unchanged panel is not recomposited."""
+        if content != self._drawn:
+            self._drawn = content
+            self.update(content, layout=False)
 
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
         raise NotImplementedError
@@ -41,7 +56,7 @@ class StatusPanel(Panel):
 
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
         if vehicle is None:
-            self.update(Text("waiting for a vehicle heartbeat…", style="italic"))
+            self.draw(Text("waiting for a vehicle heartbeat…", style="italic"))
             return
         t = Text()
         t.append("Mode  ", style="dim")
@@ -62,7 +77,7 @@ class StatusPanel(Panel):
         age = vehicle.heartbeat_age_s(now_s)
         t.append("HB    ", style="dim")
         t.append(f"{fmt(age, '.1f', ' s ago')}", style="red bold" if age > 3.0 else "")
-        self.update(t)
+        self.draw(t)
 
 
 def horizon(roll_deg: float, pitch_deg: float, width: int, height: int) -> Text:
@@ -118,7 +133,7 @@ class AttitudePanel(Panel):
                 out.append(labels[i])
             if i < len(box) - 1:
                 out.append("\n")
-        self.update(out)
+        self.draw(out)
 
 
 class PositionPanel(Panel):
@@ -127,7 +142,7 @@ class PositionPanel(Panel):
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
         v = vehicle
         if v is None:
-            self.update("")
+            self.draw("")
             return
         t = Text()
         t.append("Alt   ", style="dim")
@@ -143,7 +158,7 @@ class PositionPanel(Panel):
         t.append(f"{fmt(v.lat_deg, '.7f')}\n")
         t.append("Lon   ", style="dim")
         t.append(f"{fmt(v.lon_deg, '.7f')}")
-        self.update(t)
+        self.draw(t)
 
 
 class SetpointPanel(Panel):
@@ -152,7 +167,7 @@ class SetpointPanel(Panel):
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
         v = vehicle
         if v is None:
-            self.update("")
+            self.draw("")
             return
         t = Text()
         t.append("        target  meas.   err\n", style="dim")
@@ -167,7 +182,7 @@ class SetpointPanel(Panel):
             t.append(f"{fmt(target, '+7.1f')} {fmt(meas, '+7.1f')} {fmt(err, '+6.1f')}°\n")
         t.append("thrust", style="dim")
         t.append(f" {fmt(v.target_thrust, '.3f')}")
-        self.update(t)
+        self.draw(t)
 
 
 class RotorPanel(Panel):
@@ -176,7 +191,7 @@ class RotorPanel(Panel):
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
         v = vehicle
         if v is None or not v.rotor_us:
-            self.update(Text("no SERVO_OUTPUT_RAW yet", style="dim"))
+            self.draw(Text("no SERVO_OUTPUT_RAW yet", style="dim"))
             return
         bar_w = max(4, self.content_region.width - 20)
         t = Text()
@@ -190,7 +205,7 @@ class RotorPanel(Panel):
             t.append(f" {us:4d}µs {fmt(rad_s, '4.0f', 'r/s')}")
             if i < len(v.rotor_us) - 1:
                 t.append("\n")
-        self.update(t)
+        self.draw(t)
 
 
 class ControllerPanel(Panel):
@@ -201,7 +216,7 @@ class ControllerPanel(Panel):
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
         v = vehicle
         if v is None:
-            self.update("")
+            self.draw("")
             return
         t = Text()
         if v.named_values:
@@ -216,7 +231,7 @@ class ControllerPanel(Panel):
             t.append(f"{record.label[:18]:<18} ", style="dim")
             t.append(f"{record.result}\n", style=style)
         t.rstrip()
-        self.update(t)
+        self.draw(t)
 
 
 def severity_style(severity: int) -> str:

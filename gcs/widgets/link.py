@@ -42,7 +42,7 @@ class LinkView(Vertical):
         line.append(f"({link.loss_pct:.1f} %)", style="red" if link.loss_pct > 1 else "")
         if extra:
             line.append(f"  {extra}")
-        summary.update(line)
+        summary.update(line, layout=False)
         table = self.query_one("#link-types", DataTable)
         for kind in sorted(vehicle.types):
             stats = vehicle.types[kind]
