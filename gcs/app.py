@@ -27,7 +27,7 @@ from textual.widgets import Footer, Static, TabbedContent, TabPane
 
 from gcs import commands
 from gcs.model import Fleet, VehicleModel
-from gcs.reader import ParamSetRequest, Reader, RecordRequest, Request
+from gcs.reader import ParamFetchRequest, ParamSetRequest, Reader, RecordRequest, Request
 from gcs.widgets.dashboard import (
     AttitudePanel,
     ControllerPanel,
@@ -307,6 +307,11 @@ class GcsApp(App[None]):
             InputScreen("Message rate: MESSAGE HZ (0 stops it)", placeholder="ATTITUDE 50"), entered
         )
 
+    def action_refetch(self) -> None:
+        vehicle = self.current_vehicle()
+        if vehicle is not None:
+            self.reader.submit(ParamFetchRequest(vehicle.system_id))
+
     def action_next_vehicle(self) -> None:
         ids = [v.system_id for v in self.fleet.vehicles()]
         if not ids:
@@ -372,6 +377,7 @@ class GcsApp(App[None]):
                 f"Mode {mode.name}", "DO_SET_MODE", lambda m=mode: self._send(commands.set_mode, m)
             )
         yield SystemCommand("Set message rate", "SET_MESSAGE_INTERVAL", self.action_rate)
+        yield SystemCommand("Refresh parameters", "PARAM_REQUEST_LIST again", self.action_refetch)
         yield SystemCommand("Record .tlog (start/stop)", "record the session", self.action_record)
         for v in self.fleet.vehicles():
             yield SystemCommand(

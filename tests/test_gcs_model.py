@@ -166,6 +166,14 @@ def test_cli_bad_url_is_one_line_and_exit_2() -> None:
         assert proc.stderr.startswith("quadlink gcs: ")
 
 
+def test_headless_core_needs_no_textual() -> None:
+    code = (
+        "import sys, gcs.model, gcs.reader, gcs.commands, gcs.tlog; "
+        "assert 'textual' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=60)
+
+
 def test_gcs_and_sitl_never_import_each_other() -> None:
     code = (
         "import sys, gcs.app, gcs.cli, gcs.loadgen; "
