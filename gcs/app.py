@@ -143,7 +143,9 @@ class GcsApp(App[None]):
         super().__init__()
         self.config = config
         self.fleet = Fleet(config.own_system_id)
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()
+        """Guards the model: the reader writes under it, the UI reads under it (re-entrant,
+        so UI helpers can take it inside the refresh that already holds it)."""
         self.reader = Reader(connection, self.fleet, self.lock, tlog_path=config.tlog_path)
         self.selected_sysid: int | None = config.system_id
         self.link_text = str(getattr(connection, "endpoint", config.url))
@@ -172,7 +174,8 @@ class GcsApp(App[None]):
 
     def current_vehicle(self) -> VehicleModel | None:
         """The vehicle on screen (the first listed until the user picks one)."""
-        vehicles = self.fleet.vehicles()
+        with self.lock:
+            vehicles = self.fleet.vehicles()
         for vehicle in vehicles:
             if vehicle.system_id == self.selected_sysid:
                 return vehicle
@@ -313,7 +316,8 @@ class GcsApp(App[None]):
             self.reader.submit(ParamFetchRequest(vehicle.system_id))
 
     def action_next_vehicle(self) -> None:
-        ids = [v.system_id for v in self.fleet.vehicles()]
+        with self.lock:
+            ids = [v.system_id for v in self.fleet.vehicles()]
         if not ids:
             return
         i = ids.index(self.selected_sysid) if self.selected_sysid in ids else -1
@@ -379,7 +383,9 @@ class GcsApp(App[None]):
         yield SystemCommand("Set message rate", "SET_MESSAGE_INTERVAL", self.action_rate)
         yield SystemCommand("Refresh parameters", "PARAM_REQUEST_LIST again", self.action_refetch)
         yield SystemCommand("Record .tlog (start/stop)", "record the session", self.action_record)
-        for v in self.fleet.vehicles():
+        with self.lock:
+            listed = self.fleet.vehicles()
+        for v in listed:
             yield SystemCommand(
                 f"Vehicle {v.system_id}",
                 f"show system {v.system_id}",

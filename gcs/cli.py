@@ -64,4 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"quadlink gcs: {exc}", file=sys.stderr)
         return 2
     app.run()
+    if app.reader.error:
+        print(f"quadlink gcs: {app.reader.error}", file=sys.stderr)
+        return 1
     return 0

@@ -13,6 +13,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -78,7 +79,7 @@ class Reader:
         self,
         connection: Any,
         fleet: Fleet,
-        lock: threading.Lock,
+        lock: AbstractContextManager[Any],
         *,
         tlog_path: Path | None = None,
         clock: Callable[[], float] = time.monotonic,
