@@ -36,9 +36,9 @@ class ParamsView(Vertical):
     def on_mount(self) -> None:
         table = self.query_one("#param-table", DataTable)
         table.add_column("name", key="name")
-        table.add_column("value", key="value")
+        table.add_column("value", key="value", width=12)
         table.add_column("type", key="type")
-        table.add_column("edit", key="note")
+        table.add_column("edit", key="note", width=24)
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         self.query_one("#param-table", DataTable).focus()
