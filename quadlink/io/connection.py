@@ -12,13 +12,16 @@ import os
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere: MAVLink 2 framing
 
+import select  # noqa: E402
 import time  # noqa: E402
+from collections import deque  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from typing import Any  # noqa: E402
 
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
+from quadlink.mavlink.codec import decode_single_frame  # noqa: E402
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
 
 #: MAV_TYPEs that are not vehicles (a heartbeat from one of these is not "the vehicle").
@@ -56,13 +59,55 @@ class MavConnection:
         """The codec: use ``mav.<message>_send(...)`` to send, ``mav.srcSystem`` for our id."""
         self.target_system = 0
         self.target_component = 0
+        self._datagrams = isinstance(self._conn, mavutil.mavudp)
+        """UDP: read whole datagrams off the socket ourselves (see ``_recv_datagram``)."""
+        self._pending: deque[mavlink2.MAVLink_message] = deque()
 
     def recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         """The next valid message, or None after ``timeout_s`` seconds without one."""
+        if self._datagrams:
+            return self._recv_datagram(timeout_s)
         msg = self._conn.recv_match(blocking=True, timeout=timeout_s)
         if msg is None or msg.get_type() == "BAD_DATA":
             return None
         return msg
+
+    def _recv_datagram(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
+        """UDP's receive path without ``recv_match``: one non-blocking read per datagram,
+        a ``select`` only when nothing is waiting, and a one-frame datagram decoded in one
+        go. mavutil's receive loop (a select and a time check per message, the parser fed
+        byte runs) cost most of a lockstep client's time. Everything mavutil does per
+        datagram and per message is still done through its own methods (peer learning,
+        version switch, ``post_message`` bookkeeping), so the connection's state is the
+        same; and recv(0) now reads what is already waiting instead of returning at once."""
+        conn = self._conn
+        pending = self._pending
+        deadline: float | None = None
+        while not pending:
+            data = conn.recv()
+            if data:
+                self._parse_datagram(data)
+                continue
+            now = time.monotonic()
+            if deadline is None:
+                deadline = now + timeout_s
+            if now >= deadline:
+                return None
+            select.select([conn.port], [], [], deadline - now)
+        return pending.popleft()
+
+    def _parse_datagram(self, data: bytes) -> None:
+        conn = self._conn
+        conn.pre_message()
+        if conn.first_byte:
+            conn.auto_mavlink_version(data)
+        mav = conn.mav
+        single = decode_single_frame(mav, data) if mav.buf_len() == 0 else None
+        messages = [single] if single is not None else (mav.parse_buffer(data) or [])
+        for msg in messages:
+            conn.post_message(msg)
+            if msg.get_type() != "BAD_DATA":
+                self._pending.append(msg)
 
     def send(self, message: mavlink2.MAVLink_message) -> None:
         self._conn.mav.send(message)

@@ -22,6 +22,36 @@ MavlinkMessage = mavlink2.MAVLink_message
 
 #: First byte of a MAVLink 1 frame (the v2 marker is 0xFD).
 MAVLINK1_MARKER = 0xFE
+#: Header + CRC bytes around a MAVLink 2 payload (unsigned).
+_V2_OVERHEAD = mavlink2.HEADER_LEN_V2 + 2
+
+
+def decode_single_frame(mav: mavlink2.MAVLink, datagram: bytes) -> MavlinkMessage | None:
+    """The message of a datagram that is exactly one unsigned MAVLink 2 frame, else None.
+
+    The common case on UDP, decoded in one ``mav.decode`` call instead of pymavlink's
+    parser state machine (about half the cost of ``parse_buffer``). None means "not
+    that simple case": the caller parses the datagram the general way, so a bad CRC, a
+    signed frame or a partial frame is handled and counted exactly as before. Only for a
+    parser with nothing buffered: the parser state is left as it is.
+    """
+    n = len(datagram)
+    if (
+        n < _V2_OVERHEAD
+        or datagram[0] != mavlink2.PROTOCOL_MARKER_V2
+        or datagram[1] + _V2_OVERHEAD != n
+        or datagram[2] != 0  # incompat_flags: signed or unknown, for the full parser
+        or mav.signing.secret_key is not None
+        or mav.callback is not None
+    ):
+        return None
+    try:
+        msg = mav.decode(bytearray(datagram))
+    except Exception:  # noqa: BLE001 - MAVError, struct.error: leave it to the full parser
+        return None
+    mav.total_packets_received += 1
+    mav.total_bytes_received += n
+    return msg
 
 
 @dataclass(slots=True)
@@ -93,6 +123,11 @@ class MavlinkCodec:
         c.datagrams += 1
         mav = self._mav
         out: list[MavlinkMessage] = []
+        single = decode_single_frame(mav, datagram)
+        if single is not None and not single.get_type().startswith("UNKNOWN_"):
+            c.messages += 1
+            out.append(single)
+            return out
         try:
             parsed = mav.parse_buffer(datagram) or []
         except Exception as exc:  # noqa: BLE001 - a parser bug must not stop the vehicle
