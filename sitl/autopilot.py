@@ -18,8 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadlink.control.hosmc import Hosmc, HosmcGains
+from quadlink.control.hosmc import Hosmc, HosmcGains, hosmc_step
 from quadlink.frames import wrap_angle
+from quadlink.jit import kernel
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, QuadParams, X, Y, Z
 
 
@@ -71,6 +72,35 @@ class ZReference:
     @property
     def settled(self) -> bool:
         return self.z_m == self.target_m
+
+
+@kernel
+def track_kernel(
+    state: np.ndarray, reference: np.ndarray, phi: float, theta: float, psi: float,
+    phi_rate: float, theta_rate: float, psi_rate: float, z: float, vz: float,
+    integrals: np.ndarray, gains: np.ndarray, thrust_ff_n: float, dt_s: float,
+    override_thrust: bool, thrust_n: float, controls: np.ndarray, sigmas: np.ndarray,
+    out: np.ndarray,
+) -> float:  # fmt: skip
+    """``Autopilot.track`` in one compiled call: fill the reference, run ``hosmc_step``,
+    apply a thrust override; returns U1. The SITL calls it every physics step, where
+    the Python around the HOSMC cost more than the HOSMC itself."""
+    reference[PHI] = phi
+    reference[PHI + 1] = phi_rate
+    reference[THETA] = theta
+    reference[THETA + 1] = theta_rate
+    reference[PSI] = psi
+    reference[PSI + 1] = psi_rate
+    reference[Z] = z
+    reference[VZ] = vz
+    hosmc_step(state, reference, integrals, gains, thrust_ff_n, dt_s, controls, sigmas)
+    for i in range(4):
+        out[i] = controls[i]
+    if override_thrust:
+        # The z loop is not in charge: keep its integral from winding up meanwhile.
+        integrals[0] = 0.0
+        out[0] = thrust_n
+    return out[0]
 
 
 class Autopilot:
@@ -156,23 +186,18 @@ class Autopilot:
     ) -> np.ndarray:
         """U1..U4 tracking an attitude, with either the z channel on ``z_ref`` or a fixed
         collective thrust (``thrust_n``, which then replaces U1)."""
-        ref = self.reference
-        ref[PHI], ref[PHI + 1] = phi_rad, rates_rad_s[0]
-        ref[THETA], ref[THETA + 1] = theta_rad, rates_rad_s[1]
-        ref[PSI], ref[PSI + 1] = wrap_angle(psi_rad), rates_rad_s[2]
         if z_ref is not None:
-            ref[Z], ref[VZ] = z_ref.z_m, z_ref.vz_m_s
+            z, vz = z_ref.z_m, z_ref.vz_m_s
         else:
-            ref[Z], ref[VZ] = state[Z], state[VZ]
-        controls = self.hosmc.update(state, ref, dt_s)
-        out = self._controls
-        out[:] = controls
-        if thrust_n is not None:
-            # The z loop is not in charge: keep its integral from winding up meanwhile.
-            self.hosmc.integrals[0] = 0.0
-            out[0] = thrust_n
-        self.thrust_n = float(out[0])
-        return out
+            z, vz = state[Z], state[VZ]
+        hosmc = self.hosmc
+        self.thrust_n = track_kernel(
+            state, self.reference, phi_rad, theta_rad, wrap_angle(psi_rad), rates_rad_s[0],
+            rates_rad_s[1], rates_rad_s[2], z, vz, hosmc.integrals, hosmc.gain_matrix,
+            hosmc.thrust_ff_n, dt_s, thrust_n is not None, 0.0 if thrust_n is None else thrust_n,
+            hosmc.controls, hosmc.sigmas, self._controls,
+        )  # fmt: skip
+        return self._controls
 
     def idle(self) -> np.ndarray:
         """Rotors spinning at idle on the ground, no torque; the loops forget their past."""

@@ -12,6 +12,7 @@ from typing import Literal
 
 import numpy as np
 
+from quadlink.jit import kernel
 from quadlink.model import PAPER_PARAMS, QuadParams, initial_state
 from sitl import dynamics
 from sitl.mixer import mix_kernel
@@ -35,6 +36,18 @@ class ModelOptions:
     def __post_init__(self) -> None:
         if self.integrator not in dynamics.INTEGRATORS:
             raise ValueError(f"integrator must be 'euler' or 'rk4', got {self.integrator!r}")
+
+
+@kernel
+def mix_and_step(
+    controls: np.ndarray, p: np.ndarray, saturate: bool, speeds: np.ndarray, x: np.ndarray,
+    dt_s: float, integrator: int, literal: bool, ground: bool, work: np.ndarray,
+) -> tuple[bool, bool]:  # fmt: skip
+    """``mix_kernel`` then ``dynamics.step`` in one compiled call: (feasible, on ground).
+    One call instead of two and the Python between them, every physics step."""
+    feasible = mix_kernel(controls, p, saturate, speeds)
+    on_ground = dynamics.step(x, speeds, p, dt_s, integrator, literal, ground, work)
+    return feasible, on_ground
 
 
 class Quadrotor:
@@ -71,12 +84,13 @@ class Quadrotor:
 
     def apply_controls(self, controls: np.ndarray, dt_s: float) -> bool:
         """Mix U1..U4 to rotor speeds and step; returns whether U was realisable."""
-        feasible = mix_kernel(
-            np.asarray(controls, dtype=np.float64), self._p, self.options.rotor_saturation,
-            self.rotor_speeds_rad_s,
+        options = self.options
+        feasible, self.on_ground = mix_and_step(
+            np.asarray(controls, dtype=np.float64), self._p, options.rotor_saturation,
+            self.rotor_speeds_rad_s, self.state, dt_s, self._integrator,
+            options.literal_equations, options.ground_plane, self._work,
         )  # fmt: skip
-        self.step(self.rotor_speeds_rad_s, dt_s)
-        return bool(feasible)
+        return feasible
 
     def derivatives(self) -> np.ndarray:
         """X' at the current state and rotor speeds (accelerations for an IMU model)."""

@@ -147,6 +147,11 @@ class Hosmc:
         self.thrust_ff_n = thrust_ff_n
         """Hover thrust fed forward into U1 (0: the paper's pure loop)."""
 
+    @property
+    def gain_matrix(self) -> np.ndarray:
+        """The packed (4, 6) gains ``hosmc_step`` takes (for callers fusing it in a kernel)."""
+        return self._gain_matrix
+
     def set_gains(self, gains: HosmcGains) -> None:
         """Swap gains in flight (a PARAM_SET), keeping the integral terms."""
         self.gains = gains
