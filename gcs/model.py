@@ -180,6 +180,10 @@ PLOT_GROUPS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: Series key prefix for NAMED_VALUE_FLOAT/INT and DEBUG_VECT values.
+NAMED_PREFIX = "named:"
+
+
 class VehicleModel:
     """Everything one system id told us, reduced to what a pilot reads."""
 
@@ -386,12 +390,25 @@ class VehicleModel:
             param.pending = None
 
     def _named_value(self, msg: Any, now_s: float) -> None:
-        self.named_values[msg.name.rstrip("\x00")] = float(msg.value)
+        self._set_named(msg.name.rstrip("\x00"), float(msg.value), now_s)
 
     def _debug_vect(self, msg: Any, now_s: float) -> None:
         name = msg.name.rstrip("\x00")
         for axis in "xyz":
-            self.named_values[f"{name}.{axis}"] = float(getattr(msg, axis))
+            self._set_named(f"{name}.{axis}", float(getattr(msg, axis)), now_s)
+
+    def _set_named(self, name: str, value: float, now_s: float) -> None:
+        """Keep the value and its history (plotted as the "controller" group)."""
+        self.named_values[name] = value
+        series = self.series.get(NAMED_PREFIX + name)
+        if series is None:
+            series = self.series[NAMED_PREFIX + name] = Series()
+        series.add(now_s, value)
+
+    def plot_groups(self) -> dict[str, tuple[str, ...]]:
+        """The fixed plot groups, plus "controller" once named values arrive."""
+        named = tuple(sorted(k for k in self.series if k.startswith(NAMED_PREFIX)))
+        return {**PLOT_GROUPS, "controller": named[:6]} if named else dict(PLOT_GROUPS)
 
 
 _HANDLERS = {

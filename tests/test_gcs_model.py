@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -192,3 +193,14 @@ def test_sliding_variables_from_named_value_float_and_debug_vect() -> None:
     assert fleet.by_sysid[1].named_values == {
         "S_Z": -0.25, "S_ATT.x": 0.5, "S_ATT.y": 1.5, "S_ATT.z": -2.0,
     }  # fmt: skip
+
+
+def test_named_values_become_a_controller_plot_group() -> None:
+    fleet = Fleet()
+    mav = _codec(1)
+    vehicle = fleet.apply(_heartbeat(mav), 0.0)
+    assert "controller" not in vehicle.plot_groups()
+    for i in range(3):
+        fleet.apply(_wire(mav, mav.named_value_float_encode(i, b"S_Z", 0.1 * i)), 0.1 * i)
+    assert vehicle.plot_groups()["controller"] == ("named:S_Z",)
+    assert list(vehicle.series["named:S_Z"].v) == pytest.approx([0.0, 0.1, 0.2])

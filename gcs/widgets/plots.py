@@ -13,7 +13,7 @@ from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Label, Static
 
-from gcs.model import PLOT_GROUPS, VehicleModel
+from gcs.model import NAMED_PREFIX, PLOT_GROUPS, VehicleModel
 from gcs.widgets.chart import Chart
 from gcs.widgets.dashboard import fmt
 
@@ -30,6 +30,16 @@ _LABELS = {
     "rotor3_us": "rotor 3 (µs)",
     "rotor4_us": "rotor 4 (µs)",
 }
+
+
+def _label(name: str) -> str:
+    return _LABELS.get(name) or name.removeprefix(NAMED_PREFIX)
+
+
+def _dom_id(name: str) -> str:
+    """A widget id from a series name (named values may hold dots and odd characters)."""
+    return "".join(c if c.isalnum() or c in "_-" else "_" for c in name)
+
 
 _COLORS = ("green", "cyan", "magenta", "yellow", "bright_blue")
 
@@ -51,14 +61,15 @@ class PlotsView(Vertical):
         super().__init__(**kwargs)  # type: ignore[arg-type]
         self.group = "altitude"
         self.window_s = 20.0
-        self._built_for = ""
+        self._built_for: tuple[str, tuple[str, ...]] = ("", ())
+        self._groups: dict[str, tuple[str, ...]] = dict(PLOT_GROUPS)
 
     def compose(self) -> ComposeResult:
         yield Static(id="plot-title")
         yield Vertical(id="plot-rows")
 
     def action_next_group(self) -> None:
-        names = list(PLOT_GROUPS)
+        names = list(self._groups)
         self.group = names[(names.index(self.group) + 1) % len(names)]
 
     def action_wider(self) -> None:
@@ -72,40 +83,44 @@ class PlotsView(Vertical):
     def _rebuild(self) -> None:
         rows = self.query_one("#plot-rows", Vertical)
         rows.remove_children()
-        for i, name in enumerate(PLOT_GROUPS[self.group]):
-            rows.mount(Label(id=f"lbl-{name}", classes="plot-label"))
-            rows.mount(Chart(_COLORS[i % len(_COLORS)], id=f"chart-{name}"))
-        self._built_for = self.group
+        for i, name in enumerate(self._groups[self.group]):
+            rows.mount(Label(id=f"lbl-{_dom_id(name)}", classes="plot-label"))
+            rows.mount(Chart(_COLORS[i % len(_COLORS)], id=f"chart-{_dom_id(name)}"))
+        self._built_for = (self.group, self._groups[self.group])
 
     def show(self, vehicle: VehicleModel | None, now_s: float) -> None:
-        if self._built_for != self.group:
+        if vehicle is not None:
+            self._groups = vehicle.plot_groups()
+        if self.group not in self._groups:
+            self.group = "altitude"
+        if self._built_for != (self.group, self._groups[self.group]):
             self._rebuild()
             return  # the new widgets mount before the next refresh
-        groups = " ".join(f"[b]{g}[/b]" if g == self.group else g for g in PLOT_GROUPS)
+        groups = " ".join(f"[b]{g}[/b]" if g == self.group else g for g in self._groups)
         self.query_one("#plot-title", Static).update(
             f"{groups}   window {self.window_s:g} s   [dim]g: group  +/-: window[/dim]"
         )
         if vehicle is None:
             return
         start_s = now_s - self.window_s
-        for name in PLOT_GROUPS[self.group]:
+        for name in self._groups[self.group]:
             series = vehicle.series[name]
             t_s = list(series.t_s)
             values = list(series.v)
             try:
-                chart = self.query_one(f"#chart-{name}", Chart)
-                label = self.query_one(f"#lbl-{name}", Label)
+                chart = self.query_one(f"#chart-{_dom_id(name)}", Chart)
+                label = self.query_one(f"#lbl-{_dom_id(name)}", Label)
             except Exception:  # noqa: BLE001 - mid-rebuild
                 return
             chart.plot(t_s, values, now_s, self.window_s)
             values = values[bisect.bisect_left(t_s, start_s) :]
             if values:
                 label.update(
-                    f"{_LABELS[name]}  [b]{fmt(values[-1], '.2f')}[/b]  "
+                    f"{_label(name)}  [b]{fmt(values[-1], '.2f')}[/b]  "
                     f"[dim]min {min(values):.2f} max {max(values):.2f}[/dim]"
                 )
             else:
-                label.update(f"{_LABELS[name]}  [dim]no data[/dim]")
+                label.update(f"{_label(name)}  [dim]no data[/dim]")
 
 
 class TrendsPanel(Horizontal):
