@@ -150,8 +150,8 @@ class GcsApp(App[None]):
         self.selected_sysid: int | None = config.system_id
         self.link_text = str(getattr(connection, "endpoint", config.url))
         self.shown_samples: deque[tuple[float, int, float]] = deque(maxlen=10_000)
-        """(refresh time, ATTITUDE time_boot_ms, its receive time) at each dashboard draw:
-        the age of the newest sample on screen, for the load test and ``quadlink bench``."""
+        """(refresh time, ATTITUDE time_boot_ms, its receive time) at each screen refresh:
+        what the age of the newest sample on screen is, for the load test and benchmarks."""
         self.refreshes = 0
         self.main = MainScreen()
         self._refresh_timer: Any = None
