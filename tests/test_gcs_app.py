@@ -70,7 +70,8 @@ def rig() -> Iterator[Rig]:
 
 @pytest.fixture
 def fast_rig() -> Iterator[Rig]:
-    yield from _rig(["--speedup", "4"])
+    # no preflight auto-disarm: on a loaded machine arming and takeoff may be seconds apart
+    yield from _rig(["--speedup", "4", "--param", "COM_DISARM_PRFLT=0"])
 
 
 async def until(pilot: object, cond: Callable[[], object], timeout_s: float, what: str) -> None:
@@ -133,7 +134,6 @@ def test_dashboard_shows_mode_and_altitude_then_arm_and_takeoff(fast_rig: Rig) -
             await until(pilot, lambda: arm[0].result != "pending", 2, "the ARM ack")
             assert [c.result for c in arm] == ["ACCEPTED"]
             await until(pilot, lambda: re.search(r"\bARMED", text_of(app, StatusPanel)), 2, "ARMED")
-            # take off before COM_DISARM_PRFLT (10 sim s = 2.5 s here) disarms it again
             await press(pilot, "t", "y")  # takeoff arms a vehicle: it asks first too
             await until(
                 pilot,
