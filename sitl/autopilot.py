@@ -116,12 +116,16 @@ class Autopilot:
         """Collective thrust asked for last (U1 after any override)."""
         self._drag_per_kg = tuple(k / params.mass_kg for k in params.trans_drag_n_s_m)
         self._controls = np.zeros(4)
+        self._stopped = False
+        """``off()`` ran and nothing ran the loops since: the next ``off()`` has nothing to
+        clear (a disarmed vehicle calls it every physics step)."""
 
     def set_gains(self, gains: HosmcGains) -> None:
         self.hosmc.set_gains(gains)
 
     def reset(self) -> None:
         """Forget the integral terms: a new phase of flight starts from no history."""
+        self._stopped = False
         self.hosmc.reset()
 
     # --- outer loops -----------------------------------------------------------
@@ -191,6 +195,7 @@ class Autopilot:
         else:
             z, vz = state[Z], state[VZ]
         hosmc = self.hosmc
+        self._stopped = False
         self.thrust_n = track_kernel(
             state, self.reference, phi_rad, theta_rad, wrap_angle(psi_rad), rates_rad_s[0],
             rates_rad_s[1], rates_rad_s[2], z, vz, hosmc.integrals, hosmc.gain_matrix,
@@ -201,6 +206,7 @@ class Autopilot:
 
     def idle(self) -> np.ndarray:
         """Rotors spinning at idle on the ground, no torque; the loops forget their past."""
+        self._stopped = False
         self.hosmc.reset()
         out = self._controls
         out[:] = 0.0
@@ -210,7 +216,9 @@ class Autopilot:
 
     def off(self) -> np.ndarray:
         """Motors stopped (disarmed)."""
-        self.hosmc.reset()
-        self._controls[:] = 0.0
-        self.thrust_n = 0.0
+        if not self._stopped:
+            self.hosmc.reset()
+            self._controls[:] = 0.0
+            self.thrust_n = 0.0
+            self._stopped = True
         return self._controls

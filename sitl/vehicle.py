@@ -329,8 +329,9 @@ class Vehicle:
         self.has_taken_off = False
         self._landed_since_s = 0.0
         self.armed_since_s = 0.0
-        self._prev_velocity = (0.0, 0.0, 0.0)
-        self.accel_nwu_m_s2 = (0.0, 0.0, 0.0)
+        self._prev_velocity: list[float] | None = None
+        """Velocity before the last step (None before the first); accel is derived lazily."""
+        self._last_velocity: tuple[float, ...] | list[float] = (0.0, 0.0, 0.0)
         self._feasible = True
 
         # Setpoints of the position-holding modes (paper frame) and the z ramp.
@@ -400,14 +401,22 @@ class Vehicle:
             self._feasible = plant.apply_controls(controls, dt)
         self._step_count += 1
         self.now_s = self._step_count * dt
-        v = (state[VX], state[VY], state[VZ])
-        pv = self._prev_velocity
-        self.accel_nwu_m_s2 = ((v[0] - pv[0]) / dt, (v[1] - pv[1]) / dt, (v[2] - pv[2]) / dt)
-        self._prev_velocity = v
+        self._prev_velocity = self._last_velocity  # type: ignore[assignment]
+        self._last_velocity = state[VX : VZ + 1 : 2].tolist()  # (vx, vy, vz)
         self._detect_landing()
         self._check_timers()
         for msg_id in self.streams.due(self.now_s):
             self._emit(self._builder_table[msg_id]())
+
+    @property
+    def accel_nwu_m_s2(self) -> tuple[float, float, float]:
+        """World acceleration over the last step, by differencing velocity (zero before the
+        first step). Computed when asked (HIGHRES_IMU, 50 Hz), not every step."""
+        pv = self._prev_velocity
+        if pv is None:
+            return 0.0, 0.0, 0.0
+        v, dt = self._last_velocity, self.dt_s
+        return (v[0] - pv[0]) / dt, (v[1] - pv[1]) / dt, (v[2] - pv[2]) / dt
 
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""
@@ -448,7 +457,9 @@ class Vehicle:
         if mode is modes.OFFBOARD:
             return self._control_offboard(state, dt)
         sticks = self._sticks_now()
-        if mode in (modes.MANUAL, modes.STABILIZED):
+        # Modes are the canonical px4_modes instances: compared by identity (a dataclass
+        # == per candidate, every physics step, cost more than the rest of this dispatch).
+        if mode is modes.MANUAL or mode is modes.STABILIZED:
             tilt = ap.outer.max_tilt_rad
             if sticks is None:
                 if self.landed:
@@ -466,7 +477,7 @@ class Vehicle:
                           else hover + (throttle - 0.5) * 2 * (top - hover))  # fmt: skip
                 self._hold_psi = wrap_angle(self._hold_psi - yaw_right * 1.5 * dt)
             return ap.track(state, phi, theta, self._hold_psi, dt, thrust_n=thrust)
-        if mode in (modes.ALTCTL, modes.POSCTL):
+        if mode is modes.ALTCTL or mode is modes.POSCTL:
             if sticks is not None:
                 pitch_fwd, roll_right, throttle, yaw_right = sticks
                 climb = _deadband(2.0 * (throttle - 0.5), 0.1)
