@@ -64,12 +64,22 @@ class Link:
         return self.spec.name
 
     def send(self, message) -> None:  # noqa: ANN001 - a pymavlink message
+        data = self.encode(message)
+        if data is not None:
+            self.transmit(data)
+
+    def encode(self, message) -> bytes | None:  # noqa: ANN001 - a pymavlink message
+        """The frame for ``message``, or None if nobody is listening or pymavlink refuses
+        it (then no sequence number is used, as before)."""
         if self.endpoint is not None and self.endpoint.destinations():
             try:
-                data = self.codec.encode(message)
+                return self.codec.encode(message)
             except Exception:  # noqa: BLE001 - struct.error and friends from pymavlink
                 self.encode_errors += 1
-                return
+        return None
+
+    def transmit(self, data: bytes) -> None:
+        if self.endpoint is not None:
             self.endpoint.send(data)
 
 
@@ -181,14 +191,26 @@ class Runner:
         self.flush()
 
     def flush(self) -> None:
-        for out in self.vehicle.drain():
+        """Send everything the vehicle has queued: all frames are encoded first, then sent
+        back to back, so a lockstep client finds a step's telemetry together in its socket
+        and wakes once per step instead of once per datagram (the datagrams and their
+        order are the same as sending each as it is encoded)."""
+        outgoing = self.vehicle.drain()
+        if not outgoing:
+            return
+        frames: list[tuple[Link, bytes]] = []
+        for out in outgoing:
             if out.link is None:
-                for link in self.links:
-                    link.send(out.message)
+                targets = self.links
             else:
                 link = self._by_name.get(out.link)
-                if link is not None:
-                    link.send(out.message)
+                targets = [] if link is None else [link]
+            for link in targets:
+                data = link.encode(out.message)
+                if data is not None:
+                    frames.append((link, data))
+        for link, data in frames:
+            link.transmit(data)
 
     async def run(self) -> None:
         """Run until ``stop()`` (or ``duration_s`` of simulated time)."""
