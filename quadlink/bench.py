@@ -236,18 +236,30 @@ def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
     proc, _ = _start(["sitl", "--speedup", "max", "--duration", str(sim_s), "--gcs",
                       f"127.0.0.1:{port}", "--api", "none", "--gcs-local-port", "0",
                       "--bind", "127.0.0.1"])  # fmt: skip
+    # Timed from READY to the STOPPED line: the simulation's wall time. Interpreter
+    # teardown after it (~0.2 s with numba loaded) is not simulation, and it was half
+    # the wall time of a --quick run.
+    assert proc.stdout is not None
     started = time.perf_counter()
+    wall = math.nan
     received = 0
+    stopped_line = ""
     while proc.poll() is None:
-        select.select([sink], [], [], 0.05)
+        ready, _, _ = select.select([sink, proc.stdout], [], [], 0.05)
         try:
             while True:
                 sink.recv(4096)
                 received += 1
         except BlockingIOError:
             pass
-    wall = time.perf_counter() - started
-    out_text = proc.communicate()[0]
+        if proc.stdout in ready and not stopped_line:
+            line = proc.stdout.readline()
+            if line.startswith("STOPPED"):
+                wall = time.perf_counter() - started
+                stopped_line = line
+    if not stopped_line:
+        wall = time.perf_counter() - started
+    out_text = stopped_line + proc.communicate()[0]
     sink.close()
     match = re.search(r"t_sim=([\d.]+)", out_text)
     t_sim = float(match.group(1)) if match else sim_s
