@@ -130,15 +130,19 @@ class StreamScheduler:
         Deadlines are compared with a tolerance of a microsecond so float steps of 1 ms
         do not make a 4 ms stream slip by a step now and then.
         """
-        if now_s + 1e-9 < self._earliest:
+        limit = now_s + 1e-9
+        if limit < self._earliest:
             return []
         out: list[int] = []
+        earliest = math.inf  # the next deadline, found in the same pass
         for msg_id, stream in self._streams.items():
-            if stream.next_due_s <= now_s + 1e-9:
+            if stream.next_due_s <= limit:
                 out.append(msg_id)
                 stream.next_due_s += stream.interval_s
-                if stream.next_due_s <= now_s + 1e-9:
+                if stream.next_due_s <= limit:
                     # Fell behind by more than an interval (a stalled caller): skip ahead.
                     stream.next_due_s = now_s + stream.interval_s
-        self._earliest = self._compute_earliest()
+            if stream.next_due_s < earliest:
+                earliest = stream.next_due_s
+        self._earliest = earliest
         return out

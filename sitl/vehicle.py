@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -120,9 +121,11 @@ class VehicleConfig:
             raise ValueError("physics rate must be at least 50 Hz")
 
 
-@dataclass(frozen=True, slots=True)
-class Outgoing:
-    """A message to send, to every link (``link`` None) or back on the one it came from."""
+class Outgoing(NamedTuple):
+    """A message to send, to every link (``link`` None) or back on the one it came from.
+
+    A named tuple rather than a frozen dataclass: one is made per message sent, and a
+    frozen dataclass's __init__ costs three times as much."""
 
     message: MavlinkMessage
     link: str | None = None
@@ -333,6 +336,9 @@ class Vehicle:
         """Velocity before the last step (None before the first); accel is derived lazily."""
         self._last_velocity: tuple[float, ...] | list[float] = (0.0, 0.0, 0.0)
         self._feasible = True
+        # Model constants the physics loop reads every step (QuadParams computes them).
+        self._max_thrust_n = config.quad.max_thrust_n
+        self._landed_below_thrust_n = 0.95 * config.quad.hover_thrust_n
 
         # Setpoints of the position-holding modes (paper frame) and the z ramp.
         self.z_ref = ZReference(float(self.plant.state[Z]))
@@ -450,12 +456,12 @@ class Vehicle:
         return self._sticks
 
     def _control(self, state: np.ndarray, dt: float) -> np.ndarray:
-        ap = self.autopilot
         mode = self.mode
-        outer = self.config.outer
-        up, down = self.params["MPC_TKO_SPEED"], outer.descent_speed_m_s
         if mode is modes.OFFBOARD:
             return self._control_offboard(state, dt)
+        ap = self.autopilot
+        outer = self.config.outer
+        up, down = self.params["MPC_TKO_SPEED"], outer.descent_speed_m_s
         sticks = self._sticks_now()
         # Modes are the canonical px4_modes instances: compared by identity (a dataclass
         # == per candidate, every physics step, cost more than the rest of this dispatch).
@@ -595,7 +601,7 @@ class Vehicle:
             phi, theta = max(-limit, min(limit, phi)), max(-limit, min(limit, theta))
         self._offboard_ref_angles = (phi, theta, psi)
         rate_ff = (rates[0] or 0.0, rates[1] or 0.0, rates[2] or 0.0)
-        thrust = self._offboard_thrust_fraction * self.config.quad.max_thrust_n
+        thrust = self._offboard_thrust_fraction * self._max_thrust_n
         return ap.track(state, phi, theta, psi, dt, thrust_n=thrust, rates_rad_s=rate_ff)
 
     def _reset_hold(self, state: np.ndarray) -> None:
@@ -614,7 +620,7 @@ class Vehicle:
             return
         plant = self.plant
         ground = plant.on_ground and abs(plant.state[VZ]) < 0.3
-        low_thrust = self.autopilot.thrust_n < 0.95 * self.config.quad.hover_thrust_n
+        low_thrust = self.autopilot.thrust_n < self._landed_below_thrust_n
         landed = ground and (not self.armed or low_thrust)
         if landed and not self.landed:
             self._landed_since_s = self.now_s
