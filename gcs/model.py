@@ -12,13 +12,13 @@ speed positive up.
 from __future__ import annotations
 
 import math
-import struct
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 from quadlink.mavlink.codec import mavlink2
+from quadlink.mavlink.params import decode_param_value
 from quadlink.mavlink.px4_modes import mode_from_custom_mode
 
 #: Heartbeat types that are not vehicles (contract §1.1, as pymavlink/QGC filter them).
@@ -54,32 +54,6 @@ def result_name(result: int) -> str:
 
 def command_name(command: int) -> str:
     return _enum_name("MAV_CMD", command)
-
-
-def decode_param_value(wire: float, param_type: int) -> float:
-    """PX4 bytewise parameter encoding (contract §2.7): integer bits ride in the float.
-
-    The SITL's ``sitl.parameters`` does the same on the vehicle side; gcs may not import sitl.
-    """
-    if param_type in (mavlink2.MAV_PARAM_TYPE_REAL32, mavlink2.MAV_PARAM_TYPE_REAL64):
-        return float(wire)
-    raw = struct.pack("<f", wire)
-    fmt = {
-        mavlink2.MAV_PARAM_TYPE_UINT8: "<B",
-        mavlink2.MAV_PARAM_TYPE_INT8: "<b",
-        mavlink2.MAV_PARAM_TYPE_UINT16: "<H",
-        mavlink2.MAV_PARAM_TYPE_INT16: "<h",
-        mavlink2.MAV_PARAM_TYPE_UINT32: "<I",
-    }.get(param_type, "<i")
-    return float(struct.unpack(fmt, raw[: struct.calcsize(fmt)])[0])
-
-
-def encode_param_value(value: float, param_type: int) -> float:
-    """Inverse of ``decode_param_value``: the float that goes into PARAM_SET."""
-    if param_type in (mavlink2.MAV_PARAM_TYPE_REAL32, mavlink2.MAV_PARAM_TYPE_REAL64):
-        return float(value)
-    fmt = "<I" if param_type == mavlink2.MAV_PARAM_TYPE_UINT32 else "<i"
-    return struct.unpack("<f", struct.pack(fmt, int(value)))[0]
 
 
 def quaternion_to_euler_deg(q: Iterable[float]) -> tuple[float, float, float]:

@@ -18,9 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gcs.model import Fleet, command_name, encode_param_value
+from gcs.model import Fleet, command_name
 from gcs.tlog import TlogWriter
 from quadlink.mavlink.codec import mavlink2
+from quadlink.mavlink.params import encode_param_value
 
 #: GCS heartbeat period (contract §1: every client sends one at 1 Hz).
 HEARTBEAT_PERIOD_S = 1.0

@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 from quadlink.mavlink.codec import mavlink2
+from quadlink.mavlink.params import decode_param_value, encode_param_value
 
 #: PARAM_VALUE/PARAM_SET ``param_id`` is 16 bytes, NUL-terminated only when shorter.
 PARAM_ID_LEN = 16
@@ -48,28 +49,6 @@ class ParamSpec:
             raise ValueError(f"{self.name}: only REAL32 and INT32 parameters are supported")
         if not self.minimum <= self.default <= self.maximum:
             raise ValueError(f"{self.name}: default {self.default} outside its bounds")
-
-
-def encode_value(value: float, param_type: int) -> float:
-    """The float that goes on the wire for a value of ``param_type`` (bytewise)."""
-    if param_type == REAL32:
-        return float(value)
-    return struct.unpack("<f", struct.pack("<i", int(value)))[0]
-
-
-def decode_value(wire: float, param_type: int) -> float:
-    """Inverse of ``encode_value``; integer types come back as an exact int in a float."""
-    if param_type == REAL32:
-        return float(wire)
-    raw = struct.pack("<f", wire)
-    if param_type in (mavlink2.MAV_PARAM_TYPE_UINT8, mavlink2.MAV_PARAM_TYPE_INT8):
-        return float(struct.unpack("<b" if param_type == mavlink2.MAV_PARAM_TYPE_INT8
-                                   else "<B", raw[:1])[0])  # fmt: skip
-    if param_type in (mavlink2.MAV_PARAM_TYPE_UINT16, mavlink2.MAV_PARAM_TYPE_INT16):
-        return float(struct.unpack("<h" if param_type == mavlink2.MAV_PARAM_TYPE_INT16
-                                   else "<H", raw[:2])[0])  # fmt: skip
-    return float(struct.unpack("<I" if param_type == mavlink2.MAV_PARAM_TYPE_UINT32
-                               else "<i", raw)[0])  # fmt: skip
 
 
 def param_id_text(raw: bytes | str) -> str:
@@ -155,7 +134,7 @@ class ParameterTable:
     def value_message(self, index: int) -> mavlink2.MAVLink_param_value_message:
         spec = self._specs[index]
         return mavlink2.MAVLink_param_value_message(
-            spec.name.encode("ascii"), encode_value(self._values[index], spec.param_type),
+            spec.name.encode("ascii"), encode_param_value(self._values[index], spec.param_type),
             spec.param_type, len(self._specs), index,
         )  # fmt: skip
 
@@ -186,7 +165,7 @@ class ParameterTable:
         else:
             spec = self.spec(name)
             if spec.param_type == INT32 and msg.param_type in _INT_TYPES:
-                value = decode_value(msg.param_value, msg.param_type)
+                value = decode_param_value(msg.param_value, msg.param_type)
             elif spec.param_type == INT32 and msg.param_type == REAL32:
                 # A client that sent the number as a float (C-cast style): accept it.
                 value = float(msg.param_value)

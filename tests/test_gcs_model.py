@@ -12,8 +12,9 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs import commands
-from gcs.model import Fleet, decode_param_value, encode_param_value
+from gcs.model import Fleet
 from gcs.tlog import TlogWriter
+from quadlink.mavlink.params import decode_param_value, encode_param_value
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -13,8 +13,10 @@ import pytest
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
+from quadlink.mavlink.params import decode_param_value as decode_value
+from quadlink.mavlink.params import encode_param_value as encode_value
 from quadlink.model import PAPER_INITIAL_STATE, Z
-from sitl.parameters import INT32, decode_value, encode_value
+from sitl.parameters import INT32
 from sitl.vehicle import MAV_CMD_LOCKSTEP_STEP, Vehicle, VehicleConfig
 
 NAN = math.nan
