@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.model import Fleet, command_name
-from gcs.tlog import TlogWriter
+from quadlink.mavlink.tlog import TlogWriter
 from quadlink.mavlink.codec import mavlink2
 from quadlink.mavlink.params import encode_param_value
 

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs import commands
 from gcs.model import Fleet
-from gcs.tlog import TlogWriter
+from quadlink.mavlink.tlog import TlogWriter
 from quadlink.mavlink.params import decode_param_value, encode_param_value
 
 REPO = Path(__file__).resolve().parent.parent
@@ -170,7 +170,7 @@ def test_cli_bad_url_is_one_line_and_exit_2() -> None:
 
 def test_headless_core_needs_no_textual() -> None:
     code = (
-        "import sys, gcs.model, gcs.reader, gcs.commands, gcs.tlog; "
+        "import sys, gcs.model, gcs.reader, gcs.commands, quadlink.mavlink.tlog; "
         "assert 'textual' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=60)

@@ -15,7 +15,7 @@ _STAMP = struct.Struct(">Q")
 
 
 class TlogWriter:
-    """Appends frames to one file; the reader thread is its only user."""
+    """Appends frames to one file; one thread (the GCS reader, a recorder) is its user."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -29,6 +29,14 @@ class TlogWriter:
             return
         self._file.write(_STAMP.pack(int(wall_time_s * 1e6)) + bytes(buf))
         self.frames += 1
+
+    def write_frame(self, frame: bytes, wall_time_s: float) -> None:
+        """Record one raw frame as received (a recorder that does not decode), stamped."""
+        self._file.write(_STAMP.pack(int(wall_time_s * 1e6)) + frame)
+        self.frames += 1
+
+    def flush(self) -> None:
+        self._file.flush()
 
     def close(self) -> None:
         self._file.close()
