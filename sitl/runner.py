@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,6 +33,14 @@ from sitl.vehicle import Vehicle
 MAX_SLEEP_S = 0.01
 #: Most simulated time run in one go before yielding to the event loop (speedup inf).
 MAX_BATCH_SIM_S = 0.02
+#: Lockstep: after answering a datagram, poll its socket this long for the next one
+#: before going back to the event loop to sleep. A lockstep client answers within a
+#: fraction of a millisecond, and waking a sleeping CPU (a virtual machine's above all)
+#: costs more than that; bounded, so an idle vehicle sleeps 2 ms after the last step.
+LOCKSTEP_BUSY_WAIT_S = 0.002
+#: Longest run of polled datagrams before the event loop gets a turn (other links,
+#: signals, the keep-alive heartbeat).
+LOCKSTEP_MAX_POLL_S = 0.01
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,6 +115,7 @@ class Runner:
         self._stop = asyncio.Event()
         self._wall0 = 0.0
         self._sim0 = 0.0
+        self._polling = False
 
     # --- life cycle ---
 
@@ -173,6 +183,32 @@ class Runner:
     # --- I/O ---
 
     def _on_datagram(self, name: str, data: bytes, addr: Address) -> None:
+        self._handle_datagram(name, data)
+        if self.config.lockstep and not self._polling:
+            self._poll_for_next(name)
+
+    def _poll_for_next(self, name: str) -> None:
+        """Lockstep: handle the datagrams that follow on this link while they come within
+        ``LOCKSTEP_BUSY_WAIT_S`` of each other (each one through ``_on_datagram``, as from
+        the event loop), for at most ``LOCKSTEP_MAX_POLL_S``."""
+        endpoint = self._by_name[name].endpoint
+        if endpoint is None:
+            return
+        self._polling = True
+        try:
+            now = time.perf_counter()
+            give_up, slice_end = now + LOCKSTEP_BUSY_WAIT_S, now + LOCKSTEP_MAX_POLL_S
+            while now < give_up and now < slice_end and not self._stop.is_set():
+                got = endpoint.receive_waiting()
+                if not got:
+                    os.sched_yield()  # the client may share this CPU: let it run
+                now = time.perf_counter()
+                if got:
+                    give_up = now + LOCKSTEP_BUSY_WAIT_S
+        finally:
+            self._polling = False
+
+    def _handle_datagram(self, name: str, data: bytes) -> None:
         link = self._by_name[name]
         messages = link.codec.decode(data)
         if not messages:

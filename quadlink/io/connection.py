@@ -38,6 +38,12 @@ class LinkError(Exception):
 class MavConnection:
     """One MAVLink link from this program's (system, component) to whatever is on the far side."""
 
+    busy_wait_s: float = 0.0
+    """UDP: how long ``recv`` polls the socket before it sleeps in ``select``. 0 (the
+    default): sleep at once. A lockstep client sets it: its peer answers within a
+    fraction of a millisecond, and on a virtual machine waking a sleeping CPU costs
+    more than the answer (see docs/offboard.md)."""
+
     def __init__(self, endpoint: Endpoint, *, source_system: int, source_component: int) -> None:
         if endpoint.kind == "zenoh":
             raise LinkError("zenoh: links are opened by quadlink.bridge, not mavutil")
@@ -82,17 +88,23 @@ class MavConnection:
         same; and recv(0) now reads what is already waiting instead of returning at once."""
         conn = self._conn
         pending = self._pending
-        deadline: float | None = None
+        deadline = spin_until = 0.0
+        first = True
         while not pending:
             data = conn.recv()
             if data:
                 self._parse_datagram(data)
                 continue
             now = time.monotonic()
-            if deadline is None:
+            if first:
+                first = False
                 deadline = now + timeout_s
+                spin_until = now + min(self.busy_wait_s, timeout_s)
             if now >= deadline:
                 return None
+            if now < spin_until:
+                os.sched_yield()  # the peer may share this CPU: let it run
+                continue
             select.select([conn.port], [], [], deadline - now)
         return pending.popleft()
 

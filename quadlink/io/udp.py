@@ -18,6 +18,8 @@ Address = tuple[str, int]
 #: Bytes asyncio may hold back when the socket buffer is full before sends are dropped:
 #: a datagram link drops under overload instead of queueing without bound.
 MAX_BUFFERED_BYTES = 1 << 20
+#: Largest datagram read (asyncio's own limit for datagram transports).
+MAX_DATAGRAM_BYTES = 256 * 1024
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,10 +58,15 @@ class UdpEndpoint(asyncio.DatagramProtocol):
     """One bound UDP socket; ``on_datagram(name, data, addr)`` is called per datagram."""
 
     def __init__(
-        self, spec: UdpEndpointSpec, on_datagram: Callable[[str, bytes, Address], None]
+        self,
+        spec: UdpEndpointSpec,
+        on_datagram: Callable[[str, bytes, Address], None],
+        sock: socket.socket | None = None,
     ) -> None:
         self.spec = spec
         self._on_datagram = on_datagram
+        self._sock = sock
+        """The bound (non-blocking) socket, for ``receive_waiting``."""
         self._transport: asyncio.DatagramTransport | None = None
         self.peers: list[Address] = []
         self.send_errors = 0
@@ -79,6 +86,23 @@ class UdpEndpoint(asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:
         self.send_errors += 1
+
+    def receive_waiting(self) -> bool:
+        """Read one datagram if one is already waiting and hand it on exactly as the event
+        loop would; False if none was. For an owner that polls for a moment instead of
+        going back to the loop (a lockstep SITL expecting the next setpoint)."""
+        transport = self._transport
+        if self._sock is None or transport is None or transport.is_closing():
+            return False
+        try:
+            data, addr = self._sock.recvfrom(MAX_DATAGRAM_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError as exc:
+            self.error_received(exc)
+            return False
+        self.datagram_received(data, addr)
+        return True
 
     # our side
     @property
@@ -122,6 +146,6 @@ async def open_endpoint(
         raise
     sock.setblocking(False)
     _, protocol = await loop.create_datagram_endpoint(
-        lambda: UdpEndpoint(spec, on_datagram), sock=sock
+        lambda: UdpEndpoint(spec, on_datagram, sock), sock=sock
     )
     return protocol

@@ -41,6 +41,11 @@ PRE_STREAM_S = 0.5
 #: within the paper's fixed settling band (0.01 m) and still.
 GROUND_ALTITUDE_M = 0.01
 GROUND_SPEED_M_S = 0.1
+#: Against a lockstep vehicle, poll the socket this long for the step's telemetry before
+#: sleeping: the answer comes within a fraction of a millisecond, and waking a sleeping
+#: CPU (a virtual machine's above all) costs more than that. Bounded, so a stalled
+#: vehicle costs one core for at most this long per wait.
+LOCKSTEP_BUSY_WAIT_S = 0.002
 
 
 class FlightError(Exception):
@@ -123,6 +128,8 @@ class OffboardProgram:
         self._in_offboard = False
         self._keepalive_wall_s = 0.0
         self._keepalive_stamp_ms = -1
+        if config.lockstep:
+            conn.busy_wait_s = LOCKSTEP_BUSY_WAIT_S
 
     # --- receiving ---------------------------------------------------------------
 
