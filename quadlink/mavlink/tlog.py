@@ -30,13 +30,5 @@ class TlogWriter:
         self._file.write(_STAMP.pack(int(wall_time_s * 1e6)) + bytes(buf))
         self.frames += 1
 
-    def write_frame(self, frame: bytes, wall_time_s: float) -> None:
-        """Record one raw frame as received (a recorder that does not decode), stamped."""
-        self._file.write(_STAMP.pack(int(wall_time_s * 1e6)) + frame)
-        self.frames += 1
-
-    def flush(self) -> None:
-        self._file.flush()
-
     def close(self) -> None:
         self._file.close()
