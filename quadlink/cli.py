@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),
     "offboard": ("quadlink.offboard.cli", "fly a vehicle with the HOSMC over MAVLink (OFFBOARD)"),
     "gcs": ("gcs.cli", "terminal ground station (Textual)"),
+    "demo": ("quadlink.demo", "SITL + offboard flights (+ GCS), recorded, plotted and checked"),
     "plot": ("quadlink.logs.plot", "plot a .tlog (altitude, attitude, controls); CSV export"),
     "replay": ("quadlink.logs.replay", "replay a .tlog onto a UDP port or into the GCS"),
     "bench": ("quadlink.bench", "measure every speed figure against its baseline"),

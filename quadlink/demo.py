@@ -1,0 +1,436 @@
+"""``quadlink demo``: the whole system in one command, and the check that it works.
+
+A composition root (like ``quadlink/cli.py``): it starts ``quadlink sitl --lockstep
+--initial paper`` and then two ``quadlink offboard`` flights against it as child
+processes, records the vehicle's telemetry to a ``.tlog`` (a ``Recorder`` on an extra
+SITL link, vehicle clock), plots it with ``quadlink plot``'s function, and judges the
+flight against its targets. Without ``--headless`` the terminal GCS is attached to the
+SITL's GCS link in this terminal; quitting it stops everything.
+
+Lockstep makes the run deterministic and about ten times faster than real time (the
+paper's 150 s descent in ~15 s). Every child runs in its own process group and is
+stopped in a ``finally``, on success, failure, Ctrl-C or SIGTERM alike.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quadlink.cliutil import OneLineArgumentParser
+
+#: The paper's altitude settling time (2 %) over MAVLink in lockstep (docs/offboard.md),
+#: and the demo's tolerance on it.
+PAPER_Z_SETTLE_S = 143.0
+PAPER_TOLERANCE = 0.10
+#: The waypoint flight ends holding this long at its last point; the hold error is the
+#: worst deviation over its last HOLD_WINDOW_S.
+HOLD_TOLERANCE_M = 0.05
+HOLD_WINDOW_S = 5.0
+LOCKSTEP_RATE_HZ = "250"
+
+
+class DemoError(Exception):
+    """A step of the demo that failed; str() is one line for the user."""
+
+
+class Stop(Exception):
+    """SIGTERM, turned into an exception so every ``finally`` runs."""
+
+
+@dataclass(frozen=True, slots=True)
+class DemoConfig:
+    out_dir: Path
+    headless: bool = True
+    altitude_m: float = 2.5
+    ready_timeout_s: float = 180.0
+    """The first run on a machine compiles the kernels before READY."""
+    flight_timeout_s: float = 300.0
+
+
+def waypoint_plan(altitude_m: float) -> list[dict[str, float]]:
+    """Climb over the origin, a 3 m square's two corners, back home and hold."""
+    a = altitude_m
+    return [
+        {"north_m": 0.0, "east_m": 0.0, "altitude_m": a, "yaw_deg": 0.0, "hold_s": 4.0},
+        {"north_m": 3.0, "east_m": 0.0, "altitude_m": a, "yaw_deg": 0.0, "hold_s": 2.0},
+        {"north_m": 3.0, "east_m": 3.0, "altitude_m": a, "yaw_deg": 90.0, "hold_s": 2.0},
+        {"north_m": 0.0, "east_m": 0.0, "altitude_m": a, "yaw_deg": 0.0, "hold_s": 10.0},
+    ]
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Child:
+    """A child ``quadlink`` process in its own process group, its output collected."""
+
+    name: str
+    proc: subprocess.Popen[str]
+    stdout: list[str] = field(default_factory=list)
+    stderr: list[str] = field(default_factory=list)
+    threads: list[threading.Thread] = field(default_factory=list)
+
+    @classmethod
+    def start(cls, name: str, args: Sequence[str],
+              on_line: Callable[[str], None] | None = None) -> Child:  # fmt: skip
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "quadlink.cli", *args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        )  # fmt: skip
+        child = cls(name, proc)
+        if name != "sitl":  # the SITL's stdout is read for READY first
+            child.drain("stdout", None)
+        child.drain("stderr", on_line)
+        return child
+
+    def drain(self, stream: str, on_line: Callable[[str], None] | None) -> None:
+        """Read a pipe to its end in a thread (a full pipe would block the child)."""
+        pipe, sink = getattr(self.proc, stream), getattr(self, stream)
+
+        def run() -> None:
+            for line in pipe:
+                sink.append(line)
+                if on_line is not None:
+                    on_line(line.rstrip())
+
+        thread = threading.Thread(target=run, name=f"{self.name}-{stream}", daemon=True)
+        thread.start()
+        self.threads.append(thread)
+
+    def wait_ready(self, timeout_s: float) -> str:
+        """The SITL's READY line (never a sleep: its output says when it is bound)."""
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([self.proc.stdout], [], [], 0.5)
+            if ready:
+                line = self.proc.stdout.readline()
+                if not line:
+                    break
+                self.stdout.append(line)
+                if line.startswith("READY "):
+                    self.drain("stdout", None)
+                    return line.strip()
+            elif self.proc.poll() is not None:
+                break
+        err = "".join(self.stderr).strip().splitlines()
+        raise DemoError(f"the SITL did not start: {err[-1] if err else 'no READY line'}")
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """SIGTERM the whole group, SIGKILL if it lingers; idempotent."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        for thread in self.threads:
+            thread.join(timeout=2.0)
+
+
+@dataclass
+class Session:
+    """What one demo run started, and what it has measured so far."""
+
+    config: DemoConfig
+    say: Callable[[str], None]
+    children: list[Child] = field(default_factory=list)
+    flights: dict[str, dict[str, Any]] = field(default_factory=dict)
+    api_port: int = 0
+    gcs_port: int = 0
+    recorder: Any = None
+    cancelled: threading.Event = field(default_factory=threading.Event)
+
+    def start_vehicle(self) -> None:
+        from quadlink.logs.recorder import Recorder, RecorderConfig
+
+        self.config.out_dir.mkdir(parents=True, exist_ok=True)
+        self.recorder = Recorder(RecorderConfig(self.config.out_dir / "flight.tlog",
+                                                clock="vehicle"))  # fmt: skip
+        self.recorder.start()
+        self.api_port = _free_udp_port()
+        gcs = "none"
+        if not self.config.headless:
+            self.gcs_port = _free_udp_port()
+            gcs = f"127.0.0.1:{self.gcs_port}"
+        sitl = Child.start("sitl", ["sitl", "--lockstep", "--initial", "paper",
+                                    "--bind", "127.0.0.1",
+                                    "--api", f"127.0.0.1:{self.api_port}", "--api-local-port", "0",
+                                    "--gcs", gcs, "--gcs-local-port", "0",
+                                    "--out", f"udpout:127.0.0.1:{self.recorder.port}"])  # fmt: skip
+        self.children.append(sitl)
+        self.say("starting the SITL (lockstep, paper initial state) ...")
+        self.say(sitl.wait_ready(self.config.ready_timeout_s))
+
+    def fly(self, label: str, args: Sequence[str]) -> dict[str, Any]:
+        """One ``quadlink offboard --json`` flight; its figures, or DemoError."""
+        if self.cancelled.is_set():
+            raise DemoError("cancelled")
+        self.say(f"{label}: quadlink offboard {' '.join(args)}")
+        child = Child.start(label, ["offboard", "--url", f"udpin:127.0.0.1:{self.api_port}",
+                                    "--lockstep", "--rate", LOCKSTEP_RATE_HZ, "--json", *args],
+                            on_line=lambda line: self.say(f"  {label}: {line}"))  # fmt: skip
+        self.children.append(child)
+        try:
+            child.proc.wait(timeout=self.config.flight_timeout_s)
+        except subprocess.TimeoutExpired:
+            raise DemoError(f"{label} flight took longer than "
+                            f"{self.config.flight_timeout_s:g} s") from None  # fmt: skip
+        finally:
+            child.stop()
+        if child.proc.returncode != 0:
+            err = [ln for ln in child.stderr if ln.startswith("quadlink offboard:")]
+            why = err[-1].strip() if err else f"exit status {child.proc.returncode}"
+            raise DemoError(f"{label} flight failed: {why}")
+        summary = json.loads("".join(child.stdout))
+        self.flights[label] = summary
+        return summary
+
+    def fly_all(self) -> None:
+        paper = self.fly("paper", ["--scenario", "paper"])
+        self.say(f"paper: z settled (2 %) at {paper['settle_2pct_s']['z']:.1f} s, handed back "
+                 f"in {paper['handback']}")  # fmt: skip
+        plan = self.config.out_dir / "waypoints.json"
+        plan.write_text(json.dumps(waypoint_plan(self.config.altitude_m), indent=2) + "\n")
+        wp = self.fly("waypoints", ["--scenario", "waypoints", "--waypoints", str(plan)])
+        self.say(f"waypoints: final z {wp['final']['z_m']:.3f} m, handed back in {wp['handback']}")
+
+    def stop(self) -> None:
+        """Every child, newest first, then the recorder: always, and only once each."""
+        self.cancelled.set()
+        for child in reversed(self.children):
+            child.stop()
+        if self.recorder is not None:
+            self.recorder.stop()
+
+
+def hold_error(records: Sequence[Any], altitude_m: float, flight_index: int = 2
+               ) -> dict[str, float] | None:  # fmt: skip
+    """Worst altitude and horizontal error over the last ``HOLD_WINDOW_S`` of the
+    ``flight_index``-th OFFBOARD stretch of the log (from its heartbeats), at the origin."""
+    from quadlink.mavlink.px4_modes import Px4MainMode, decode_custom_mode
+
+    stretch, in_offboard = 0, False
+    samples: list[tuple[float, float, float]] = []
+    for rec in records:
+        msg = rec.msg
+        if msg.get_srcComponent() != 1:
+            continue
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            now = decode_custom_mode(msg.custom_mode)[0] == Px4MainMode.OFFBOARD
+            stretch += now and not in_offboard
+            in_offboard = now
+        elif kind == "LOCAL_POSITION_NED" and in_offboard and stretch == flight_index:
+            samples.append((msg.time_boot_ms / 1e3, -msg.z, math.hypot(msg.x, msg.y)))
+    if not samples:
+        return None
+    t_end = samples[-1][0]
+    window = [s for s in samples if s[0] >= t_end - HOLD_WINDOW_S]
+    return {"altitude_m": max(abs(z - altitude_m) for _, z, _ in window),
+            "horizontal_m": max(h for _, _, h in window)}  # fmt: skip
+
+
+def judge(session: Session, hold: dict[str, float] | None) -> list[tuple[str, str, str, bool]]:
+    """(what, measured, target, met) for the summary table."""
+    rows: list[tuple[str, str, str, bool]] = []
+    paper = session.flights.get("paper")
+    if paper is not None:
+        z = paper["settle_2pct_s"]["z"]
+        lo, hi = PAPER_Z_SETTLE_S * (1 - PAPER_TOLERANCE), PAPER_Z_SETTLE_S * (1 + PAPER_TOLERANCE)
+        rows.append(("paper: z settling (2 %)", f"{z:.1f} s", f"{lo:.0f}..{hi:.0f} s",
+                     z is not None and lo <= z <= hi))  # fmt: skip
+        s = paper["settle_2pct_s"]
+        rows.append(
+            (
+                "paper: phi/theta/psi settling",
+                f"{s['phi']:.2f}/{s['theta']:.2f}/{s['psi']:.2f} s",
+                "< 5 s",
+                all(s[k] is not None and s[k] < 5.0 for k in ("phi", "theta", "psi")),
+            )
+        )
+        rows.append(("paper: peak thrust U1", f"{paper['peak_abs']['U1']:.2f} N", "", True))
+        rows.append(("paper: handback", str(paper["handback"]), "AUTO.LAND",
+                     paper["handback"] == "AUTO.LAND"))  # fmt: skip
+    wp = session.flights.get("waypoints")
+    if wp is not None:
+        rows.append(("waypoints: peak thrust U1", f"{wp['peak_abs']['U1']:.2f} N", "", True))
+        if hold is not None:
+            rows.append(
+                (
+                    "waypoints: hold altitude error",
+                    f"{hold['altitude_m']:.3f} m",
+                    f"<= {HOLD_TOLERANCE_M} m",
+                    hold["altitude_m"] <= HOLD_TOLERANCE_M,
+                )
+            )
+            rows.append(
+                (
+                    "waypoints: hold horizontal error",
+                    f"{hold['horizontal_m']:.3f} m",
+                    f"<= {HOLD_TOLERANCE_M} m",
+                    hold["horizontal_m"] <= HOLD_TOLERANCE_M,
+                )
+            )
+        else:
+            rows.append(("waypoints: hold error", "no samples", "", False))
+        rows.append(("waypoints: handback", str(wp["handback"]), "AUTO.LOITER",
+                     wp["handback"] == "AUTO.LOITER"))  # fmt: skip
+    return rows
+
+
+def _table(rows: Sequence[tuple[str, str, str, bool]]) -> str:
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    w2 = max(len(r[2]) for r in rows)
+    lines = [f"{'':<{w0}}  {'measured':<{w1}}  {'target':<{w2}}  ok"]
+    for what, got, target, ok in rows:
+        lines.append(f"{what:<{w0}}  {got:<{w1}}  {target:<{w2}}  "
+                     f"{('yes' if ok else 'NO') if target else ''}")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _run_gcs(session: Session, director: threading.Thread) -> None:
+    """The GCS on the SITL's GCS link in this terminal; the flights run beside it."""
+    from gcs.app import GcsConfig, make_app
+
+    app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{session.gcs_port}"))
+    app.title = "quadlink demo"
+    say = session.say
+
+    def to_screen(line: str) -> None:
+        say(line)
+        try:
+            app.call_from_thread(app.notify, line, timeout=6)
+        except RuntimeError:
+            pass  # the app is not running (yet, or any more)
+
+    session.say = to_screen
+    app.call_later(director.start)
+    app.run()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = OneLineArgumentParser(prog="quadlink demo", description=(
+        "Start the SITL, fly the paper scenario and a waypoint/hover sequence with the "
+        "offboard HOSMC, record a .tlog, plot it and check the flight met its targets "
+        "(exit 0 only then). With the terminal GCS attached unless --headless."))  # fmt: skip
+    p.add_argument(
+        "--headless", action="store_true", help="no GCS: progress lines and a summary table"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="output folder (default: ./quadlink-demo-YYYYmmdd-HHMMSS)",
+    )
+    args = p.parse_args(argv)
+    out = args.out or Path(time.strftime("quadlink-demo-%Y%m%d-%H%M%S"))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"quadlink demo: cannot create {out}: {exc.strerror}", file=sys.stderr)
+        return 2
+    config = DemoConfig(out_dir=out, headless=args.headless)
+    wall0 = time.monotonic()
+    progress: list[str] = []
+
+    def say(line: str) -> None:
+        progress.append(line)
+        if config.headless:
+            print(f"[{time.monotonic() - wall0:6.1f} s] {line}", flush=True)
+
+    session = Session(config, say)
+    errors: list[str] = []
+
+    def direct() -> None:
+        try:
+            session.fly_all()
+            session.say("flights done" + ("" if config.headless else "; q quits"))
+        except DemoError as exc:
+            errors.append(str(exc))
+            session.say(f"failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - reported in one line, children still stopped
+            errors.append(f"{type(exc).__name__}: {exc}")
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise Stop
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        session.start_vehicle()
+        if config.headless:
+            direct()
+        else:
+            director = threading.Thread(target=direct, name="demo-flights", daemon=True)
+            _run_gcs(session, director)
+    except DemoError as exc:
+        errors.append(str(exc))
+    except (KeyboardInterrupt, Stop):
+        session.stop()
+        print("quadlink demo: interrupted; everything stopped", file=sys.stderr)
+        return 130
+    finally:
+        session.stop()
+        signal.signal(signal.SIGTERM, previous)
+    return _report(session, out, errors, time.monotonic() - wall0)
+
+
+def _report(session: Session, out: Path, errors: list[str], wall_s: float) -> int:
+    """Plots, the summary table and the verdict, from the recorded log."""
+    from quadlink.logs.plot import write_plots
+    from quadlink.logs.tlogfile import TlogError, read_tlog
+
+    tlog = out / "flight.tlog"
+    files: list[Path] = []
+    hold = None
+    try:
+        records = read_tlog(tlog)
+        files = [tlog, *write_plots(records, out)]
+        hold = hold_error(records, session.config.altitude_m)
+    except TlogError as exc:
+        errors.append(str(exc))
+    plan = out / "waypoints.json"
+    if plan.exists():
+        files.append(plan)
+    summary = out / "summary.json"
+    rows = judge(session, hold)
+    ok = not errors and bool(rows) and all(r[3] for r in rows) and len(session.flights) == 2
+    report = {"ok": ok, "wall_s": wall_s, "errors": errors, "hold": hold,
+              "flights": session.flights, "checks": [list(r) for r in rows]}  # fmt: skip
+    summary.write_text(json.dumps(report, indent=2) + "\n")
+    files.append(summary)
+    print()
+    if rows:
+        print(_table(rows))
+    frames = session.recorder.frames if session.recorder is not None else 0
+    print(f"\nfolder: {out}  ({frames} frames recorded)")
+    for path in files:
+        print(f"  {path}")
+    for err in errors:
+        print(f"quadlink demo: {err}", file=sys.stderr)
+    print(f"demo {'PASSED' if ok else 'FAILED'} in {wall_s:.1f} s wall")
+    return 0 if ok else 1

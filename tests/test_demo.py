@@ -1,0 +1,117 @@
+"""``quadlink demo --headless``: the whole system, judged, and nothing left running.
+
+The demo's children inherit the environment, so a marker variable finds every process it
+started (even ones in their own sessions) after it has exited.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from quadlink.logs.tlogfile import read_tlog
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _marked(marker: str) -> list[int]:
+    """Pids of live processes whose environment carries ``marker``."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if marker.encode() in (entry / "environ").read_bytes():
+                pids.append(int(entry.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.fixture
+def demo(tmp_path: Path) -> Iterator[tuple[str, Path, list[subprocess.Popen[str]]]]:
+    """(marker, out dir, started demos); afterwards kills whatever still carries the marker."""
+    marker = f"QUADLINK_DEMO_TEST={uuid.uuid4().hex}"
+    started: list[subprocess.Popen[str]] = []
+    try:
+        yield marker, tmp_path / "demo", started
+    finally:
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+        for pid in _marked(marker):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _start(marker: str, *args: str) -> subprocess.Popen[str]:
+    key, value = marker.split("=")
+    return subprocess.Popen([sys.executable, "-m", "quadlink.cli", "demo", *args], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1", **{key: value}))  # fmt: skip
+
+
+def test_headless_demo_passes_and_leaves_log_plots_summary(demo) -> None:  # type: ignore[no-untyped-def]
+    marker, out, started = demo
+    proc = _start(marker, "--headless", "--out", str(out))
+    started.append(proc)
+    stdout, stderr = proc.communicate(timeout=150)
+    assert proc.returncode == 0, stdout + stderr
+    assert _marked(marker) == []  # the SITL and both flights are gone
+    assert "demo PASSED" in stdout and f"folder: {out}" in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] and not summary["errors"]
+    assert 128.7 <= summary["flights"]["paper"]["settle_2pct_s"]["z"] <= 157.3
+    assert summary["hold"]["altitude_m"] <= 0.05
+    for stem in ("altitude", "attitude", "controls"):
+        assert (out / f"{stem}.png").stat().st_size > 10_000
+    records = read_tlog(out / "flight.tlog")
+    kinds = {r.msg.get_type() for r in records}
+    assert {"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "ATTITUDE_TARGET",
+            "SERVO_OUTPUT_RAW"} <= kinds  # fmt: skip
+    # Vehicle clock: the log spans the flights' simulated time (150 s + ~50 s), not the
+    # ~25 s of wall time a lockstep run takes.
+    span = records[-1].stamp_s - records[0].stamp_s
+    assert 180 < span < 260, span
+
+
+def test_ctrl_c_stops_everything(demo) -> None:  # type: ignore[no-untyped-def]
+    marker, out, started = demo
+    proc = _start(marker, "--headless", "--out", str(out))
+    started.append(proc)
+    assert proc.stdout is not None
+    deadline = time.monotonic() + 90
+    seen = ""
+    while "OFFBOARD: flying paper" not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
+        if ready:
+            line = proc.stdout.readline()
+            assert line, "demo exited before flying"
+            seen += line
+    assert "OFFBOARD: flying paper" in seen, seen
+    assert len(_marked(marker)) >= 3  # the demo, the SITL, the offboard flight
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr
+    assert "interrupted; everything stopped" in stderr
+    assert _marked(marker) == []
+
+
+def test_bad_out_is_one_line_exit_2(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    proc = subprocess.run([sys.executable, "-m", "quadlink.cli", "demo", "--headless", "--out",
+                           str(blocker / "sub")], cwd=REPO, capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("quadlink demo: "), proc.stderr
