@@ -163,3 +163,56 @@ def test_replayer_pause_seek_speed() -> None:
 def test_read_tlog_missing_is_tlog_error(tmp_path: Path) -> None:
     with pytest.raises(TlogError, match="no such file"):
         read_tlog(tmp_path / "nope.tlog")
+
+
+def test_replay_into_the_gcs_pause_seek_speed_keys(tmp_path: Path) -> None:
+    """`quadlink replay --gcs`'s app: the vehicle shows up from the log; keys drive it."""
+    import asyncio
+
+    from textual import events
+
+    from quadlink.logs.replay import load_frames, make_replay_app
+
+    log = tmp_path / "f.tlog"
+    _flight_tlog(log, seconds=30.0, rate_hz=10.0)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    replayer = Replayer(load_frames(log), lambda f: sender.sendto(f, ("127.0.0.1", port)),
+                        ReplayConfig(speed=1.0))  # fmt: skip
+    app = make_replay_app(replayer, port)
+
+    async def until(pilot, cond, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
+        deadline = time.monotonic() + timeout_s
+        while not cond():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}"
+            await pilot.pause(0.05)
+
+    async def key(pilot, name: str, char: str | None) -> None:  # type: ignore[no-untyped-def]
+        app.post_message(events.Key(name, char))
+        await pilot.pause(0.1)
+
+    async def body() -> None:
+        async with app.run_test(size=(100, 30)) as pilot:
+            await until(pilot, lambda: app.current_vehicle() is not None, 10, "the vehicle")
+            await until(pilot, lambda: app.current_vehicle().mode == "OFFBOARD", 5, "its mode")
+            await key(pilot, "space", " ")
+            assert replayer.paused
+            sent = replayer.sent
+            await pilot.pause(0.5)
+            assert replayer.sent == sent  # paused: nothing goes out
+            before = replayer.position_s()
+            await key(pilot, "right", None)
+            assert replayer.position_s() == pytest.approx(before + 10.0)
+            await key(pilot, "space", " ")
+            await key(pilot, "plus", "+")
+            assert replayer.speed == 2.0 and not replayer.paused
+            await until(pilot, lambda: replayer.sent > sent, 5, "frames again")
+            assert "2x" in app.sub_title
+
+    try:
+        asyncio.run(body())
+    finally:
+        replayer.stop()
+        sender.close()

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from quadlink.cliutil import OneLineArgumentParser
 from quadlink.logs.tlogfile import TlogError, read_tlog
@@ -158,14 +159,17 @@ def _host_port(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def _run_gcs(replayer: Replayer, sock: socket.socket, port: int) -> int:
-    """The GCS on the replay: it listens on ``port``; extra keys drive the replayer."""
+def make_replay_app(replayer: Replayer, port: int) -> Any:
+    """The GCS listening on ``port`` (where ``replayer`` sends), plus the replay keys; the
+    replay starts when the app mounts and its position shows in the subtitle."""
     from textual.binding import Binding
 
+    import gcs.app
     from gcs.app import GcsApp, GcsConfig
-    from quadlink.io.connection import LinkError, open_connection
+    from quadlink.io.connection import open_connection
 
     class ReplayApp(GcsApp):
+        CSS_PATH = str(Path(gcs.app.__file__).with_name(GcsApp.CSS_PATH))  # beside gcs.app
         BINDINGS = [
             *GcsApp.BINDINGS,
             Binding("space", "replay_pause", "Pause", priority=True),
@@ -175,34 +179,48 @@ def _run_gcs(replayer: Replayer, sock: socket.socket, port: int) -> int:
             Binding("minus", "replay_speed(-1)", "Slower", priority=True),
         ]
 
+        # Textual runs every class's on_mount/on_unmount in the MRO: no super() calls.
         def on_mount(self) -> None:
-            super().on_mount()
             replayer.start()
-            self.set_interval(0.25, self._show_position)
+            self.set_interval(0.25, self.show_position)
 
-        def _show_position(self) -> None:
+        def on_unmount(self) -> None:
+            replayer.stop()
+
+        def show_position(self) -> None:
             state = "paused" if replayer.paused else f"{replayer.speed:g}x"
             self.sub_title = (f"replay {replayer.position_s():.1f} / "
                               f"{replayer.duration_s:.1f} s, {state}")  # fmt: skip
 
         def action_replay_pause(self) -> None:
             replayer.toggle_pause()
+            self.show_position()
 
         def action_replay_seek(self, direction: int) -> None:
             replayer.seek(direction * SEEK_STEP_S)
+            self.show_position()
 
         def action_replay_speed(self, step: int) -> None:
             i = min(range(len(SPEEDS)), key=lambda k: abs(SPEEDS[k] - replayer.speed))
             replayer.set_speed(SPEEDS[min(max(i + step, 0), len(SPEEDS) - 1)])
+            self.show_position()
 
     config = GcsConfig(url=f"udpin:127.0.0.1:{port}")
+    conn = open_connection(config.url, source_system=config.own_system_id,
+                           source_component=config.own_component_id)  # fmt: skip
+    app = ReplayApp(config, conn)
+    app.title = "quadlink replay"
+    return app
+
+
+def _run_gcs(replayer: Replayer, sock: socket.socket, port: int) -> int:
+    from quadlink.io.connection import LinkError
+
     try:
-        conn = open_connection(config.url, source_system=config.own_system_id,
-                               source_component=config.own_component_id)  # fmt: skip
+        app = make_replay_app(replayer, port)
     except LinkError as exc:
         print(f"quadlink replay: {exc}", file=sys.stderr)
         return 1
-    app = ReplayApp(config, conn)
     try:
         app.run()
     finally:
