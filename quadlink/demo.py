@@ -200,6 +200,8 @@ class Session:
                             f"{self.config.flight_timeout_s:g} s") from None  # fmt: skip
         finally:
             child.stop()
+        if self.cancelled.is_set():
+            raise DemoError(f"{label} flight stopped")
         if child.proc.returncode != 0:
             err = [ln for ln in child.stderr if ln.startswith("quadlink offboard:")]
             why = err[-1].strip() if err else f"exit status {child.proc.returncode}"
@@ -312,8 +314,9 @@ def _table(rows: Sequence[tuple[str, str, str, bool]]) -> str:
     return "\n".join(lines)
 
 
-def _run_gcs(session: Session, director: threading.Thread) -> None:
-    """The GCS on the SITL's GCS link in this terminal; the flights run beside it."""
+def make_demo_app(session: Session, director: threading.Thread) -> Any:
+    """The GCS on the SITL's GCS link; ``director`` (the flights) starts once it is up,
+    and every progress line also shows as a notification."""
     from gcs.app import GcsConfig, make_app
 
     app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{session.gcs_port}"))
@@ -322,14 +325,15 @@ def _run_gcs(session: Session, director: threading.Thread) -> None:
 
     def to_screen(line: str) -> None:
         say(line)
-        try:
-            app.call_from_thread(app.notify, line, timeout=6)
-        except RuntimeError:
-            pass  # the app is not running (yet, or any more)
+        if not line.startswith("  "):  # the flights' own chatter stays in the log
+            try:
+                app.call_from_thread(app.notify, line, timeout=6)
+            except RuntimeError:
+                pass  # the app is not running (yet, or any more)
 
     session.say = to_screen
     app.call_later(director.start)
-    app.run()
+    return app
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -386,7 +390,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             direct()
         else:
             director = threading.Thread(target=direct, name="demo-flights", daemon=True)
-            _run_gcs(session, director)
+            make_demo_app(session, director).run()
+            if director.is_alive():  # quit before the flights ended: nothing to judge
+                session.stop()
+                director.join(timeout=10.0)
+                print(f"quadlink demo: GCS closed before the flights ended; everything "
+                      f"stopped (log so far in {out})", file=sys.stderr)  # fmt: skip
+                return 1
     except DemoError as exc:
         errors.append(str(exc))
     except (KeyboardInterrupt, Stop):

@@ -115,3 +115,51 @@ def test_bad_out_is_one_line_exit_2(tmp_path: Path) -> None:
                           timeout=60)  # fmt: skip
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("quadlink demo: "), proc.stderr
+
+
+def test_demo_with_gcs_shows_the_flight_and_quit_stops_everything(tmp_path: Path) -> None:
+    """The non-headless demo's app (Textual's pilot instead of a terminal): the GCS sees
+    the vehicle armed in OFFBOARD and descending; q quits; then every child is gone."""
+    import asyncio
+    import threading
+
+    from textual import events
+
+    from quadlink.demo import DemoConfig, DemoError, Session, make_demo_app
+
+    lines: list[str] = []
+    session = Session(DemoConfig(out_dir=tmp_path / "demo", headless=False), lines.append)
+    stopped: list[str] = []
+
+    def fly() -> None:
+        try:
+            session.fly_all()
+        except DemoError as exc:
+            stopped.append(str(exc))
+
+    director = threading.Thread(target=fly, daemon=True)
+
+    async def body() -> None:
+        app = make_demo_app(session, director)
+        async with app.run_test(size=(100, 30)) as pilot:
+            deadline = time.monotonic() + 60
+            alts: list[float] = []
+            while len(alts) < 2 or not alts[-1] < alts[0] - 0.05:
+                assert time.monotonic() < deadline, f"GCS never showed the descent: {lines}"
+                v = app.current_vehicle()
+                if v is not None and v.armed and v.mode == "OFFBOARD":
+                    alts.append(v.alt_m)
+                await pilot.pause(0.1)
+            app.post_message(events.Key("q", "q"))
+            await pilot.pause(0.5)
+        assert not app.is_running
+
+    try:
+        session.start_vehicle()
+        asyncio.run(body())
+    finally:
+        session.stop()
+    director.join(timeout=15)
+    assert not director.is_alive() and stopped == ["paper flight stopped"]
+    assert all(child.proc.poll() is not None for child in session.children)
+    assert [c.name for c in session.children] == ["sitl", "paper"]
