@@ -199,6 +199,7 @@ def test_replay_into_the_gcs_pause_seek_speed_keys(tmp_path: Path) -> None:
             await until(pilot, lambda: app.current_vehicle().mode == "OFFBOARD", 5, "its mode")
             await key(pilot, "space", " ")
             assert replayer.paused
+            assert "paused" in str(app.main.query_one("#replay-bar").render())
             sent = replayer.sent
             await pilot.pause(0.5)
             assert replayer.sent == sent  # paused: nothing goes out

@@ -161,14 +161,33 @@ def _host_port(text: str) -> tuple[str, int]:
 
 def make_replay_app(replayer: Replayer, port: int) -> Any:
     """The GCS listening on ``port`` (where ``replayer`` sends), plus the replay keys; the
-    replay starts when the app mounts and its position shows in the subtitle."""
+    replay starts when the app mounts; a status line shows where it is."""
+    from textual.app import ComposeResult
     from textual.binding import Binding
+    from textual.css.query import NoMatches
+    from textual.widgets import Footer, Static
 
     import gcs.app
-    from gcs.app import GcsApp, GcsConfig
+    from gcs.app import GcsApp, GcsConfig, MainScreen
     from quadlink.io.connection import open_connection
 
+    class ReplayScreen(MainScreen):
+        """The GCS's screen with one more line above the footer: where the replay is."""
+
+        def compose(self) -> ComposeResult:
+            for widget in super().compose():
+                if isinstance(widget, Footer):
+                    bar = Static(id="replay-bar")
+                    bar.styles.height = 1
+                    bar.styles.background = "darkblue"
+                    yield bar
+                yield widget
+
     class ReplayApp(GcsApp):
+        def __init__(self, config: GcsConfig, connection: Any) -> None:
+            super().__init__(config, connection)
+            self.main = ReplayScreen()
+
         CSS_PATH = str(Path(gcs.app.__file__).with_name(GcsApp.CSS_PATH))  # beside gcs.app
         BINDINGS = [
             *GcsApp.BINDINGS,
@@ -191,6 +210,12 @@ def make_replay_app(replayer: Replayer, port: int) -> Any:
             state = "paused" if replayer.paused else f"{replayer.speed:g}x"
             self.sub_title = (f"replay {replayer.position_s():.1f} / "
                               f"{replayer.duration_s:.1f} s, {state}")  # fmt: skip
+            try:
+                self.main.query_one("#replay-bar", Static).update(
+                    f" {self.sub_title}   (space pause, \u2190/\u2192 seek 10 s, +/- speed)"
+                )
+            except NoMatches:
+                pass  # not mounted yet, or torn down
 
         def action_replay_pause(self) -> None:
             replayer.toggle_pause()
@@ -226,7 +251,7 @@ def _run_gcs(replayer: Replayer, sock: socket.socket, port: int) -> int:
     finally:
         replayer.stop()
         sock.close()
-    return 0
+    return 1 if app.return_code else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
