@@ -162,6 +162,17 @@ class Session:
     gcs_port: int = 0
     recorder: Any = None
     cancelled: threading.Event = field(default_factory=threading.Event)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    """Starting a child and ``stop`` exclude each other: no child starts after a stop."""
+
+    def spawn(self, name: str, args: Sequence[str],
+              on_line: Callable[[str], None] | None = None) -> Child:  # fmt: skip
+        with self.lock:
+            if self.cancelled.is_set():
+                raise DemoError(f"{name}: stopped")
+            child = Child.start(name, args, on_line)
+            self.children.append(child)
+            return child
 
     def start_vehicle(self) -> None:
         from quadlink.logs.recorder import Recorder, RecorderConfig
@@ -175,24 +186,20 @@ class Session:
         if not self.config.headless:
             self.gcs_port = _free_udp_port()
             gcs = f"127.0.0.1:{self.gcs_port}"
-        sitl = Child.start("sitl", ["sitl", "--lockstep", "--initial", "paper",
+        sitl = self.spawn("sitl", ["sitl", "--lockstep", "--initial", "paper",
                                     "--bind", "127.0.0.1",
                                     "--api", f"127.0.0.1:{self.api_port}", "--api-local-port", "0",
                                     "--gcs", gcs, "--gcs-local-port", "0",
                                     "--out", f"udpout:127.0.0.1:{self.recorder.port}"])  # fmt: skip
-        self.children.append(sitl)
         self.say("starting the SITL (lockstep, paper initial state) ...")
         self.say(sitl.wait_ready(self.config.ready_timeout_s))
 
     def fly(self, label: str, args: Sequence[str]) -> dict[str, Any]:
         """One ``quadlink offboard --json`` flight; its figures, or DemoError."""
-        if self.cancelled.is_set():
-            raise DemoError("cancelled")
         self.say(f"{label}: quadlink offboard {' '.join(args)}")
-        child = Child.start(label, ["offboard", "--url", f"udpin:127.0.0.1:{self.api_port}",
+        child = self.spawn(label, ["offboard", "--url", f"udpin:127.0.0.1:{self.api_port}",
                                     "--lockstep", "--rate", LOCKSTEP_RATE_HZ, "--json", *args],
                             on_line=lambda line: self.say(f"  {label}: {line}"))  # fmt: skip
-        self.children.append(child)
         try:
             child.proc.wait(timeout=self.config.flight_timeout_s)
         except subprocess.TimeoutExpired:
@@ -221,8 +228,10 @@ class Session:
 
     def stop(self) -> None:
         """Every child, newest first, then the recorder: always, and only once each."""
-        self.cancelled.set()
-        for child in reversed(self.children):
+        with self.lock:
+            self.cancelled.set()
+            children = list(self.children)
+        for child in reversed(children):
             child.stop()
         if self.recorder is not None:
             self.recorder.stop()
