@@ -52,11 +52,16 @@ CAPABILITIES = (
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 
 
+#: NAMED_VALUE_FLOAT names of the HOSMC sliding variables, channel order z, phi, theta,
+#: psi (10 characters at most: the field is char[10]).
+SLIDING_VARIABLE_NAMES = (b"S_Z", b"S_PHI", b"S_THE", b"S_PSI")
+
 class TelemetryBuilder:
     """Builds each message the vehicle streams or sends on request."""
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
+        self._sigma_turn = 0
 
     def builders(self) -> dict[int, Callable[[], MavlinkMessage]]:
         return {
@@ -76,6 +81,7 @@ class TelemetryBuilder:
             M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._msg_attitude_target,
             M.MAVLINK_MSG_ID_VFR_HUD: self._msg_vfr_hud,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self._msg_system_time,
+            M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self._msg_sliding_variable,
         }
 
     def requestable(self) -> dict[int, Callable[[], MavlinkMessage]]:
@@ -275,6 +281,16 @@ class TelemetryBuilder:
         thrust = self._thrust_fraction()
         rates = (float(ref[P]), float(-ref[Q]), float(-ref[R]))
         return M.MAVLink_attitude_target_message(self.time_boot_ms, 0, q, *rates, thrust)
+
+    def _msg_sliding_variable(self) -> MavlinkMessage:
+        """The next of the four sliding variables sigma = c e + e' (eq. 3.6, 3.9, 3.12,
+        3.15) of the inner loop, paper frame, as NAMED_VALUE_FLOAT (the GCS plots them)."""
+        channel = self._sigma_turn
+        self._sigma_turn = (channel + 1) % len(SLIDING_VARIABLE_NAMES)
+        sigma = float(self.v.autopilot.hosmc.sigmas[channel])
+        return M.MAVLink_named_value_float_message(
+            self.time_boot_ms, SLIDING_VARIABLE_NAMES[channel], sigma
+        )
 
     def _msg_vfr_hud(self) -> MavlinkMessage:
         vn, ve, vd = self.velocity_ned()

@@ -35,6 +35,9 @@ DEFAULT_RATES_HZ: Mapping[int, float] = {
     mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
     mavlink2.MAVLINK_MSG_ID_VFR_HUD: 4.0,
     mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    # The HOSMC's sliding variables, one NAMED_VALUE_FLOAT per tick in turn (S_Z, S_PHI,
+    # S_THE, S_PSI): 40 Hz here is 10 Hz for each. Not a PX4 stream; quadlink's own.
+    mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 40.0,
 }
 
 #: SET_MESSAGE_INTERVAL's special values (common.xml MAV_CMD_SET_MESSAGE_INTERVAL).
