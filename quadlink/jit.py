@@ -27,8 +27,11 @@ def _source_digest() -> str:
     digest = hashlib.sha256(numba.__version__.encode())
     for package in _KERNEL_PACKAGES:
         for path in sorted((root / package).rglob("*.py")):
+            source = path.read_bytes()
+            if b"kernel" not in source and b"numba" not in source:  # no compiled code here
+                continue
             digest.update(path.relative_to(root).as_posix().encode())
-            digest.update(path.read_bytes())
+            digest.update(source)
     return digest.hexdigest()[:16]
 
 

@@ -12,7 +12,9 @@ import os
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere: MAVLink 2 framing
 
+import contextlib  # noqa: E402
 import select  # noqa: E402
+import socket  # noqa: E402
 import time  # noqa: E402
 from collections import deque  # noqa: E402
 from collections.abc import Callable  # noqa: E402
@@ -29,6 +31,10 @@ _NOT_VEHICLES = frozenset({
     mavlink2.MAV_TYPE_GCS, mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_TYPE_GIMBAL,
     mavlink2.MAV_TYPE_ADSB, mavlink2.MAV_TYPE_CAMERA,
 })  # fmt: skip
+
+
+#: Receive buffer asked for on UDP links (the kernel may cap it at net.core.rmem_max).
+UDP_RCVBUF_BYTES = 4 << 20
 
 
 class LinkError(Exception):
@@ -66,6 +72,11 @@ class MavConnection:
         self.target_system = 0
         self.target_component = 0
         self._datagrams = isinstance(self._conn, mavutil.mavudp)
+        if self._datagrams:
+            # Ride out telemetry bursts (a lockstep step, a GCS at thousands of msg/s):
+            # the kernel's default buffer drops datagrams above ~6000 msg/s.
+            with contextlib.suppress(OSError):
+                self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
         """UDP: read whole datagrams off the socket ourselves (see ``_recv_datagram``)."""
         self._pending: deque[mavlink2.MAVLink_message] = deque()
 

@@ -37,6 +37,9 @@ COMMAND_RETRIES = 3
 #: PX4 wants setpoints streaming before OFFBOARD is accepted (> 2 Hz; docs "Offboard
 #: mode"); we stream this long first.
 PRE_STREAM_S = 0.5
+#: Vehicle seconds (three 1 Hz heartbeats) for a heartbeat to confirm an accepted ARM.
+#: Vehicle time, not wall time: a lockstep vehicle may take any wall time to get there.
+ARM_CONFIRM_S = 3.0
 #: "On the ground" for ending a landing scenario without a landed state from the vehicle:
 #: within the paper's fixed settling band (0.01 m) and still.
 GROUND_ALTITUDE_M = 0.01
@@ -350,7 +353,7 @@ class OffboardProgram:
             if t_s > duration:
                 break
             armed_seen = armed_seen or tm.armed
-            if not armed_seen and time.perf_counter() - wall_start > 3.0:
+            if not armed_seen and t_s > ARM_CONFIRM_S:
                 raise FlightError("vehicle acknowledged arming but never reported armed")
             if tm.mode != "OFFBOARD" or (armed_seen and not tm.armed):
                 raise FlightError(f"vehicle left OFFBOARD at t = {t_s:.1f} s (now {tm.mode}, "
