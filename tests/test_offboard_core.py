@@ -102,3 +102,22 @@ def test_bad_waypoint_files_say_what_is_wrong(tmp_path: Path, content: str, need
         scenarios.load_waypoints(path)
     with pytest.raises(ValueError, match="cannot read"):
         scenarios.load_waypoints(tmp_path / "missing.json")
+
+
+def test_sampled_z_loop_holds_hover_thrust_without_chattering() -> None:
+    """lambda = 38 sampled at 100 Hz chatters bang-bang without the boundary layer of
+    ``practical_z_gains``; with it the settled thrust stays at hover."""
+    thrusts: list[float] = []
+    ctrl = OffboardController(sample_period_s=PHYSICS_DT * STEPS_PER_SETPOINT)
+    update = ctrl.update
+
+    def recording(est, target, dt):  # type: ignore[no-untyped-def]
+        sp = update(est, target, dt)
+        thrusts.append(sp.thrust_norm)
+        return sp
+
+    ctrl.update = recording  # type: ignore[method-assign]
+    _fly(scenarios.hover(2.5), 15.0, ctrl)
+    settled = np.asarray(thrusts[-500:])
+    hover = PAPER_PARAMS.hover_thrust_n / PAPER_PARAMS.max_thrust_n
+    assert np.all(np.abs(settled - hover) < 0.01)

@@ -48,8 +48,9 @@ class SuperTwistingGains:
     saturation_on: SaturationOn = SaturationOn.INTEGRAL
     """Which signal the U_M test reads."""
     boundary_layer: float = 0.0
-    """Width of a linear zone replacing sign(sigma) in the alpha term, sigma units; 0 is
-    the paper's pure sign(). An option against chattering, off by default."""
+    """Width of a linear zone around sigma = 0, sigma units; 0 is the paper's pure law.
+    An option against the chattering a slowly sampled loop gets from the infinite slope
+    of sqrt|sigma| and the jump of sign(sigma); off by default."""
 
     def __post_init__(self) -> None:
         for name in ("lam", "alpha", "surface_c_per_s", "boundary_layer"):
@@ -83,10 +84,15 @@ def super_twisting_step(
     """One explicit-Euler step of eq. 3.3: returns (control U, next integral term u).
 
     U uses the integral term as it stands (ode1 semantics); the integral then advances
-    by dt. With ``boundary_layer`` > 0 the discontinuous sign() of the alpha term
-    becomes sigma / width inside |sigma| < width.
+    by dt. With ``boundary_layer`` = w > 0, inside |sigma| < w the law is linear:
+    -lambda sigma / sqrt(w) and -alpha sigma / w, continuous with the outside.
     """
-    control = -lam * math.sqrt(abs(sigma)) * _sign(sigma) + integral
+    if boundary_layer > 0.0 and abs(sigma) < boundary_layer:
+        # Inside the layer both terms turn linear, meeting the outside law at its edge:
+        # a finite gain a sampled loop can hold without chattering.
+        control = -lam * sigma / math.sqrt(boundary_layer) + integral
+    else:
+        control = -lam * math.sqrt(abs(sigma)) * _sign(sigma) + integral
     if saturation_on == 1:
         watched = integral
     elif saturation_on == 2:

@@ -279,7 +279,11 @@ class OffboardProgram:
         for message_id in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
             self.request_interval(message_id, self.config.rate_hz)
         self.request_interval(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0)
-        self.controller = OffboardController(self._vehicle_model(), z_start=self.config.z_start)
+        self.controller = OffboardController(
+            self._vehicle_model(),
+            z_start=self.config.z_start,
+            sample_period_s=1.0 / self.config.rate_hz,
+        )
 
     def _vehicle_model(self) -> VehicleModel:
         if self.config.vehicle is not None:
