@@ -19,7 +19,7 @@ import numpy as np
 
 from quadlink.control.supertwisting import SaturationOn, SuperTwistingGains, super_twisting_step
 from quadlink.jit import kernel
-from quadlink.model import PHI, PSI, STATE_SIZE, THETA, Z, QuadParams
+from quadlink.model import PHI, PSI, STATE_SIZE, THETA, QuadParams, Z
 
 #: State index of each channel's controlled coordinate; its rate is the next index.
 CHANNEL_STATE_INDEX = (Z, PHI, THETA, PSI)
