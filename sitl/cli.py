@@ -14,8 +14,10 @@ import signal
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from quadlink.io.udp import UdpEndpointSpec, parse_host_port
+from quadlink.mavlink.tlog import TlogWriter
 from quadlink.model import PAPER_INITIAL_STATE
 from sitl.plant import ModelOptions
 
@@ -135,6 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, default=None, metavar="S", help="exit after S simulated seconds"
     )
     p.add_argument(
+        "--tlog", type=Path, default=None, metavar="FILE",
+        help="record every message in and out as a .tlog, stamped on the vehicle's clock",
+    )  # fmt: skip
+    p.add_argument(
         "--param", action="append", default=[], metavar="NAME=VALUE",
         help="set a parameter at start-up (repeatable), e.g. COM_DISARM_PRFLT=0",
     )  # fmt: skip
@@ -185,7 +191,7 @@ def _fixed_link(
     return UdpEndpointSpec(name, bind, local, remote)
 
 
-def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, params)
+def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, params, tlog)
     from sitl.runner import RunnerConfig
     from sitl.vehicle import VehicleConfig
 
@@ -249,10 +255,10 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         if not sep or not name.strip():
             raise UsageError(f"--param expects NAME=VALUE, got {item!r}")
         params.append((name.strip(), number))
-    return vehicle_config, specs, runner_config, tuple(params)
+    return vehicle_config, specs, runner_config, tuple(params), args.tlog
 
 
-async def _serve(vehicle_config, specs, runner_config, params) -> int:  # noqa: ANN001
+async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int:  # noqa: ANN001
     from sitl.parameters import SetOutcome
     from sitl.runner import Runner
     from sitl.vehicle import Vehicle
@@ -268,7 +274,14 @@ async def _serve(vehicle_config, specs, runner_config, params) -> int:  # noqa: 
             return 2
     vehicle.advance_to(vehicle.dt_s)  # compile/warm the kernels before we claim READY
     vehicle.drain()
-    runner = Runner(vehicle, specs, runner_config)
+    tlog = None
+    if tlog_path is not None:
+        try:
+            tlog = TlogWriter(tlog_path)
+        except OSError as exc:
+            print(f"quadlink sitl: cannot write {tlog_path}: {exc.strerror}", file=sys.stderr)
+            return 2
+    runner = Runner(vehicle, specs, runner_config, tlog=tlog)
     try:
         await runner.open()
     except OSError as exc:
@@ -282,6 +295,8 @@ async def _serve(vehicle_config, specs, runner_config, params) -> int:  # noqa: 
         await runner.run()
     finally:
         runner.close()
+        if tlog is not None:
+            tlog.close()
         print(runner.summary_line(), flush=True)
     return 0
 

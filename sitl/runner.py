@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 from quadlink.io.udp import Address, UdpEndpoint, UdpEndpointSpec, open_endpoint
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from quadlink.mavlink.tlog import TlogWriter
 from sitl.vehicle import Vehicle
 
 #: Longest wall-clock sleep between wake-ups, so incoming commands never wait long for
@@ -101,9 +102,14 @@ class Runner:
         specs: list[UdpEndpointSpec],
         config: RunnerConfig,
         clock: Callable[[], float] = time.monotonic,
+        tlog: TlogWriter | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.config = config
+        self.tlog = tlog
+        """Records every message in and out (each outgoing one once, whatever the number
+        of links), stamped with the boot wall time plus the vehicle's clock, so a lockstep
+        or sped-up session replays at the pace the vehicle lived it."""
         self._clock = clock
         sysid, compid = vehicle.config.system_id, vehicle.config.component_id
         self.links = [Link(spec, MavlinkCodec(sysid, compid,
@@ -216,6 +222,8 @@ class Runner:
         self._catch_up()
         vehicle = self.vehicle
         for message in messages:
+            if self.tlog is not None:
+                self.tlog.write(message, self._tlog_stamp())
             try:
                 vehicle.receive(message, name)
             except Exception as exc:  # noqa: BLE001 - one bad message must not stop the vehicle
@@ -225,6 +233,9 @@ class Runner:
                 if request > 0.0:
                     vehicle.advance_to(vehicle.now_s + request)
         self.flush()
+
+    def _tlog_stamp(self) -> float:
+        return self.vehicle.config.boot_unix_time_s + self.vehicle.now_s
 
     def flush(self) -> None:
         """Send everything the vehicle has queued: all frames are encoded first, then sent
@@ -241,10 +252,14 @@ class Runner:
             else:
                 link = self._by_name.get(out.link)
                 targets = [] if link is None else [link]
+            recorded = self.tlog is None
             for link in targets:
                 data = link.encode(out.message)
                 if data is not None:
                     frames.append((link, data))
+                    if not recorded:  # the frame just packed, as the first link got it
+                        self.tlog.write(out.message, self._tlog_stamp())  # type: ignore[union-attr]
+                        recorded = True
         for link, data in frames:
             link.transmit(data)
 

@@ -32,7 +32,6 @@ from quadlink.model import (
     PSI,
     THETA,
     VX,
-    VY,
     VZ,
     QuadParams,
     X,

@@ -101,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="inbound samples waiting for the link; oldest dropped (1024)",
     )
+    p.add_argument(
+        "--tlog", type=Path, default=None, metavar="FILE",
+        help="record every frame crossing the MAVLink side (both directions) as a .tlog",
+    )  # fmt: skip
     return p  # fmt: skip
 
 
@@ -143,6 +147,7 @@ def parse_args(argv: Sequence[str]) -> BridgeConfig:
         source_component=args.compid,
         alive_timeout_s=args.alive_timeout,
         queue_size=args.queue_size,
+        tlog=args.tlog,
     )
 
 

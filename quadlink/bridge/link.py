@@ -76,8 +76,9 @@ class ZenohConnection(MavConnection):
         """Raw samples dropped because ``recv`` was not called often enough."""
         return self._queue.dropped
 
-    def recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
-        """The next valid message from the bridge, or None after ``timeout_s`` seconds."""
+    def _recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
+        """The next valid message from the bridge, or None after ``timeout_s`` seconds
+        (``MavConnection.recv`` wraps it, and records it when asked to)."""
         if self._pending:
             return self._pending.popleft()
         sample = self._queue.get(timeout_s)
@@ -100,3 +101,6 @@ class ZenohConnection(MavConnection):
         self._subscriber.undeclare()
         self._publisher.undeclare()
         self._session.close()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None

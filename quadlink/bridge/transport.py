@@ -23,6 +23,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 os.environ["MAVLINK20"] = "1"
@@ -41,6 +42,7 @@ from quadlink.bridge.keys import (  # noqa: E402
 from quadlink.bridge.vehicles import VehicleTracker  # noqa: E402
 from quadlink.mavlink.codec import MavlinkCodec  # noqa: E402
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
+from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
 
 T = TypeVar("T")
 Address = tuple[str, int]
@@ -264,6 +266,8 @@ class BridgeConfig:
     """A vehicle's liveliness token is withdrawn after this long without a heartbeat."""
     queue_size: int = 1024
     """Inbound samples (JSON and raw) waiting for the MAVLink link, oldest dropped."""
+    tlog: Path | None = None
+    """Record every frame crossing the MAVLink side, both directions, as a .tlog."""
 
 
 @dataclass(slots=True)
@@ -307,6 +311,11 @@ class Bridge:
             raise BridgeError("--url is the MAVLink side: a UDP, TCP or serial link, not zenoh:")
         udp = endpoint.kind in ("udpin", "udpout")
         self._link: UdpLink | StreamLink = UdpLink(endpoint) if udp else StreamLink(endpoint)
+        try:
+            self._tlog = None if config.tlog is None else TlogWriter(config.tlog)
+        except OSError as exc:
+            self._link.close()
+            raise BridgeError(f"cannot write {config.tlog}: {exc.strerror}") from None
         try:
             self._session = open_session(config.zenoh)
         except BridgeError:
@@ -367,6 +376,8 @@ class Bridge:
                     for data in raw:
                         self.counters.frames_up += 1
                         raw_pub.put(data)
+                        if self._tlog is not None:
+                            self._tlog.write_frame(data, time.time())
                     for msg in messages:
                         self._publish_decoded(out_pub, msg, now)
                 if now >= next_check:
@@ -413,8 +424,12 @@ class Bridge:
                 frame: bytes | None = data
             else:
                 frame = self._frame_from_json(data)
-            if frame is not None and self._link.send(frame) == 0:
+            if frame is None:
+                continue
+            if self._link.send(frame) == 0:
                 self.counters.no_peer += 1
+            elif self._tlog is not None:
+                self._tlog.write_frame(frame, time.time())
 
     def _frame_from_json(self, data: bytes) -> bytes | None:
         try:
@@ -444,6 +459,8 @@ class Bridge:
         self._tokens.clear()
         self._session.close()
         self._link.close()
+        if self._tlog is not None:
+            self._tlog.close()
 
     def summary(self) -> str:
         c = self.counters

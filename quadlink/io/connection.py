@@ -18,6 +18,7 @@ import socket  # noqa: E402
 import time  # noqa: E402
 from collections import deque  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from pymavlink import mavutil  # noqa: E402
@@ -25,6 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from quadlink.mavlink.codec import decode_single_frame  # noqa: E402
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
+from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
 
 #: MAV_TYPEs that are not vehicles (a heartbeat from one of these is not "the vehicle").
 _NOT_VEHICLES = frozenset({
@@ -43,6 +45,9 @@ class LinkError(Exception):
 
 class MavConnection:
     """One MAVLink link from this program's (system, component) to whatever is on the far side."""
+
+    _tlog: TlogWriter | None = None
+    """Set by ``record``; a class default so subclasses with their own __init__ have it."""
 
     busy_wait_s: float = 0.0
     """UDP: how long ``recv`` polls the socket before it sleeps in ``select``. 0 (the
@@ -82,6 +87,12 @@ class MavConnection:
 
     def recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         """The next valid message, or None after ``timeout_s`` seconds without one."""
+        msg = self._recv(timeout_s)
+        if msg is not None and self._tlog is not None:
+            self._tlog.write(msg, time.time())
+        return msg
+
+    def _recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         if self._datagrams:
             return self._recv_datagram(timeout_s)
         msg = self._conn.recv_match(blocking=True, timeout=timeout_s)
@@ -135,6 +146,14 @@ class MavConnection:
     def send(self, message: mavlink2.MAVLink_message) -> None:
         self._conn.mav.send(message)
 
+    def record(self, path: Path) -> None:
+        """From now on write every message received and sent to a ``.tlog`` (wall-clock
+        stamps), as MAVProxy does; sends made through ``mav.*_send`` are caught by
+        pymavlink's send callback. OSError if the file cannot be created."""
+        tlog = TlogWriter(path)
+        self._tlog = tlog
+        self.mav.set_send_callback(lambda msg: tlog.write(msg, time.time()))
+
     def wait_vehicle(
         self,
         timeout_s: float,
@@ -166,6 +185,9 @@ class MavConnection:
 
     def close(self) -> None:
         self._conn.close()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
 
     def __enter__(self) -> MavConnection:
         return self

@@ -8,6 +8,7 @@ microseconds since the Unix epoch followed by one raw MAVLink frame (pymavlink
 from __future__ import annotations
 
 import struct
+import threading
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -15,20 +16,28 @@ _STAMP = struct.Struct(">Q")
 
 
 class TlogWriter:
-    """Appends frames to one file; one thread (the GCS reader, a recorder) is its user."""
+    """Appends frames to one file; safe to share between threads (the bridge's two)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self._file: BinaryIO = open(path, "wb")  # noqa: SIM115 - closed by close()
+        self._lock = threading.Lock()
         self.frames = 0
 
     def write(self, msg: Any, wall_time_s: float) -> None:
         """Record one message (received, or sent after packing) stamped ``wall_time_s``."""
         buf = msg.get_msgbuf()
-        if not buf:
-            return
-        self._file.write(_STAMP.pack(int(wall_time_s * 1e6)) + bytes(buf))
-        self.frames += 1
+        if buf:
+            self.write_frame(bytes(buf), wall_time_s)
+
+    def write_frame(self, frame: bytes, wall_time_s: float) -> None:
+        """Record one raw MAVLink frame (what a bridge forwards without decoding)."""
+        record = _STAMP.pack(int(wall_time_s * 1e6)) + frame
+        with self._lock:
+            if not self._file.closed:
+                self._file.write(record)
+                self.frames += 1
 
     def close(self) -> None:
-        self._file.close()
+        with self._lock:
+            self._file.close()

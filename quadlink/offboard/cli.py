@@ -50,6 +50,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="vehicle mass (default: QL_MASS_KG)")  # fmt: skip
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="how long to wait for the vehicle's heartbeat (default 10)")  # fmt: skip
+    p.add_argument("--tlog", type=Path, metavar="FILE",
+                   help="record the link (both directions) as a .tlog")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the flight's figures as JSON")
     return p
 
@@ -101,6 +103,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LinkError as exc:
         print(f"quadlink offboard: {exc}", file=sys.stderr)
         return 2 if "connection string" in str(exc) else 1
+    if args.tlog is not None:
+        try:
+            conn.record(args.tlog)
+        except OSError as exc:
+            conn.close()
+            print(f"quadlink offboard: cannot write {args.tlog}: {exc.strerror}", file=sys.stderr)
+            return 2
     program = OffboardProgram(conn, config)
     status = 0
     try:
