@@ -121,3 +121,11 @@ def test_sampled_z_loop_holds_hover_thrust_without_chattering() -> None:
     settled = np.asarray(thrusts[-500:])
     hover = PAPER_PARAMS.hover_thrust_n / PAPER_PARAMS.max_thrust_n
     assert np.all(np.abs(settled - hover) < 0.01)
+
+
+def test_estimate_knows_when_it_is_not_finite() -> None:
+    """The program holds its last setpoint instead of flying on a NaN estimate."""
+    good = Estimate(0, 0, -2.0, 0, 0, 0, 0, 0, 0)
+    assert good.is_finite()
+    assert not Estimate(0, 0, math.nan, 0, 0, 0, 0, 0, 0).is_finite()
+    assert not Estimate(0, 0, 0, 0, 0, 0, 0, math.inf, 0).is_finite()

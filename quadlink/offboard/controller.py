@@ -74,6 +74,9 @@ class Estimate:
     pitch_rad: float
     yaw_rad: float
 
+    def is_finite(self) -> bool:
+        return all(math.isfinite(getattr(self, name)) for name in self.__slots__)
+
 
 @dataclass(frozen=True, slots=True)
 class Setpoint:

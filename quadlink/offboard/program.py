@@ -345,6 +345,7 @@ class OffboardProgram:
         self._timesync()
         on_ground_since: float | None = None
         armed_seen = False
+        nan_reported = False
         while True:
             if not tm.fresh_since(used_att_ms, used_pos_ms):
                 if not self.pump(0.2):
@@ -366,6 +367,14 @@ class OffboardProgram:
             used_ms = tm.stamp_ms
             used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
             est = tm.estimate()
+            if not est.is_finite():
+                # A real autopilot sends NaN before its estimator converges: never turn
+                # that into a setpoint; keep the last good one flowing and say so once.
+                if not nan_reported:
+                    self.say(f"warning: non-finite estimate at t = {t_s:.2f} s; holding")
+                    nan_reported = True
+                self._resend_setpoint()
+                continue
             target = cfg.scenario.target(t_s)
             sp = ctrl.update(est, target, min(max(dt, 1e-4), 0.1))
             self._send(sp, used_ms)
