@@ -50,3 +50,19 @@ def total_variation_rate(
     if span <= 0.0:
         return None
     return float(np.abs(np.diff(segment)).sum() / span)
+
+
+def decimate_min_max(
+    t: np.ndarray, y: np.ndarray, max_points: int = 20_000
+) -> tuple[np.ndarray, np.ndarray]:
+    """Thin a curve for drawing, keeping each bucket's min and max so chattering and
+    spikes stay visible (plain striding would alias them away)."""
+    if t.size <= max_points:
+        return t, y
+    edges = np.linspace(0, t.size, max_points // 2 + 1, dtype=int)
+    keep: list[int] = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        seg = y[lo:hi]
+        keep.extend(sorted((lo + int(seg.argmin()), lo + int(seg.argmax()))))
+    index = np.asarray(keep)
+    return t[index], y[index]

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
+from quadlink.analysis import decimate_min_max
 
 if TYPE_CHECKING:
     from sitl.paper import VariantResult
@@ -25,24 +25,6 @@ FIGURES = (
     ("fig10_u3", "Fig. 10  Roll control signal U3", ("control", 2), "U3 [N m]", 10.0),
     ("fig11_u4", "Fig. 11  Yaw control signal U4", ("control", 3), "U4 [N m]", 10.0),
 )
-#: Points per curve: enough to show chattering envelopes, few enough to draw fast.
-MAX_POINTS = 20_000
-
-
-def _decimate(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Keep min and max of each bucket so chattering stays visible after thinning."""
-    if t.size <= MAX_POINTS:
-        return t, y
-    buckets = MAX_POINTS // 2
-    edges = np.linspace(0, t.size, buckets + 1, dtype=int)
-    tt, yy = [], []
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        seg = y[lo:hi]
-        i_min, i_max = lo + int(seg.argmin()), lo + int(seg.argmax())
-        for i in sorted((i_min, i_max)):
-            tt.append(t[i])
-            yy.append(y[i])
-    return np.asarray(tt), np.asarray(yy)
 
 
 def write_figures(results: Sequence[VariantResult], out_dir: Path) -> list[Path]:
@@ -68,7 +50,7 @@ def write_figures(results: Sequence[VariantResult], out_dir: Path) -> list[Path]
             if window is not None:
                 keep = t <= window
                 t, y = t[keep], y[keep]
-            ax.plot(*_decimate(t, y), linewidth=0.8)
+            ax.plot(*decimate_min_max(t, y), linewidth=0.8)
             ax.set_ylabel(ylabel, fontsize=8)
             ax.set_title(r.variant.name, fontsize=8, loc="right")
             ax.grid(True, alpha=0.3)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from quadlink.analysis import decimate_min_max
 from quadlink.cliutil import OneLineArgumentParser
 from quadlink.logs.tlogfile import Record, TlogError, read_tlog, vehicle_time_s
 
@@ -114,8 +115,6 @@ def write_plots(records: Sequence[Record], out_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sitl.paper_plots import _decimate  # the paper figures' min/max thinning
-
     curves = collect(records)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -129,7 +128,7 @@ def write_plots(records: Sequence[Record], out_dir: Path) -> list[Path]:
         ax = axes[0, 0]
         for name, label, style in present:
             s = curves[name]
-            ax.plot(*_decimate(np.asarray(s.t), np.asarray(s.y)), style, linewidth=0.8,
+            ax.plot(*decimate_min_max(np.asarray(s.t), np.asarray(s.y)), style, linewidth=0.8,
                     label=label)  # fmt: skip
         ax.set_ylabel(ylabel, fontsize=8)
         ax.grid(True, alpha=0.3)
@@ -137,7 +136,7 @@ def write_plots(records: Sequence[Record], out_dir: Path) -> list[Path]:
         ax.set_title(title, loc="left")
         if extra:
             s = curves["thrust_sp"]
-            axes[1, 0].plot(*_decimate(np.asarray(s.t), np.asarray(s.y)), linewidth=0.8)
+            axes[1, 0].plot(*decimate_min_max(np.asarray(s.t), np.asarray(s.y)), linewidth=0.8)
             axes[1, 0].set_ylabel("thrust setpoint [0..1]", fontsize=8)
             axes[1, 0].grid(True, alpha=0.3)
         axes[-1, 0].set_xlabel("vehicle time [s]")
