@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from gcs.model import Fleet, command_name
-from quadlink.mavlink.tlog import TlogWriter
 from quadlink.mavlink.codec import mavlink2
 from quadlink.mavlink.params import encode_param_value
+from quadlink.mavlink.tlog import TlogWriter
 
 #: GCS heartbeat period (contract §1: every client sends one at 1 Hz).
 HEARTBEAT_PERIOD_S = 1.0

@@ -13,3 +13,15 @@ class OneLineArgumentParser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
         raise SystemExit(2)
+
+
+class UsageError(Exception):
+    """A bad command line found after parsing: the program prints it in one line, exit 2."""
+
+
+class RaisingArgumentParser(argparse.ArgumentParser):
+    """argparse that raises ``UsageError`` instead of exiting, for programs whose ``main``
+    reports parse errors and their own validation errors the same way."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)

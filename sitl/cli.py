@@ -16,6 +16,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from quadlink.cliutil import RaisingArgumentParser, UsageError
 from quadlink.io.udp import UdpEndpointSpec, parse_host_port
 from quadlink.mavlink.tlog import TlogWriter
 from quadlink.model import PAPER_INITIAL_STATE
@@ -29,17 +30,8 @@ API_REMOTE_PORT = 14540
 API_LOCAL_PORT = 14580
 
 
-class UsageError(Exception):
-    """A bad command line: reported in one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="quadlink sitl", description=(
+    p = RaisingArgumentParser(prog="quadlink sitl", description=(
         "Simulated PX4-style quadrotor (paper model, HOSMC inner loop) speaking MAVLink 2 "
         "over UDP. Sends to the GCS (14550) and offboard API (14540) ports first and answers "
         "whoever talks to it. See docs/sitl.md."))  # fmt: skip

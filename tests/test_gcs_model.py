@@ -13,8 +13,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs import commands
 from gcs.model import Fleet
-from quadlink.mavlink.tlog import TlogWriter
 from quadlink.mavlink.params import decode_param_value, encode_param_value
+from quadlink.mavlink.tlog import TlogWriter
 
 REPO = Path(__file__).resolve().parent.parent
 

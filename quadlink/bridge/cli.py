@@ -19,23 +19,15 @@ from typing import TYPE_CHECKING
 
 from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, check_locator
 from quadlink.bridge.keys import check_prefix
+from quadlink.cliutil import RaisingArgumentParser, UsageError
 from quadlink.mavlink.endpoints import parse_endpoint
 
 if TYPE_CHECKING:  # zenoh is imported only by the user who runs the bridge
     from quadlink.bridge.transport import BridgeConfig
 
 
-class UsageError(Exception):
-    """A bad command line: reported in one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="quadlink bridge", description=(
+    p = RaisingArgumentParser(prog="quadlink bridge", description=(
         "Bridge a MAVLink link to Eclipse Zenoh: decoded JSON on PREFIX/out and "
         "PREFIX/<sysid>/<compid>/<NAME>, JSON in on PREFIX/in, raw frames on PREFIX/raw/out "
         "and PREFIX/raw/in, a liveliness token PREFIX/<sysid>/alive per vehicle. "
