@@ -139,7 +139,9 @@ def body(sample: zenoh.Sample) -> dict:
 
 @pytest.fixture
 def bridge() -> Iterator[BridgeProcess]:
-    b = start_bridge("--alive-timeout", "1")
+    # Two heartbeat periods: with exactly one (1 s), a heartbeat a few ms late on the
+    # wall clock withdraws a live vehicle's token, and a test may see that DELETE.
+    b = start_bridge("--alive-timeout", "2")
     yield b
     b.stop()
 
