@@ -43,6 +43,7 @@ from gcs.widgets.params import ParamsView
 from gcs.widgets.plots import PlotsView, TrendsPanel
 from quadlink.io.connection import open_connection
 from quadlink.mavlink import px4_modes
+from quadlink.mavlink.signing import SigningKey
 
 #: Terminal size from which the dashboard uses three columns and shows trend charts.
 WIDE_COLUMNS = 150
@@ -64,6 +65,8 @@ class GcsConfig:
     own_system_id: int = 255
     """GCS identity (QGC's 255/190, contract §1)."""
     own_component_id: int = 190
+    signing_key: SigningKey | None = None
+    """Sign what we send and accept only signed frames (see docs/gcs.md)."""
 
 
 class MainScreen(Screen[None]):
@@ -214,7 +217,23 @@ class GcsApp(App[None]):
 
     def _link_extra(self) -> str:
         recording = self.reader.recording
-        return f"REC {recording.name}" if recording else ""
+        parts = [f"REC {recording.name}"] if recording else []
+        signing = getattr(self.reader.connection, "signing", None)
+        if signing is not None:
+            c = signing.counters
+            parts.append(f"signing key {signing.key.fingerprint}: {c.good} signed ok, "
+                         f"{c.rejected} refused ({c.unsigned_rejected} unsigned, "
+                         f"{c.bad_signature} bad, {c.replayed} replayed)")  # fmt: skip
+        return "  ".join(parts)
+
+    def _signing_badge(self, vehicle: VehicleModel | None) -> tuple[str, str]:
+        """What the top bar says about signing, and its style."""
+        ours = getattr(self.reader.connection, "signing", None) is not None
+        if ours:
+            return " 🔒 signed", "green"
+        if vehicle is not None and vehicle.signs:
+            return " vehicle signs: no key, commands refused (--signing-key)", "bold red"
+        return "", ""
 
     def _draw_topbar(self, vehicle: VehicleModel | None, now_s: float) -> None:
         t = Text()
@@ -234,6 +253,9 @@ class GcsApp(App[None]):
                 "ARMED" if vehicle.armed else "disarmed",
                 style="bold red" if vehicle.armed else "green",
             )
+        badge, badge_style = self._signing_badge(vehicle)
+        if badge:
+            t.append(badge, style=badge_style)
         if self.reader.recording:
             t.append("  ● REC", style="bold red")
         if self.reader.error:
@@ -405,6 +427,7 @@ def make_app(config: GcsConfig, connection: Any = None) -> GcsApp:
     """Build the app; opens ``config.url`` unless a connection is given (raises LinkError)."""
     if connection is None:
         connection = open_connection(
-            config.url, source_system=config.own_system_id, source_component=config.own_component_id
-        )
+            config.url, source_system=config.own_system_id,
+            source_component=config.own_component_id, signing_key=config.signing_key,
+        )  # fmt: skip
     return GcsApp(config, connection)

@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from quadlink.cliutil import UsageError, add_signing_arguments, signing_key_from_args
 from quadlink.io.connection import LinkError
 
 
@@ -36,6 +37,7 @@ def _parser() -> argparse.ArgumentParser:
         default=10.0,
         help="screen refresh rate, independent of telemetry (default 10)",
     )
+    add_signing_arguments(p)
     return p
 
 
@@ -53,10 +55,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as exc:
             print(f"quadlink gcs: cannot write {args.tlog}: {exc.strerror}", file=sys.stderr)
             return 2
+    try:
+        signing_key = signing_key_from_args(args)
+    except UsageError as exc:
+        print(f"quadlink gcs: {exc}", file=sys.stderr)
+        return 2
     from gcs.app import GcsConfig, make_app  # textual only for those who run the GCS
 
     config = GcsConfig(
-        url=args.url, system_id=args.sysid, tlog_path=args.tlog, refresh_hz=args.refresh_hz
+        url=args.url, system_id=args.sysid, tlog_path=args.tlog, refresh_hz=args.refresh_hz,
+        signing_key=signing_key,
     )
     try:
         app = make_app(config)

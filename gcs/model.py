@@ -20,6 +20,7 @@ from typing import Any
 from quadlink.mavlink.codec import mavlink2
 from quadlink.mavlink.params import decode_param_value
 from quadlink.mavlink.px4_modes import mode_from_custom_mode
+from quadlink.mavlink.signing import frame_is_signed
 
 #: Heartbeat types that are not vehicles (contract §1.1, as pymavlink/QGC filter them).
 NOT_VEHICLE_TYPES = frozenset(
@@ -167,6 +168,8 @@ class VehicleModel:
         """False once its heartbeat says it is a GCS/companion: then not listed."""
         self.heartbeat: Any = None
         self.heartbeat_s = math.nan
+        self.signs = False
+        """Its last heartbeat was signed: it obeys only signed commands."""
         self.mode = "—"
         self.armed = False
         self.system_status = "—"
@@ -259,6 +262,7 @@ class VehicleModel:
         self.is_vehicle = True
         self.heartbeat = msg
         self.heartbeat_s = now_s
+        self.signs = frame_is_signed(msg.get_msgbuf())
         self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
         mode = None
         if msg.autopilot == mavlink2.MAV_AUTOPILOT_PX4:

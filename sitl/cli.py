@@ -16,7 +16,12 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from quadlink.cliutil import RaisingArgumentParser, UsageError
+from quadlink.cliutil import (
+    RaisingArgumentParser,
+    UsageError,
+    add_signing_arguments,
+    signing_key_from_args,
+)
 from quadlink.io.udp import UdpEndpointSpec, parse_host_port
 from quadlink.mavlink.tlog import TlogWriter
 from quadlink.model import PAPER_INITIAL_STATE
@@ -136,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--param", action="append", default=[], metavar="NAME=VALUE",
         help="set a parameter at start-up (repeatable), e.g. COM_DISARM_PRFLT=0",
     )  # fmt: skip
+    add_signing_arguments(p)
     return p
 
 
@@ -236,7 +242,8 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
     )  # fmt: skip
     runner_config = RunnerConfig(speedup=speedup, lockstep=args.lockstep,
                                  duration_s=args.duration,
-                                 accept_mavlink1=not args.no_mavlink1)  # fmt: skip
+                                 accept_mavlink1=not args.no_mavlink1,
+                                 signing_key=signing_key_from_args(args))  # fmt: skip
     params: list[tuple[str, float]] = []
     for item in args.param:
         name, sep, value = item.partition("=")

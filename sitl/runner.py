@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 from quadlink.io.udp import Address, UdpEndpoint, UdpEndpointSpec, open_endpoint
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
 from sitl.vehicle import Vehicle
 
@@ -52,6 +53,10 @@ class RunnerConfig:
     duration_s: float | None = None
     """Stop after this much simulated time (None: run until stopped)."""
     accept_mavlink1: bool = True
+    signing_key: SigningKey | None = None
+    """Sign every frame sent and accept only signed ones (PX4's unsigned allowlist aside,
+    MAVLink 1 refused); None: unsigned until a SETUP_SIGNING sets a key."""
+    signing_link_id: int = 0
 
     def __post_init__(self) -> None:
         if not self.speedup > 0.0:
@@ -118,6 +123,12 @@ class Runner:
         self._by_name = {link.name: link for link in self.links}
         if len(self._by_name) != len(self.links):
             raise ValueError("link names must be unique")
+        self.signing: SigningSession | None = None
+        """Shared by every link, so a frame captured on one cannot be replayed on another."""
+        self._signing_rejected = 0
+        """Refused frames from sessions that were replaced (key rotation, disable)."""
+        if config.signing_key is not None:
+            self._set_signing(config.signing_key, 0)
         self._stop = asyncio.Event()
         self._wall0 = 0.0
         self._sim0 = 0.0
@@ -148,8 +159,10 @@ class Runner:
             assert link.endpoint is not None
             parts.append(link.spec.describe(link.endpoint.local_port))
         speed = "max" if math.isinf(self.config.speedup) else f"{self.config.speedup:g}"
+        signing = "off" if self.signing is None else self.signing.key.fingerprint
         parts += [f"speedup={speed}", f"lockstep={'on' if self.config.lockstep else 'off'}",
-                  f"physics_hz={self.vehicle.config.physics_rate_hz:g}"]  # fmt: skip
+                  f"physics_hz={self.vehicle.config.physics_rate_hz:g}",
+                  f"signing={signing}"]  # fmt: skip
         return " ".join(parts)
 
     def counters(self) -> CodecCounters:
@@ -157,19 +170,47 @@ class Runner:
         for link in self.links:
             c = link.codec.counters
             for name in ("datagrams", "messages", "bad_prefix", "bad_crc", "unknown_id",
-                         "truncated", "mavlink1_rejected", "sent"):  # fmt: skip
+                         "truncated", "mavlink1_rejected", "signature_rejected",
+                         "sent"):  # fmt: skip
                 setattr(total, name, getattr(total, name) + getattr(c, name))
         return total
 
     def summary_line(self) -> str:
         c = self.counters()
-        return (
+        line = (
             f"STOPPED t_sim={self.vehicle.now_s:.3f} rx_datagrams={c.datagrams} "
             f"rx_messages={c.messages} dropped={c.dropped} bad_prefix={c.bad_prefix} "
             f"bad_crc={c.bad_crc} unknown_id={c.unknown_id} truncated={c.truncated} "
             f"mavlink1_rejected={c.mavlink1_rejected} tx_messages={c.sent} "
             f"encode_errors={sum(link.encode_errors for link in self.links)}"
         )
+        s = self.signing
+        if s is not None:
+            line += (
+                f" signing=on key={s.key.fingerprint} signed_ok={s.counters.good} "
+                f"unsigned_rejected={s.counters.unsigned_rejected} "
+                f"bad_signature={s.counters.bad_signature} replayed={s.counters.replayed}"
+            )
+        return line
+
+    # --- signing ---
+
+    def _set_signing(self, key: SigningKey | None, initial_timestamp: int) -> None:
+        """One new session for every link (or none): a rotated key starts fresh streams."""
+        if self.signing is not None:
+            self._signing_rejected += self.signing.counters.rejected
+        self.signing = None if key is None else SigningSession(
+            key, now_unix_s=time.time(), link_id=self.config.signing_link_id,
+            initial_timestamp=initial_timestamp,
+        )  # fmt: skip
+        for link in self.links:
+            link.codec.set_signing(self.signing)
+
+    def _apply_signing_change(self) -> None:
+        change = self.vehicle.take_signing_change()
+        if change is not None:
+            key = None if change.key is None else SigningKey(change.key)
+            self._set_signing(key, change.initial_timestamp)
 
     # --- time ---
 
@@ -217,7 +258,13 @@ class Runner:
     def _handle_datagram(self, name: str, data: bytes) -> None:
         link = self._by_name[name]
         messages = link.codec.decode(data)
+        if self.signing is not None and link.codec.counters.signature_rejected:
+            self.vehicle.note_signing_rejections(
+                self._signing_rejected + self.signing.counters.rejected
+            )
         if not messages:
+            if self.signing is not None:
+                self.flush()  # a refusal notice
             return
         self._catch_up()
         vehicle = self.vehicle
@@ -232,6 +279,7 @@ class Runner:
                 request = vehicle.take_lockstep_request_s()
                 if request > 0.0:
                     vehicle.advance_to(vehicle.now_s + request)
+        self._apply_signing_change()
         self.flush()
 
     def _tlog_stamp(self) -> float:

@@ -54,6 +54,9 @@ MAV_CMD_LOCKSTEP_STEP = M.MAV_CMD_USER_1
 DUPLICATE_WINDOW_S = 1.0
 #: MANUAL_CONTROL input older than this counts as centred sticks (PX4 COM_RC_LOSS_T 0.5 s).
 STICK_TIMEOUT_S = 0.5
+#: Frames refused by signing are announced in a STATUSTEXT at most this often (simulated s),
+#: so a flood of unsigned frames cannot flood the links with notices.
+SIGNING_NOTICE_PERIOD_S = 5.0
 
 SEV_CRITICAL = M.MAV_SEVERITY_CRITICAL
 SEV_WARNING = M.MAV_SEVERITY_WARNING
@@ -118,6 +121,16 @@ class VehicleConfig:
             raise ValueError("system id must be 1..254 (255 is the GCS convention)")
         if not self.physics_rate_hz >= 50.0:
             raise ValueError("physics rate must be at least 50 Hz")
+
+
+@dataclass(frozen=True, slots=True)
+class SigningChange:
+    """An accepted SETUP_SIGNING, for the runner to apply to every link's codec."""
+
+    key: bytes | None
+    """The new 32-byte key; None: signing off (the all-zero key)."""
+    initial_timestamp: int
+    """The sender's signing timestamp: ours becomes at least this."""
 
 
 class Outgoing(NamedTuple):
@@ -364,6 +377,11 @@ class Vehicle:
         self.home_ned_m = (0.0, 0.0, 0.0)
         self.set_home_here()
         self.counters: dict[str, int] = {"ignored_target": 0, "bad_setpoint": 0}
+        # Signing: frames are verified by the runner's codecs; the vehicle decides on key
+        # changes and tells the links what was refused.
+        self._signing_change: SigningChange | None = None
+        self._signing_rejected_announced = 0
+        self._next_signing_notice_s = 0.0
         self._handlers: dict[str, Callable[[MavlinkMessage, str], None]] = {
             "HEARTBEAT": lambda m, link: None,
             "COMMAND_LONG": self._on_command_long,
@@ -381,6 +399,7 @@ class Vehicle:
             "TIMESYNC": self._on_timesync,
             "PING": self._on_ping,
             "MANUAL_CONTROL": self._on_manual_control,
+            "SETUP_SIGNING": self._on_setup_signing,
         }
 
     # ==== time ====================================================================
@@ -1060,6 +1079,38 @@ class Vehicle:
         if msg.target_system == 0:
             self._emit(M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                               msg.get_srcComponent()), link)  # fmt: skip
+
+    # --- signing ---
+
+    def _on_setup_signing(self, msg: MavlinkMessage, link: str) -> None:
+        """PX4's policy (contract §14.3): refused while armed; once a key is set, only a
+        SETUP_SIGNING signed with it gets here (the codecs refuse an unsigned one)."""
+        if not self._targets_us(msg.target_system, msg.target_component):
+            return
+        if self.armed:
+            self.statustext(SEV_WARNING, "Signing: key change refused while armed")
+            return
+        key = bytes(msg.secret_key)
+        if not any(key):  # the all-zero key is public: it can only mean "off"
+            self._signing_change = SigningChange(None, 0)
+            self.statustext(SEV_NOTICE, "Signing disabled")
+        else:
+            self._signing_change = SigningChange(key, int(msg.initial_timestamp))
+            self.statustext(SEV_NOTICE, "Signing key set: only signed commands accepted")
+
+    def take_signing_change(self) -> SigningChange | None:
+        """The SETUP_SIGNING accepted since the last call, if any."""
+        change, self._signing_change = self._signing_change, None
+        return change
+
+    def note_signing_rejections(self, total: int) -> None:
+        """The links' running count of frames refused by signing; new refusals are
+        announced at most once per ``SIGNING_NOTICE_PERIOD_S``."""
+        new = total - self._signing_rejected_announced
+        if new > 0 and self.now_s >= self._next_signing_notice_s:
+            self.statustext(SEV_WARNING, f"Signing: rejected {new} unsigned/bad/replayed msgs")
+            self._signing_rejected_announced = total
+            self._next_signing_notice_s = self.now_s + SIGNING_NOTICE_PERIOD_S
 
 
 # ==== helpers =========================================================================

@@ -300,3 +300,57 @@ def test_bad_command_lines_are_one_line_errors() -> None:
         assert run.returncode == status, (args, run.stderr)
         assert len(run.stderr.strip().splitlines()) == 1, run.stderr
         assert run.stderr.startswith("quadlink bridge: ") and "Traceback" not in run.stderr
+
+
+def test_signing_bridge_signs_json_commands_and_never_forwards_a_key() -> None:
+    """Vehicle and bridge share a key: JSON commands (built and signed by the bridge)
+    are obeyed, unsigned raw frames are not, SETUP_SIGNING never crosses the bridge, and
+    a keyed ``zenoh:`` client verifies the vehicle's signed frames end to end."""
+    from quadlink.mavlink.codec import MavlinkCodec
+    from quadlink.mavlink.signing import SigningKey
+
+    passphrase = "bridge signing test"
+    bridge = start_bridge("--alive-timeout", "2", "--signing-key", passphrase)
+    vehicle = start_sitl(["--gcs", f"127.0.0.1:{bridge.udp_port}", "--api", "none",
+                          "--gcs-local-port", "0", "--bind", "127.0.0.1",
+                          "--signing-key", passphrase])  # fmt: skip
+    peer = open_peer(bridge.endpoint)
+    try:
+        hb = Samples(peer, "mavlink/1/1/HEARTBEAT")
+        acks = Samples(peer, "mavlink/1/1/COMMAND_ACK")
+        hb.wait(lambda s: True, 10, "a verified HEARTBEAT")
+        raw_in = peer.declare_publisher("mavlink/raw/in")
+        unsigned = MavlinkCodec(255, 190)
+        unsigned_arm = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                                      1, 0, 0, 0, 0, 0, 0)  # fmt: skip
+        key_frame = unsigned.encode(M.MAVLink_setup_signing_message(1, 1, [0] * 32, 0))
+        for _ in range(3):
+            raw_in.put(unsigned.encode(unsigned_arm))
+            raw_in.put(key_frame)  # would switch signing off if it got through
+        with pytest.raises(AssertionError):
+            acks.wait(lambda s: True, 2, "an ACK to an unsigned command")
+        pub = peer.declare_publisher("mavlink/in")
+        arm = {"message": {"type": "COMMAND_LONG", "target_system": 1, "target_component": 1,
+                           "command": {"type": "MAV_CMD_COMPONENT_ARM_DISARM"},
+                           "confirmation": 0, "param1": 1.0, "param2": 0}}  # fmt: skip
+        for _ in range(3):  # the first put may race the bridge's subscription
+            pub.put(json.dumps(arm))
+            try:
+                ack = body(acks.wait(lambda s: True, 2, "COMMAND_ACK"))
+                break
+            except AssertionError:
+                continue
+        assert ack["message"]["result"] == {"type": "MAV_RESULT_ACCEPTED"}
+        key = SigningKey.from_passphrase(passphrase)
+        with open_connection(f"zenoh:mavlink?connect={bridge.endpoint}", signing_key=key) as conn:
+            found = conn.wait_vehicle(10)
+            assert conn.vehicle_signs and found.get_signed()
+            assert found.base_mode & ARMED  # still armed: the key was never switched off
+    finally:
+        peer.close()
+        sitl_out = vehicle.stop()
+        status, err = bridge.stop()
+    assert status == 0, err
+    assert "3 SETUP_SIGNING dropped" in err, err
+    stopped = next(line for line in sitl_out.splitlines() if line.startswith("STOPPED"))
+    assert "unsigned_rejected=0" not in stopped  # the unsigned raw ARMs reached it, refused

@@ -400,3 +400,44 @@ def test_two_vehicles_switch_and_commands_reach_only_the_shown_one(two_vehicles:
             assert 80 <= one.types["ATTITUDE"].rate_hz <= 120
 
     asyncio.run(body())
+
+
+SIGNING_PASSPHRASE = "gcs signing test"
+
+
+@pytest.fixture
+def signed_rig() -> Iterator[Rig]:
+    yield from _rig(["--speedup", "4", "--param", "COM_DISARM_PRFLT=0",
+                     "--signing-key", SIGNING_PASSPHRASE])  # fmt: skip
+
+
+def test_signing_gcs_commands_a_signed_vehicle_and_an_unkeyed_one_is_told_why_not(
+    signed_rig: Rig,
+) -> None:
+    from textual.widgets import Static
+
+    from quadlink.mavlink.signing import SigningKey
+
+    def topbar(app: GcsApp) -> str:
+        return str(app.main.query_one("#topbar", Static).render())
+
+    async def body() -> None:
+        unkeyed = signed_rig.app()
+        async with unkeyed.run_test(size=(120, 30)) as pilot:
+            await until(pilot, lambda: "vehicle signs: no key" in topbar(unkeyed), 10,
+                        "the unkeyed GCS warns")  # fmt: skip
+            await press(pilot, "a", "y")
+            arm = [c for c in unkeyed.current_vehicle().commands if c.label == "ARM"]
+            await until(pilot, lambda: arm[0].result == "no answer", 15, "ARM unanswered")
+            assert not unkeyed.current_vehicle().armed
+        keyed = signed_rig.app(signing_key=SigningKey.from_passphrase(SIGNING_PASSPHRASE))
+        async with keyed.run_test(size=(120, 30)) as pilot:
+            await until(pilot, lambda: "signed" in topbar(keyed), 10, "the signed badge")
+            await press(pilot, "a", "y")
+            await until(pilot, lambda: keyed.current_vehicle().armed, 10, "armed")
+            await press(pilot, "3")
+            summary = keyed.main.query_one("#link-summary", Static)
+            await until(pilot, lambda: "signed ok, 0 refused" in str(summary.render()), 5,
+                        "signing stats")  # fmt: skip
+
+    asyncio.run(body())

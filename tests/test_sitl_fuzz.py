@@ -22,7 +22,7 @@ HANDLED = [
     "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ",
     "PARAM_SET", "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL",
     "FILE_TRANSFER_PROTOCOL", "SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED",
-    "TIMESYNC", "PING", "MANUAL_CONTROL", "HEARTBEAT",
+    "TIMESYNC", "PING", "MANUAL_CONTROL", "HEARTBEAT", "SETUP_SIGNING",
 ]  # fmt: skip
 COMMANDS = [
     M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
@@ -118,3 +118,40 @@ def test_hostile_messages_never_break_the_vehicle(seed: int, lockstep: bool) -> 
     acks = [m.result for m in replies if m.get_type() == "COMMAND_ACK"]
     assert acks == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_ACCEPTED]
     assert "AUTOPILOT_VERSION" in kinds and "HEARTBEAT" in kinds
+
+
+def test_a_signing_vehicle_lets_no_hostile_unsigned_message_change_anything() -> None:
+    """The same hostile stream, unsigned, at a vehicle with a key: only HEARTBEATs (PX4's
+    allowlist) reach it, and nothing about it changes."""
+    import time
+
+    from quadlink.mavlink.signing import SigningKey, SigningSession
+
+    rng = random.Random(7)
+    vehicle = Vehicle(VehicleConfig())
+    vehicle.advance_to(0.5)
+    before = (vehicle.mode, vehicle.armed, {spec.name: vehicle.params[spec.name]
+                                            for spec in vehicle.params})  # fmt: skip
+    client = MavlinkCodec(255, 190)
+    vehicle_codec = MavlinkCodec(1, 1)
+    session = SigningSession(SigningKey.from_passphrase("fuzz"), now_unix_s=time.time())
+    vehicle_codec.set_signing(session)
+    by_name = {cls.msgname: cls for cls in M.mavlink_map.values()}
+    handled = [by_name[name] for name in HANDLED]
+    tried, reached = 0, []
+    for _ in range(1500):
+        try:
+            data = client.encode(random_message(rng, rng.choice(handled)))
+        except (struct.error, OverflowError, TypeError, ValueError):
+            continue
+        tried += 1
+        for msg in vehicle_codec.decode(data):
+            reached.append(msg.get_type())
+            vehicle.receive(msg, "gcs")
+        vehicle.advance_to(vehicle.now_s + 0.002)
+    assert tried > 1000 and set(reached) == {"HEARTBEAT"}
+    assert session.counters.unsigned_rejected == tried - len(reached)
+    assert vehicle.take_signing_change() is None
+    after = (vehicle.mode, vehicle.armed, {spec.name: vehicle.params[spec.name]
+                                           for spec in vehicle.params})  # fmt: skip
+    assert after == before

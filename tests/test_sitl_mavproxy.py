@@ -115,3 +115,23 @@ def test_mavproxy_connects_arms_takes_off_sets_params_and_lands(vehicle_and_mavp
     mp.expect("Mode LAND")
     mp.expect("Disarmed by landing", 60)
     mp.expect("DISARMED")
+
+
+def test_mavproxy_sets_up_signing_and_then_commands_signed(vehicle_and_mavproxy) -> None:  # noqa: ANN001
+    """MAVProxy's own ``signing setup`` (SETUP_SIGNING with SHA-256 of the passphrase)
+    switches the unsigned vehicle to signing; MAVProxy's signed commands still work."""
+    from quadlink.mavlink.signing import SigningKey
+
+    sitl, mp = vehicle_and_mavproxy
+    mp.expect("Detected vehicle 1:1")
+    mp.expect("Received 38 parameters", 30)
+    mp.send("signing setup quadlink-mavproxy")
+    mp.expect("Signing key set")  # the vehicle's STATUSTEXT, signed with the new key
+    mp.send("arm throttle")
+    mp.expect("COMPONENT_ARM_DISARM: ACCEPTED")
+    mp.expect("ARMED")
+    stopped = next(line for line in sitl.stop().splitlines() if line.startswith("STOPPED"))
+    fields = dict(item.split("=", 1) for item in stopped.split()[1:])
+    assert fields["signing"] == "on"
+    assert fields["key"] == SigningKey.from_passphrase("quadlink-mavproxy").fingerprint
+    assert int(fields["signed_ok"]) > 0

@@ -19,7 +19,12 @@ from typing import TYPE_CHECKING
 
 from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, check_locator
 from quadlink.bridge.keys import check_prefix
-from quadlink.cliutil import RaisingArgumentParser, UsageError
+from quadlink.cliutil import (
+    RaisingArgumentParser,
+    UsageError,
+    add_signing_arguments,
+    signing_key_from_args,
+)
 from quadlink.mavlink.endpoints import parse_endpoint
 
 if TYPE_CHECKING:  # zenoh is imported only by the user who runs the bridge
@@ -97,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--tlog", type=Path, default=None, metavar="FILE",
         help="record every frame crossing the MAVLink side (both directions) as a .tlog",
     )  # fmt: skip
+    add_signing_arguments(p)
     return p  # fmt: skip
 
 
@@ -140,6 +146,7 @@ def parse_args(argv: Sequence[str]) -> BridgeConfig:
         alive_timeout_s=args.alive_timeout,
         queue_size=args.queue_size,
         tlog=args.tlog,
+        signing_key=signing_key_from_args(args),
     )
 
 

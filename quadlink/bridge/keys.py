@@ -33,6 +33,8 @@ from typing import Any  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
+from quadlink.mavlink.signing import SigningSession  # noqa: E402
+
 MavlinkMessage = mavlink2.MAVLink_message
 
 #: Characters Zenoh reserves in key expressions (wildcards, selectors, verbatim chunks).
@@ -339,8 +341,14 @@ def decoded_samples(
     return (keys.out, payload), (own, payload)
 
 
-def encode_frame(msg: MavlinkMessage, system_id: int, component_id: int, sequence: int) -> bytes:
-    """A MAVLink 2 frame of ``msg`` from the given ids with the given sequence number."""
+def encode_frame(
+    msg: MavlinkMessage, system_id: int, component_id: int, sequence: int,
+    signing: SigningSession | None = None,
+) -> bytes:  # fmt: skip
+    """A MAVLink 2 frame of ``msg`` from the given ids with the given sequence number,
+    signed when a signing session is given."""
     mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
     mav.seq = sequence % 256
+    if signing is not None:
+        signing.attach(mav)
     return msg.pack(mav)

@@ -22,6 +22,7 @@ from quadlink.bridge.keys import KeySpace  # noqa: E402
 from quadlink.bridge.transport import BridgeError, DropOldestQueue, open_session  # noqa: E402
 from quadlink.io.connection import LinkError, MavConnection  # noqa: E402
 from quadlink.mavlink.endpoints import Endpoint  # noqa: E402
+from quadlink.mavlink.signing import SigningKey  # noqa: E402
 
 #: Raw samples waiting for ``recv``: about 4 s of a 1000 msg/s vehicle; oldest dropped.
 _QUEUE_SIZE = 4096
@@ -84,7 +85,7 @@ class ZenohConnection(MavConnection):
         sample = self._queue.get(timeout_s)
         while sample is not None:
             for msg in self._parser.parse_buffer(sample.payload.to_bytes()) or []:
-                if msg.get_type() != "BAD_DATA":
+                if msg.get_type() != "BAD_DATA" and not self._refused_v1(msg):
                     self._pending.append(msg)
             if self._pending:
                 return self._pending.popleft()
@@ -93,6 +94,12 @@ class ZenohConnection(MavConnection):
 
     def send(self, message: mavlink2.MAVLink_message) -> None:
         self.mav.send(message)
+
+    def enable_signing(self, key: SigningKey, *, link_id: int = 0) -> None:
+        """As on UDP; the receive parser is a codec of its own, so it verifies too."""
+        super().enable_signing(key, link_id=link_id)
+        assert self.signing is not None
+        self.signing.attach(self._parser)
 
     def close(self) -> None:
         if self._closed:

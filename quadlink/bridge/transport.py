@@ -42,6 +42,7 @@ from quadlink.bridge.keys import (  # noqa: E402
 from quadlink.bridge.vehicles import VehicleTracker  # noqa: E402
 from quadlink.mavlink.codec import MavlinkCodec  # noqa: E402
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
+from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing_key  # noqa: E402
 from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
 
 T = TypeVar("T")
@@ -140,6 +141,10 @@ class UdpLink:
         self._codec = MavlinkCodec(255, 190)  # decode only: the ids are never sent
         self.send_errors = 0
 
+    def set_signing(self, session: SigningSession) -> None:
+        """Verify what the vehicle sends: only fully verified datagrams go on as raw."""
+        self._codec.set_signing(session)
+
     @property
     def local_port(self) -> int:
         return self._sock.getsockname()[1]
@@ -152,7 +157,12 @@ class UdpLink:
         data = self.recv(timeout_s)
         if data is None:
             return None
-        return [data], self._codec.decode(data)
+        if self._codec.signing is None:
+            return [data], self._codec.decode(data)
+        dropped = self._codec.counters.dropped
+        messages = self._codec.decode(data)
+        verified = messages and self._codec.counters.dropped == dropped
+        return ([data] if verified else []), messages
 
     @property
     def undecodable(self) -> int:
@@ -210,9 +220,15 @@ class StreamLink:
             raise BridgeError(f"cannot open {endpoint}: {_one_line(exc)}") from None
         self._parser = mavlink2.MAVLink(None)
         self._parser.robust_parsing = True
+        self._signing: SigningSession | None = None
         self.undecodable = 0
         self.read_errors = 0
         self.send_errors = 0
+
+    def set_signing(self, session: SigningSession) -> None:
+        """Verify what the vehicle sends (each good frame is its own raw sample)."""
+        session.attach(self._parser)
+        self._signing = session
 
     @property
     def local_port(self) -> int:
@@ -233,7 +249,8 @@ class StreamLink:
             return None
         good: list[MavlinkMessage] = []
         for msg in self._parser.parse_buffer(bytes(data)) or []:
-            if msg.get_type() == "BAD_DATA":
+            v1 = msg.get_msgbuf()[:1] == bytes((mavlink2.PROTOCOL_MARKER_V1,))
+            if msg.get_type() == "BAD_DATA" or (v1 and self._signing is not None):
                 self.undecodable += 1
             else:
                 good.append(msg)
@@ -268,6 +285,9 @@ class BridgeConfig:
     """Inbound samples (JSON and raw) waiting for the MAVLink link, oldest dropped."""
     tlog: Path | None = None
     """Record every frame crossing the MAVLink side, both directions, as a .tlog."""
+    signing_key: SigningKey | None = None
+    """Verify the vehicle's frames (only verified ones reach Zenoh) and sign the frames
+    built from JSON. Raw frames from Zenoh pass as they are: their senders sign them."""
 
 
 @dataclass(slots=True)
@@ -281,6 +301,8 @@ class BridgeCounters:
     bad_json: int = 0
     no_peer: int = 0
     vehicles_seen: int = 0
+    key_frames_dropped: int = 0
+    """SETUP_SIGNING frames: never forwarded (they carry the key in clear)."""
 
 
 class Bridge:
@@ -311,6 +333,11 @@ class Bridge:
             raise BridgeError("--url is the MAVLink side: a UDP, TCP or serial link, not zenoh:")
         udp = endpoint.kind in ("udpin", "udpout")
         self._link: UdpLink | StreamLink = UdpLink(endpoint) if udp else StreamLink(endpoint)
+        self._signing = None if config.signing_key is None else SigningSession(
+            config.signing_key, now_unix_s=time.time()
+        )  # fmt: skip
+        if self._signing is not None:
+            self._link.set_signing(self._signing)
         try:
             self._tlog = None if config.tlog is None else TlogWriter(config.tlog)
         except OSError as exc:
@@ -374,6 +401,9 @@ class Bridge:
                 if got is not None:
                     raw, messages = got
                     for data in raw:
+                        if carries_signing_key(data):
+                            self.counters.key_frames_dropped += 1
+                            continue
                         self.counters.frames_up += 1
                         raw_pub.put(data)
                         if self._tlog is not None:
@@ -426,6 +456,9 @@ class Bridge:
                 frame = self._frame_from_json(data)
             if frame is None:
                 continue
+            if carries_signing_key(frame):
+                self.counters.key_frames_dropped += 1
+                continue
             if self._link.send(frame) == 0:
                 self.counters.no_peer += 1
             elif self._tlog is not None:
@@ -448,7 +481,7 @@ class Bridge:
         if len(self._seq) > 1024:
             self._seq.pop(next(iter(self._seq)))
         self.counters.json_down += 1
-        return encode_frame(msg, sysid, compid, seq)
+        return encode_frame(msg, sysid, compid, seq, self._signing)
 
     def close(self) -> None:
         """Undeclare everything and close both sides (tokens vanish for the subscribers)."""
@@ -468,8 +501,11 @@ class Bridge:
             f"bridge: {c.frames_up} raw samples / {c.messages_up} messages up, "
             f"{c.raw_down} raw + {c.json_down} JSON down, {c.bad_json} bad JSON, "
             f"{self._inbound.dropped} inbound dropped, {c.no_peer} with no vehicle to send to, "
-            f"{self._link.undecodable} undecodable"
-        )
+            f"{self._link.undecodable} undecodable, {c.key_frames_dropped} SETUP_SIGNING dropped"
+            + ("" if self._signing is None else
+               f", signing {self._signing.key.fingerprint}: "
+               f"{self._signing.counters.rejected} refused")
+        )  # fmt: skip
 
 
 __all__ = ["Bridge", "BridgeConfig", "BridgeError", "DropOldestQueue", "StreamLink", "UdpLink"]

@@ -26,6 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from quadlink.mavlink.codec import decode_single_frame  # noqa: E402
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
+from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed  # noqa: E402
 from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
 
 #: MAV_TYPEs that are not vehicles (a heartbeat from one of these is not "the vehicle").
@@ -48,6 +49,12 @@ class MavConnection:
 
     _tlog: TlogWriter | None = None
     """Set by ``record``; a class default so subclasses with their own __init__ have it."""
+
+    signing: SigningSession | None = None
+    """Set by ``enable_signing``: every frame sent is signed, only signed ones are read."""
+    vehicle_signs: bool = False
+    """The heartbeat ``wait_vehicle`` found was signed: without a key of our own, the
+    vehicle will refuse our commands (programs warn about it)."""
 
     busy_wait_s: float = 0.0
     """UDP: how long ``recv`` polls the socket before it sleeps in ``select``. 0 (the
@@ -85,6 +92,16 @@ class MavConnection:
         """UDP: read whole datagrams off the socket ourselves (see ``_recv_datagram``)."""
         self._pending: deque[mavlink2.MAVLink_message] = deque()
 
+    def enable_signing(self, key: SigningKey, *, link_id: int = 0) -> None:
+        """Sign from now on and accept only signed frames (PX4's unsigned allowlist aside);
+        MAVLink 1 is refused and mavutil's switch to it on a MAVLink 1 peer is turned off,
+        so nobody can talk the link down to unsigned frames."""
+        self.signing = SigningSession(key, now_unix_s=time.time(), link_id=link_id)
+        self.signing.attach(self.mav)
+        conn = getattr(self, "_conn", None)
+        if conn is not None:
+            conn.first_byte = False
+
     def recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         """The next valid message, or None after ``timeout_s`` seconds without one."""
         msg = self._recv(timeout_s)
@@ -96,9 +113,13 @@ class MavConnection:
         if self._datagrams:
             return self._recv_datagram(timeout_s)
         msg = self._conn.recv_match(blocking=True, timeout=timeout_s)
-        if msg is None or msg.get_type() == "BAD_DATA":
+        if msg is None or msg.get_type() == "BAD_DATA" or self._refused_v1(msg):
             return None
         return msg
+
+    def _refused_v1(self, msg: mavlink2.MAVLink_message) -> bool:
+        """A MAVLink 1 frame on a signed link (it cannot carry a signature)."""
+        return self.signing is not None and msg.get_msgbuf()[0] == mavlink2.PROTOCOL_MARKER_V1
 
     def _recv_datagram(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         """UDP's receive path without ``recv_match``: one non-blocking read per datagram,
@@ -140,7 +161,7 @@ class MavConnection:
         messages = [single] if single is not None else (mav.parse_buffer(data) or [])
         for msg in messages:
             conn.post_message(msg)
-            if msg.get_type() != "BAD_DATA":
+            if msg.get_type() != "BAD_DATA" and not self._refused_v1(msg):
                 self._pending.append(msg)
 
     def send(self, message: mavlink2.MAVLink_message) -> None:
@@ -164,9 +185,10 @@ class MavConnection:
         """Block until an autopilot's heartbeat arrives; remember it as the target.
 
         Only compid 1 (MAV_COMP_ID_AUTOPILOT1) counts, as in MAVSDK and QGC; ``system_id``
-        picks one vehicle among several.
+        picks one vehicle among several. A signing link takes only a signed heartbeat.
         """
         deadline = clock() + timeout_s
+        unsigned_from: int | None = None
         while (left := deadline - clock()) > 0:
             msg = self.recv(min(left, 0.5))
             if msg is None or msg.get_type() != "HEARTBEAT":
@@ -177,9 +199,20 @@ class MavConnection:
                 continue
             if system_id is not None and msg.get_srcSystem() != system_id:
                 continue
+            signed = frame_is_signed(msg.get_msgbuf())
+            if self.signing is not None and not signed:
+                unsigned_from = msg.get_srcSystem()  # not ours: wait for a signed one
+                continue
+            self.vehicle_signs = signed
             self.target_system = msg.get_srcSystem()
             self.target_component = msg.get_srcComponent()
             return msg
+        if unsigned_from is not None:
+            raise LinkError(
+                f"vehicle {unsigned_from} does not sign its messages, so with a signing key "
+                "none of its telemetry is accepted: set the key on the vehicle "
+                "(SETUP_SIGNING, e.g. MAVProxy 'signing setup') or drop it here"
+            )
         which = f"vehicle {system_id}" if system_id is not None else "a vehicle"
         raise LinkError(f"no heartbeat from {which} on {self.endpoint} within {timeout_s:g} s")
 
@@ -197,13 +230,25 @@ class MavConnection:
 
 
 def open_connection(
-    text: str, *, source_system: int = 245, source_component: int = 191
+    text: str,
+    *,
+    source_system: int = 245,
+    source_component: int = 191,
+    signing_key: SigningKey | None = None,
 ) -> MavConnection:
     """Open any connection string, ``zenoh:`` included; the one entry point for clients.
 
     ``zenoh:`` links come from the Zenoh bridge package (same interface as
     ``MavConnection``: ``recv``, ``send``, ``mav``, ``wait_vehicle``, ``close``).
+    With ``signing_key`` the link signs and verifies from the first frame.
     """
+    conn = _open(text, source_system, source_component)
+    if signing_key is not None:
+        conn.enable_signing(signing_key)
+    return conn
+
+
+def _open(text: str, source_system: int, source_component: int) -> MavConnection:
     try:
         endpoint = parse_endpoint(text)
     except ValueError as exc:

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
+from quadlink.mavlink.signing import SigningSession  # noqa: E402
+
 MavlinkMessage = mavlink2.MAVLink_message
 
 #: First byte of a MAVLink 1 frame (the v2 marker is 0xFD).
@@ -69,7 +71,11 @@ class CodecCounters:
     truncated: int = 0
     """Datagrams that ended inside a frame."""
     mavlink1_rejected: int = 0
-    """MAVLink 1 frames dropped because the policy does not accept them."""
+    """MAVLink 1 frames dropped because the policy does not accept them (always, once
+    signing is on: a MAVLink 1 frame cannot carry a signature)."""
+    signature_rejected: int = 0
+    """Frames refused by signing: unsigned, wrongly signed or replayed (the reasons are
+    in the ``SigningSession``'s counters)."""
     sent: int = 0
     reasons: dict[str, int] = field(default_factory=dict)
 
@@ -77,7 +83,7 @@ class CodecCounters:
     def dropped(self) -> int:
         return (
             self.bad_prefix + self.bad_crc + self.unknown_id + self.truncated
-            + self.mavlink1_rejected
+            + self.mavlink1_rejected + self.signature_rejected
         )  # fmt: skip
 
 
@@ -96,6 +102,15 @@ class MavlinkCodec:
         self._mav.robust_parsing = True
         self.accept_mavlink1 = accept_mavlink1
         self.counters = CodecCounters()
+        self.signing: SigningSession | None = None
+
+    def set_signing(self, session: SigningSession | None) -> None:
+        """Sign and verify with ``session`` (shared by the component's links), or stop."""
+        if session is None:
+            SigningSession.detach(self._mav)
+        else:
+            session.attach(self._mav)
+        self.signing = session
 
     @property
     def system_id(self) -> int:
@@ -138,7 +153,9 @@ class MavlinkCodec:
             kind = msg.get_type()
             if kind == "BAD_DATA":
                 reason = str(getattr(msg, "reason", ""))
-                if reason == "Bad prefix":
+                if reason == "Invalid signature":
+                    c.signature_rejected += 1
+                elif reason == "Bad prefix":
                     c.bad_prefix += 1
                 else:
                     c.bad_crc += 1
@@ -146,7 +163,9 @@ class MavlinkCodec:
             elif kind.startswith("UNKNOWN_"):
                 c.unknown_id += 1
                 self._count("unknown id")
-            elif msg.get_msgbuf()[0] == MAVLINK1_MARKER and not self.accept_mavlink1:
+            elif msg.get_msgbuf()[0] == MAVLINK1_MARKER and (
+                not self.accept_mavlink1 or self.signing is not None
+            ):
                 c.mavlink1_rejected += 1
                 self._count("mavlink1")
             else:

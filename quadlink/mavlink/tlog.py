@@ -2,7 +2,9 @@
 
 The format is a bare concatenation of records, each an 8-byte big-endian count of
 microseconds since the Unix epoch followed by one raw MAVLink frame (pymavlink
-``mavutil.mavtlog``/``mavfile.post_message``). Both directions are recorded, as MAVProxy does.
+``mavutil.mavtlog``/``mavfile.post_message``). Both directions are recorded, as MAVProxy does,
+except SETUP_SIGNING: it carries the secret key, and the signing spec says to keep it
+out of logs.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import struct
 import threading
 from pathlib import Path
 from typing import Any, BinaryIO
+
+from quadlink.mavlink.signing import carries_signing_key
 
 _STAMP = struct.Struct(">Q")
 
@@ -32,6 +36,8 @@ class TlogWriter:
 
     def write_frame(self, frame: bytes, wall_time_s: float) -> None:
         """Record one raw MAVLink frame (what a bridge forwards without decoding)."""
+        if carries_signing_key(frame):
+            return
         record = _STAMP.pack(int(wall_time_s * 1e6)) + frame
         with self._lock:
             if not self._file.closed:

@@ -13,7 +13,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import (
+    OneLineArgumentParser,
+    UsageError,
+    add_signing_arguments,
+    signing_key_from_args,
+)
 from quadlink.io.connection import LinkError, open_connection
 from quadlink.offboard import scenarios
 from quadlink.offboard.controller import VehicleModel
@@ -53,6 +58,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tlog", type=Path, metavar="FILE",
                    help="record the link (both directions) as a .tlog")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the flight's figures as JSON")
+    add_signing_arguments(p)
     return p
 
 
@@ -81,6 +87,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--duration must be a positive number of seconds")
     if (args.max_thrust is None) != (args.mass is None):
         parser.error("give --max-thrust and --mass together (or neither, to ask the vehicle)")
+    try:
+        signing_key = signing_key_from_args(args)
+    except UsageError as exc:
+        parser.error(str(exc))
     scenario = _scenario(args, parser)
     vehicle = None
     if args.max_thrust is not None:
@@ -99,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         target_system=args.sysid,
     )
     try:
-        conn = open_connection(args.url)
+        conn = open_connection(args.url, signing_key=signing_key)
     except LinkError as exc:
         print(f"quadlink offboard: {exc}", file=sys.stderr)
         return 2 if "connection string" in str(exc) else 1

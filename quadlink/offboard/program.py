@@ -276,6 +276,9 @@ class OffboardProgram:
                                     system_id=self.config.target_system)  # fmt: skip
         self.tm.heartbeat = hb
         self.say(f"vehicle {self.conn.target_system} found: {self.tm.mode}")
+        if self.conn.vehicle_signs and self.conn.signing is None:
+            self.say("warning: the vehicle signs its messages and will refuse ours: "
+                     "pass --signing-key")  # fmt: skip
         for message_id in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
             self.request_interval(message_id, self.config.rate_hz)
         self.request_interval(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0)
