@@ -127,6 +127,8 @@ class Runner:
         """Shared by every link, so a frame captured on one cannot be replayed on another."""
         self._signing_rejected = 0
         """Refused frames from sessions that were replaced (key rotation, disable)."""
+        self.handler_errors = 0
+        """Messages whose handler raised (a vehicle bug: reported, never fatal)."""
         if config.signing_key is not None:
             self._set_signing(config.signing_key, 0)
         self._stop = asyncio.Event()
@@ -182,7 +184,8 @@ class Runner:
             f"rx_messages={c.messages} dropped={c.dropped} bad_prefix={c.bad_prefix} "
             f"bad_crc={c.bad_crc} unknown_id={c.unknown_id} truncated={c.truncated} "
             f"mavlink1_rejected={c.mavlink1_rejected} tx_messages={c.sent} "
-            f"encode_errors={sum(link.encode_errors for link in self.links)}"
+            f"encode_errors={sum(link.encode_errors for link in self.links)} "
+            f"handler_errors={self.handler_errors}"
         )
         s = self.signing
         if s is not None:
@@ -274,6 +277,7 @@ class Runner:
             try:
                 vehicle.receive(message, name)
             except Exception as exc:  # noqa: BLE001 - one bad message must not stop the vehicle
+                self.handler_errors += 1
                 vehicle.statustext(4, f"error handling {message.get_type()}: {type(exc).__name__}")
             if self.config.lockstep:
                 request = vehicle.take_lockstep_request_s()

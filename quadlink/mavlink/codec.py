@@ -14,6 +14,7 @@ import os
 # pymavlink import anywhere in the process so every module agrees on MAVLink 2.
 os.environ["MAVLINK20"] = "1"
 
+import re  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
@@ -21,6 +22,11 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 from quadlink.mavlink.signing import SigningSession  # noqa: E402
 
 MavlinkMessage = mavlink2.MAVLink_message
+
+#: Distinct drop reasons kept in ``CodecCounters.reasons`` (the rest count as "other").
+MAX_REASONS = 16
+#: Where a pymavlink error text turns into values: a number, a hex value, a quote.
+_REASON_DETAIL = re.compile(r"""[\s:]*(?:0x|\d|'|")""")
 
 #: First byte of a MAVLink 1 frame (the v2 marker is 0xFD).
 MAVLINK1_MARKER = 0xFE
@@ -159,7 +165,7 @@ class MavlinkCodec:
                     c.bad_prefix += 1
                 else:
                     c.bad_crc += 1
-                self._count(reason.split(" in msgID")[0][:40])
+                self._count(reason.split(" in msgID")[0])
             elif kind.startswith("UNKNOWN_"):
                 c.unknown_id += 1
                 self._count("unknown id")
@@ -181,4 +187,10 @@ class MavlinkCodec:
         return out
 
     def _count(self, reason: str) -> None:
-        self.counters.reasons[reason] = self.counters.reasons.get(reason, 0) + 1
+        """Tally by the reason's words only (pymavlink puts flag values and lengths in its
+        texts), in at most ``MAX_REASONS`` entries, so hostile input cannot grow the dict."""
+        reason = _REASON_DETAIL.split(reason, maxsplit=1)[0].strip() or "other"
+        reasons = self.counters.reasons
+        if reason not in reasons and len(reasons) >= MAX_REASONS:
+            reason = "other"
+        reasons[reason] = reasons.get(reason, 0) + 1
