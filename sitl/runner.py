@@ -185,7 +185,8 @@ class Runner:
             f"bad_crc={c.bad_crc} unknown_id={c.unknown_id} truncated={c.truncated} "
             f"mavlink1_rejected={c.mavlink1_rejected} tx_messages={c.sent} "
             f"encode_errors={sum(link.encode_errors for link in self.links)} "
-            f"handler_errors={self.handler_errors}"
+            f"handler_errors={self.handler_errors} "
+            f"bad_setpoints={self.vehicle.counters['bad_setpoint']}"
         )
         s = self.signing
         if s is not None:

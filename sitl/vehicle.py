@@ -54,6 +54,8 @@ MAV_CMD_LOCKSTEP_STEP = M.MAV_CMD_USER_1
 DUPLICATE_WINDOW_S = 1.0
 #: MANUAL_CONTROL input older than this counts as centred sticks (PX4 COM_RC_LOSS_T 0.5 s).
 STICK_TIMEOUT_S = 0.5
+#: A setpoint quaternion's norm may differ from 1 by this much (then it is renormalised).
+QUATERNION_NORM_TOLERANCE = 0.01
 #: Frames refused by signing are announced in a STATUSTEXT at most this often (simulated s),
 #: so a flood of unsigned frames cannot flood the links with notices.
 SIGNING_NOTICE_PERIOD_S = 5.0
@@ -1132,14 +1134,16 @@ def decode_attitude_target(msg: MavlinkMessage) -> AttitudeSetpoint | None:
     """SET_ATTITUDE_TARGET -> paper-frame setpoint, honouring type_mask (contract §9.1).
 
     q is NED -> FRD; it is not looked at when ATTITUDE_IGNORE is set (MAVSDK then sends
-    zeros). thrust 0..1, or -thrust_body[2] with THRUST_BODY_SET. None if malformed.
+    zeros). thrust 0..1 (clamped), or -thrust_body[2] with THRUST_BODY_SET. None if
+    malformed: a NaN anywhere used, or a quaternion whose norm is off 1 by more than
+    ``QUATERNION_NORM_TOLERANCE`` (a sender's bug, not rounding: float32 is good to 1e-7).
     """
     mask = msg.type_mask
     angles = None
     if not mask & _IGN_ATTITUDE:
         q = [float(v) for v in msg.q]
         norm = math.sqrt(sum(v * v for v in q))
-        if not (math.isfinite(norm) and norm > 0.5):
+        if not (math.isfinite(norm) and abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE):
             return None
         w, x, y, z = (v / norm for v in q)
         angles = euler_ned_to_nwu(*quaternion_to_euler(w, x, y, z))

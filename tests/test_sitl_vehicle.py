@@ -437,3 +437,25 @@ def test_manual_control_sticks_fly_posctl(client: Client) -> None:
     lpos = client.take("LOCAL_POSITION_NED")[-1]
     assert lpos.vx > 2.0 and abs(lpos.vy) < 0.2
     assert -lpos.z == pytest.approx(v.z_ref.z_m, abs=0.3)
+
+
+def test_malformed_attitude_setpoints_are_dropped_and_thrust_is_clamped() -> None:
+    from sitl.vehicle import decode_attitude_target
+
+    nan = math.nan
+    for q in ((nan, 0, 0, 0), (0, 0, 0, 0), (2.0, 0, 0, 0), (0.9, 0, 0, 0),
+              (math.inf, 0, 0, 0)):  # fmt: skip
+        assert decode_attitude_target(attitude_target(0.5, q)) is None, q
+    assert decode_attitude_target(attitude_target(nan)) is None
+    assert decode_attitude_target(attitude_target(0.5, mask=0, rates=(0, nan, 0))) is None
+    nearly_unit = decode_attitude_target(attitude_target(0.5, (1.005, 0, 0, 0)))
+    assert nearly_unit is not None and nearly_unit.angles_rad == pytest.approx((0, 0, 0))
+    assert decode_attitude_target(attitude_target(7.0)).thrust_fraction == 1.0
+    assert decode_attitude_target(attitude_target(-3.0)).thrust_fraction == 0.0
+    # NaN where the mask says "ignore" is fine (MAVSDK sends zeros or NaN there).
+    assert decode_attitude_target(attitude_target(0.5, (nan,) * 4, mask=0b10000111)) is not None
+    vehicle = Vehicle()
+    codec = MavlinkCodec(255, 190)
+    for msg in MavlinkCodec(1, 1).decode(codec.encode(attitude_target(0.5, (3.0, 0, 0, 0)))):
+        vehicle.receive(msg, "api")
+    assert vehicle.counters["bad_setpoint"] == 1 and vehicle.offboard_attitude is None
