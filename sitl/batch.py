@@ -47,13 +47,14 @@ def _batch_kernel(
     for v in numba.prange(n):
         x = states[v]
         u = integrals[v]
+        g = gains[v]  # one view per vehicle: a view is an atomic refcount pair
         controls = np.empty(4)
         sigmas = np.empty(4)
         speeds = np.empty(4)
         work = np.empty((WORK_ROWS, 12))
         ok = True
         for k in range(n_steps):
-            hosmc_step(x, reference, u, gains[v], 0.0, dt_s, controls, sigmas)
+            hosmc_step(x, reference, u, g, 0.0, dt_s, controls, sigmas)
             ok = mix_kernel(controls, p, saturate, speeds) and ok
             for ch in range(4):
                 if abs(controls[ch]) > peak[v, ch]:

@@ -44,7 +44,7 @@ from quadlink.model import (
     VZ,
     Z,
 )
-from sitl.mixer import controls_kernel
+from sitl.mixer import controls_kernel, rotor_controls
 
 EULER = 0
 RK4 = 1
@@ -52,23 +52,22 @@ INTEGRATORS = {"euler": EULER, "rk4": RK4}
 
 
 @kernel
-def derivatives_from_controls(
-    x: np.ndarray, controls: np.ndarray, omega_r: float, p: np.ndarray, literal: bool,
-    out: np.ndarray,
-) -> None:  # fmt: skip
-    """X' = f(X, U) of eq. 2.37 for virtual controls U1..U4 and residual speed Omega_r."""
+def rates(
+    x: np.ndarray, u1: float, u2: float, u3: float, u4: float, omega_r: float, p: np.ndarray,
+    literal: bool,
+) -> tuple[float, ...]:  # fmt: skip
+    """X' = f(X, U) of eq. 2.37 for virtual controls U1..U4 and residual speed Omega_r.
+
+    Returned as a tuple, not written to an array: every array view a kernel makes costs
+    an atomic reference-count increment and decrement, and the integrator steps of a
+    batch of 10 000 vehicles spent more time on those than on the arithmetic.
+    """
     m = p[PARAM_MASS]
     ixx, iyy, izz = p[PARAM_IXX], p[PARAM_IYY], p[PARAM_IZZ]
     jr = p[PARAM_JR]
     phi_rate, theta_rate, psi_rate = x[7], x[9], x[11]
     ux, uy, uz = thrust_direction(x[PHI], x[THETA], x[PSI], literal)
-    thrust_per_mass = controls[0] / m
-    out[0] = x[VX]
-    out[1] = ux * thrust_per_mass - p[PARAM_K1] / m * x[VX]  # eq. 2.28
-    out[2] = x[VY]
-    out[3] = uy * thrust_per_mass - p[PARAM_K2] / m * x[VY]  # eq. 2.29
-    out[4] = x[VZ]
-    out[5] = uz * thrust_per_mass - p[PARAM_K3] / m * x[VZ] - p[PARAM_G]  # eq. 2.30
+    thrust_per_mass = u1 / m
     if literal:
         friction_phi = phi_rate * phi_rate
         friction_theta = theta_rate * theta_rate
@@ -77,20 +76,33 @@ def derivatives_from_controls(
         friction_phi = phi_rate * abs(phi_rate)
         friction_theta = theta_rate * abs(theta_rate)
         friction_psi = psi_rate * abs(psi_rate)
-    out[6] = phi_rate
-    out[7] = (  # eq. 2.31
-        controls[1] - jr * omega_r * theta_rate - (izz - iyy) * theta_rate * psi_rate
-        - p[PARAM_K4] * friction_phi
-    ) / ixx  # fmt: skip
-    out[8] = theta_rate
-    out[9] = (  # eq. 2.32
-        controls[2] + jr * omega_r * phi_rate - (ixx - izz) * phi_rate * psi_rate
-        - p[PARAM_K5] * friction_theta
-    ) / iyy  # fmt: skip
-    out[10] = psi_rate
-    out[11] = (  # eq. 2.33
-        controls[3] - (iyy - ixx) * theta_rate * phi_rate - p[PARAM_K6] * friction_psi
-    ) / izz
+    return (
+        x[VX],
+        ux * thrust_per_mass - p[PARAM_K1] / m * x[VX],  # eq. 2.28
+        x[VY],
+        uy * thrust_per_mass - p[PARAM_K2] / m * x[VY],  # eq. 2.29
+        x[VZ],
+        uz * thrust_per_mass - p[PARAM_K3] / m * x[VZ] - p[PARAM_G],  # eq. 2.30
+        phi_rate,
+        (u2 - jr * omega_r * theta_rate - (izz - iyy) * theta_rate * psi_rate
+         - p[PARAM_K4] * friction_phi) / ixx,  # eq. 2.31
+        theta_rate,
+        (u3 + jr * omega_r * phi_rate - (ixx - izz) * phi_rate * psi_rate
+         - p[PARAM_K5] * friction_theta) / iyy,  # eq. 2.32
+        psi_rate,
+        (u4 - (iyy - ixx) * theta_rate * phi_rate - p[PARAM_K6] * friction_psi) / izz,  # eq. 2.33
+    )  # fmt: skip
+
+
+@kernel
+def derivatives_from_controls(
+    x: np.ndarray, controls: np.ndarray, omega_r: float, p: np.ndarray, literal: bool,
+    out: np.ndarray,
+) -> None:  # fmt: skip
+    """``rates`` written into ``out`` (the array form, for callers outside the kernels)."""
+    d = rates(x, controls[0], controls[1], controls[2], controls[3], omega_r, p, literal)
+    for i in range(12):
+        out[i] = d[i]
 
 
 @kernel
@@ -134,25 +146,24 @@ def step(
     """Advance ``x`` in place by dt with rotor speeds held; returns 'on the ground'.
 
     ``integrator`` is EULER (the paper's ode1) or RK4 (classic fourth order); ``work`` is
-    ``new_work()`` scratch space.
+    ``new_work()`` scratch space (RK4's intermediate state; Euler needs none).
     """
-    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
-    controls = work[5, :4]
-    omega_r = controls_kernel(speeds, p, controls)
-    derivatives_from_controls(x, controls, omega_r, p, literal, k1)
+    u1, u2, u3, u4, omega_r = rotor_controls(speeds, p)
+    k1 = rates(x, u1, u2, u3, u4, omega_r, p, literal)
     if integrator == EULER:
         for i in range(12):
             x[i] += dt_s * k1[i]
     else:
+        tmp = work[4]
         for i in range(12):
             tmp[i] = x[i] + 0.5 * dt_s * k1[i]
-        derivatives_from_controls(tmp, controls, omega_r, p, literal, k2)
+        k2 = rates(tmp, u1, u2, u3, u4, omega_r, p, literal)
         for i in range(12):
             tmp[i] = x[i] + 0.5 * dt_s * k2[i]
-        derivatives_from_controls(tmp, controls, omega_r, p, literal, k3)
+        k3 = rates(tmp, u1, u2, u3, u4, omega_r, p, literal)
         for i in range(12):
             tmp[i] = x[i] + dt_s * k3[i]
-        derivatives_from_controls(tmp, controls, omega_r, p, literal, k4)
+        k4 = rates(tmp, u1, u2, u3, u4, omega_r, p, literal)
         for i in range(12):
             x[i] += dt_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     if ground:

@@ -78,8 +78,8 @@ def mix_kernel(controls: np.ndarray, p: np.ndarray, saturate: bool, speeds_out: 
 
 
 @kernel
-def controls_kernel(speeds: np.ndarray, p: np.ndarray, controls_out: np.ndarray) -> float:
-    """U1..U4 produced by rotor speeds (eq. 2.21-2.24); returns Omega_r (eq. 2.17).
+def rotor_controls(speeds: np.ndarray, p: np.ndarray) -> tuple[float, float, float, float, float]:
+    """U1..U4 produced by rotor speeds (eq. 2.21-2.24) and Omega_r (eq. 2.17), as a tuple.
 
     A negative speed is a reversed rotor: its thrust is b w|w|, negative.
     """
@@ -88,11 +88,24 @@ def controls_kernel(speeds: np.ndarray, p: np.ndarray, controls_out: np.ndarray)
     s2 = speeds[1] * abs(speeds[1])
     s3 = speeds[2] * abs(speeds[2])
     s4 = speeds[3] * abs(speeds[3])
-    controls_out[0] = b * (s1 + s2 + s3 + s4)
-    controls_out[1] = p[PARAM_ARM] * b * (s4 - s2)
-    controls_out[2] = p[PARAM_ARM] * b * (s3 - s1)
-    controls_out[3] = p[PARAM_D] * (s1 - s2 + s3 - s4)
-    return speeds[0] - speeds[1] + speeds[2] - speeds[3]
+    return (
+        b * (s1 + s2 + s3 + s4),
+        p[PARAM_ARM] * b * (s4 - s2),
+        p[PARAM_ARM] * b * (s3 - s1),
+        p[PARAM_D] * (s1 - s2 + s3 - s4),
+        speeds[0] - speeds[1] + speeds[2] - speeds[3],
+    )
+
+
+@kernel
+def controls_kernel(speeds: np.ndarray, p: np.ndarray, controls_out: np.ndarray) -> float:
+    """``rotor_controls`` with U1..U4 written into ``controls_out``; returns Omega_r."""
+    u1, u2, u3, u4, omega_r = rotor_controls(speeds, p)
+    controls_out[0] = u1
+    controls_out[1] = u2
+    controls_out[2] = u3
+    controls_out[3] = u4
+    return omega_r
 
 
 def mix(controls: np.ndarray, params: QuadParams, saturate: bool = True) -> tuple[np.ndarray, bool]:

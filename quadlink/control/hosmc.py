@@ -87,7 +87,12 @@ def actuator_limited_gains(params: QuadParams, gains: HosmcGains = PAPER_GAINS) 
 
 @kernel
 def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    """``angle`` in [-pi, pi). Inside that range already (nearly always) the float modulo
+    returns its argument unchanged, so skipping it (an fmod call) is the same bits."""
+    shifted = angle + math.pi
+    if 0.0 <= shifted < 2.0 * math.pi:
+        return shifted - math.pi
+    return shifted % (2.0 * math.pi) - math.pi
 
 
 @kernel
