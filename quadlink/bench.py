@@ -227,32 +227,63 @@ def _free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
-    sim_s = 20.0 if quick else 60.0
+def _takeoff_frames() -> list[bytes]:
+    """COMMAND_LONG arm, then NAV_TAKEOFF, as a GCS (255/190) sends them to vehicle 1."""
+    from quadlink.mavlink.codec import MavlinkCodec
+    from quadlink.mavlink.codec import mavlink2 as m
+
+    gcs = MavlinkCodec(255, 190)
+    nan = math.nan
+    return [gcs.encode(m.MAVLink_command_long_message(1, 1, cmd, 0, p1, *[nan] * 6))
+            for cmd, p1 in ((m.MAV_CMD_COMPONENT_ARM_DISARM, 1.0), (m.MAV_CMD_NAV_TAKEOFF, nan))]
+
+
+def _landed_state(datagrams: Sequence[bytes]) -> int | None:
+    """EXTENDED_SYS_STATE.landed_state of the last such message among ``datagrams``."""
+    from quadlink.mavlink.codec import MavlinkCodec
+
+    codec = MavlinkCodec(255, 190)
+    state = None
+    for data in datagrams:
+        for msg in codec.decode(data):
+            if msg.get_type() == "EXTENDED_SYS_STATE":
+                state = msg.landed_state
+    return state
+
+
+def _free_run(sim_s: float, fly: bool) -> tuple[float, float, int | None]:
+    """(simulated s per wall s, datagrams/s the GCS side got, last landed_state)."""
+    from collections import deque
+
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # a GCS that reads and drops
     sink.bind(("127.0.0.1", 0))
     sink.setblocking(False)
     port = sink.getsockname()[1]
-    proc, _ = _start(["sitl", "--speedup", "max", "--duration", str(sim_s), "--gcs",
-                      f"127.0.0.1:{port}", "--api", "none", "--gcs-local-port", "0",
-                      "--bind", "127.0.0.1"])  # fmt: skip
+    proc, ready = _start(["sitl", "--speedup", "max", "--duration", str(sim_s), "--gcs",
+                          f"127.0.0.1:{port}", "--api", "none", "--gcs-local-port", "0",
+                          "--bind", "127.0.0.1"])  # fmt: skip
     # Timed from READY to the STOPPED line: the simulation's wall time. Interpreter
     # teardown after it (~0.2 s with numba loaded) is not simulation, and it was half
     # the wall time of a --quick run.
     assert proc.stdout is not None
     started = time.perf_counter()
+    if fly:  # arm and take off at once: the vehicle climbs to 2.5 m and holds (Hold)
+        vehicle_port = int(re.search(r"gcs=(\d+)", ready).group(1))  # type: ignore[union-attr]
+        for frame in _takeoff_frames():
+            sink.sendto(frame, ("127.0.0.1", vehicle_port))
     wall = math.nan
     received = 0
+    last: deque[bytes] = deque(maxlen=200)
     stopped_line = ""
     while proc.poll() is None:
-        ready, _, _ = select.select([sink, proc.stdout], [], [], 0.05)
+        ready_fds, _, _ = select.select([sink, proc.stdout], [], [], 0.05)
         try:
             while True:
-                sink.recv(4096)
+                last.append(sink.recv(4096))
                 received += 1
         except BlockingIOError:
             pass
-        if proc.stdout in ready and not stopped_line:
+        if proc.stdout in ready_fds and not stopped_line:
             line = proc.stdout.readline()
             if line.startswith("STOPPED"):
                 wall = time.perf_counter() - started
@@ -263,11 +294,29 @@ def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
     sink.close()
     match = re.search(r"t_sim=([\d.]+)", out_text)
     t_sim = float(match.group(1)) if match else sim_s
+    return t_sim / wall, received / wall, _landed_state(last)
+
+
+def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
+    """The SITL free-running with default telemetry to one GCS: flying (armed, taken
+    off, holding: the target) and disarmed on the ground (no control loops run)."""
+    from quadlink.mavlink.codec import mavlink2 as m
+
+    sim_s = 20.0 if quick else 60.0
+    flying, flying_msgs, landed_state = _free_run(sim_s, fly=True)
+    if landed_state != m.MAV_LANDED_STATE_IN_AIR:
+        raise RuntimeError(f"the vehicle did not fly (landed_state {landed_state})")
+    disarmed, disarmed_msgs, _ = _free_run(sim_s, fly=False)
     return {
+        "sitl_free_running_flying_real_time_factor": figure(
+            flying, "x", 100.0, "armed, took off, holding at 2.5 m; default telemetry to a GCS, "
+            "--speedup max; target 100x"),
+        "sitl_free_running_flying_messages_per_s": figure(
+            flying_msgs, "msg/s", math.nan, "telemetry datagrams the GCS side received"),
         "sitl_free_running_real_time_factor": figure(
-            t_sim / wall, "x", 100.0, "default telemetry to a GCS, --speedup max; target 100x"),
+            disarmed, "x", 100.0, "disarmed on the ground, default telemetry, --speedup max"),
         "sitl_free_running_messages_per_s": figure(
-            received / wall, "msg/s", math.nan, "telemetry datagrams the GCS side received"),
+            disarmed_msgs, "msg/s", math.nan, "telemetry datagrams the GCS side received"),
     }  # fmt: skip
 
 

@@ -120,3 +120,9 @@ def vector_nwu_to_ned(x: float, y: float, z: float) -> tuple[float, float, float
 def wrap_angle(angle_rad: float) -> float:
     """Wrap to [-pi, pi): yaw errors must take the short way round."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@kernel
+def wrap_angle_kernel(angle_rad: float) -> float:
+    """``wrap_angle`` for kernels (the same float modulo, so the same bits)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi

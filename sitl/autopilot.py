@@ -19,9 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadlink.control.hosmc import Hosmc, HosmcGains, hosmc_step
-from quadlink.frames import wrap_angle
+from quadlink.frames import wrap_angle, wrap_angle_kernel
 from quadlink.jit import kernel
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, QuadParams, X, Y, Z
+from sitl.plant import Quadrotor, mix_and_step
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,22 +104,114 @@ def track_kernel(
     return out[0]
 
 
+#: Columns of the packed outer-loop array the kernels take (``Autopilot.outer_array``).
+OUTER_POS_P, OUTER_VEL_P, OUTER_MAX_SPEED, OUTER_MAX_TILT, OUTER_DRAG_X, OUTER_DRAG_Y, OUTER_G = (
+    range(7)
+)
+
+
+@kernel
+def tilt_for_acceleration_kernel(
+    ax_m_s2: float, ay_m_s2: float, psi_rad: float, g: float, max_tilt_rad: float
+) -> tuple[float, float]:
+    """``Autopilot.tilt_for_acceleration`` (the equations are documented there)."""
+    cp, sp = math.cos(psi_rad), math.sin(psi_rad)
+    a_fwd = ax_m_s2 * cp + ay_m_s2 * sp
+    a_left = -ax_m_s2 * sp + ay_m_s2 * cp
+    theta = math.atan2(a_fwd, g)
+    phi = math.atan2(-a_left * math.cos(theta), g)
+    tilt = math.hypot(phi, theta)
+    if tilt > max_tilt_rad:
+        phi *= max_tilt_rad / tilt
+        theta *= max_tilt_rad / tilt
+    return phi, theta
+
+
+@kernel
+def velocity_to_tilt_kernel(
+    state: np.ndarray, vx_sp: float, vy_sp: float, psi_rad: float, outer: np.ndarray
+) -> tuple[float, float]:
+    """P velocity loop plus drag feed-forward, then the tilt for that acceleration."""
+    kv = outer[OUTER_VEL_P]
+    ax = kv * (vx_sp - state[VX]) + outer[OUTER_DRAG_X] * vx_sp
+    ay = kv * (vy_sp - state[VY]) + outer[OUTER_DRAG_Y] * vy_sp
+    return tilt_for_acceleration_kernel(ax, ay, psi_rad, outer[OUTER_G], outer[OUTER_MAX_TILT])
+
+
+@kernel
+def position_to_velocity_kernel(
+    state: np.ndarray, x_sp: float, y_sp: float, kp: float, limit: float
+) -> tuple[float, float]:
+    """Velocity setpoint of the P position loop, limited in magnitude."""
+    vx, vy = kp * (x_sp - state[X]), kp * (y_sp - state[Y])
+    speed = math.hypot(vx, vy)
+    if speed > limit:
+        vx *= limit / speed
+        vy *= limit / speed
+    return vx, vy
+
+
+@kernel
+def hold_step_kernel(
+    state: np.ndarray, reference: np.ndarray, integrals: np.ndarray, gains: np.ndarray,
+    controls: np.ndarray, sigmas: np.ndarray, out: np.ndarray, outer: np.ndarray,
+    p: np.ndarray, speeds: np.ndarray, work: np.ndarray, hold_x: float, hold_y: float,
+    psi: float, z_m: float, z_target_m: float, up_m_s: float, down_m_s: float,
+    thrust_ff_n: float, dt_s: float, integrator: int, literal: bool, saturate: bool,
+    ground: bool,
+) -> tuple[float, float, float, bool, bool]:  # fmt: skip
+    """One physics step of a position-holding mode in one compiled call: z ramp
+    (``ZReference.advance``), position and velocity loops, ``track_kernel``, mixer and
+    plant. Returns (z_ref, vz_ref, U1, feasible, on_ground).
+
+    Takeoff, Hold and Land fly this every step; as separate calls, the Python between
+    the kernels and the argument passing cost more than the arithmetic.
+    """
+    gap = z_target_m - z_m
+    z_step = min(max(gap, -down_m_s * dt_s), up_m_s * dt_s)
+    z_m += z_step
+    vz = z_step / dt_s if dt_s > 0.0 else 0.0
+    vx, vy = position_to_velocity_kernel(state, hold_x, hold_y, outer[OUTER_POS_P],
+                                         outer[OUTER_MAX_SPEED])  # fmt: skip
+    phi, theta = velocity_to_tilt_kernel(state, vx, vy, psi, outer)
+    thrust = track_kernel(state, reference, phi, theta, wrap_angle_kernel(psi), 0.0, 0.0, 0.0,
+                          z_m, vz, integrals, gains, thrust_ff_n, dt_s, False, 0.0, controls,
+                          sigmas, out)  # fmt: skip
+    feasible, on_ground = mix_and_step(out, p, saturate, speeds, state, dt_s, integrator,
+                                       literal, ground, work)  # fmt: skip
+    return z_m, vz, thrust, feasible, on_ground
+
+
 class Autopilot:
     """Produces U1..U4 for each way the vehicle can be flown."""
 
     def __init__(self, params: QuadParams, gains: HosmcGains, outer: OuterLoopGains) -> None:
         self.params = params
-        self.outer = outer
+        self._outer = outer
         self.hosmc = Hosmc(gains, thrust_ff_n=params.hover_thrust_n)
         self.reference = np.zeros(12)
         """The 12-vector the HOSMC tracked last (published as ATTITUDE_TARGET)."""
         self.thrust_n = 0.0
         """Collective thrust asked for last (U1 after any override)."""
         self._drag_per_kg = tuple(k / params.mass_kg for k in params.trans_drag_n_s_m)
+        self.outer_array = np.zeros(7)
+        """``outer`` packed for the kernels (columns ``OUTER_*``); kept in step by its setter."""
         self._controls = np.zeros(4)
         self._stopped = False
         """``off()`` ran and nothing ran the loops since: the next ``off()`` has nothing to
         clear (a disarmed vehicle calls it every physics step)."""
+        self.outer = outer
+
+    @property
+    def outer(self) -> OuterLoopGains:
+        return self._outer
+
+    @outer.setter
+    def outer(self, outer: OuterLoopGains) -> None:
+        self._outer = outer
+        self.outer_array[:] = (outer.pos_p_per_s, outer.vel_p_per_s, outer.max_speed_xy_m_s,
+                               outer.max_tilt_rad, *self._drag_per_kg[:2],
+                               self.params.gravity_m_s2)  # fmt: skip
 
     def set_gains(self, gains: HosmcGains) -> None:
         self.hosmc.set_gains(gains)
@@ -139,40 +232,22 @@ class Autopilot:
         c(phi)s(theta)s(psi) - s(phi)c(psi), c(theta)c(phi)): rotate the demand into the
         heading frame, then theta = atan(a_fwd / g), phi = atan(-a_left c(theta) / g).
         """
-        g = self.params.gravity_m_s2
-        cp, sp = math.cos(psi_rad), math.sin(psi_rad)
-        a_fwd = ax_m_s2 * cp + ay_m_s2 * sp
-        a_left = -ax_m_s2 * sp + ay_m_s2 * cp
-        theta = math.atan2(a_fwd, g)
-        phi = math.atan2(-a_left * math.cos(theta), g)
-        limit = self.outer.max_tilt_rad
-        tilt = math.hypot(phi, theta)
-        if tilt > limit:
-            phi *= limit / tilt
-            theta *= limit / tilt
-        return phi, theta
+        return tilt_for_acceleration_kernel(ax_m_s2, ay_m_s2, psi_rad, self.params.gravity_m_s2,
+                                            self._outer.max_tilt_rad)  # fmt: skip
 
     def velocity_to_tilt(
         self, state: np.ndarray, vx_sp: float, vy_sp: float, psi_rad: float
     ) -> tuple[float, float]:
         """Attitude that drives the horizontal velocity to (vx_sp, vy_sp), NWU."""
-        kv = self.outer.vel_p_per_s
-        ax = kv * (vx_sp - state[VX]) + self._drag_per_kg[0] * vx_sp
-        ay = kv * (vy_sp - state[VY]) + self._drag_per_kg[1] * vy_sp
-        return self.tilt_for_acceleration(ax, ay, psi_rad)
+        return velocity_to_tilt_kernel(state, vx_sp, vy_sp, psi_rad, self.outer_array)
 
     def position_to_velocity(
         self, state: np.ndarray, x_sp: float, y_sp: float, speed_limit_m_s: float | None = None
     ) -> tuple[float, float]:
         """Velocity setpoint of the P position loop, limited in magnitude."""
-        kp = self.outer.pos_p_per_s
-        vx, vy = kp * (x_sp - state[X]), kp * (y_sp - state[Y])
-        limit = self.outer.max_speed_xy_m_s if speed_limit_m_s is None else speed_limit_m_s
-        speed = math.hypot(vx, vy)
-        if speed > limit:
-            vx *= limit / speed
-            vy *= limit / speed
-        return vx, vy
+        outer = self._outer
+        limit = outer.max_speed_xy_m_s if speed_limit_m_s is None else speed_limit_m_s
+        return position_to_velocity_kernel(state, x_sp, y_sp, outer.pos_p_per_s, limit)
 
     # --- what the modes call -----------------------------------------------------
 
@@ -203,6 +278,25 @@ class Autopilot:
             hosmc.controls, hosmc.sigmas, self._controls,
         )  # fmt: skip
         return self._controls
+
+    def hold_step(
+        self, plant: Quadrotor, hold_xy: tuple[float, float], psi_rad: float, z_ref: ZReference,
+        up_m_s: float, down_m_s: float, dt_s: float,
+    ) -> bool:  # fmt: skip
+        """Hold (x, y) and heading with z on a ramp, and step the plant: ``z_ref.advance``,
+        ``position_to_velocity``, ``velocity_to_tilt``, ``track`` and
+        ``plant.apply_controls`` in one compiled call. Returns whether U was realisable."""
+        hosmc = self.hosmc
+        options = plant.options
+        self._stopped = False
+        z_ref.z_m, z_ref.vz_m_s, self.thrust_n, feasible, plant.on_ground = hold_step_kernel(
+            plant.state, self.reference, hosmc.integrals, hosmc.gain_matrix, hosmc.controls,
+            hosmc.sigmas, self._controls, self.outer_array, plant.param_array,
+            plant.rotor_speeds_rad_s, plant.work, hold_xy[0], hold_xy[1], psi_rad, z_ref.z_m,
+            z_ref.target_m, up_m_s, down_m_s, hosmc.thrust_ff_n, dt_s, plant.integrator_code,
+            options.literal_equations, options.rotor_saturation, options.ground_plane,
+        )  # fmt: skip
+        return feasible
 
     def idle(self) -> np.ndarray:
         """Rotors spinning at idle on the ground, no torque; the loops forget their past."""

@@ -264,7 +264,8 @@ async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int
             reason = reasons.get(outcome, "refused")
             print(f"quadlink sitl: error: --param {name}={value:g}: {reason}", file=sys.stderr)
             return 2
-    vehicle.advance_to(vehicle.dt_s)  # compile/warm the kernels before we claim READY
+    vehicle.warm_up()  # compile/load the kernels before we claim READY
+    vehicle.advance_to(vehicle.dt_s)
     vehicle.drain()
     tlog = None
     if tlog_path is not None:

@@ -74,6 +74,21 @@ class Quadrotor:
         self._integrator = dynamics.INTEGRATORS[options.integrator]
         self._work = dynamics.new_work()
 
+    @property
+    def param_array(self) -> np.ndarray:
+        """``params.as_array()``, for callers that fuse ``mix_and_step`` into a kernel."""
+        return self._p
+
+    @property
+    def integrator_code(self) -> int:
+        """``dynamics.INTEGRATORS[options.integrator]``."""
+        return self._integrator
+
+    @property
+    def work(self) -> np.ndarray:
+        """The scratch space of ``dynamics.step``."""
+        return self._work
+
     def step(self, rotor_speeds_rad_s: np.ndarray, dt_s: float) -> None:
         """Advance by ``dt_s`` seconds with these rotor speeds held."""
         self.rotor_speeds_rad_s[:] = rotor_speeds_rad_s

@@ -403,7 +403,8 @@ class Vehicle:
             plant.step(_ZERO4, dt)
         else:
             controls = self._control(state, dt)
-            self._feasible = plant.apply_controls(controls, dt)
+            if controls is not None:
+                self._feasible = plant.apply_controls(controls, dt)
         self._step_count += 1
         self.now_s = self._step_count * dt
         self._prev_velocity = self._last_velocity  # type: ignore[assignment]
@@ -422,6 +423,22 @@ class Vehicle:
             return 0.0, 0.0, 0.0
         v, dt = self._last_velocity, self.dt_s
         return (v[0] - pv[0]) / dt, (v[1] - pv[1]) / dt, (v[2] - pv[2]) / dt
+
+    def warm_up(self) -> None:
+        """Run every compiled kernel of the flying paths once, on a scratch vehicle.
+
+        A kernel is compiled, or loaded from numba's cache, the first time it is called
+        (tens of milliseconds from the cache, seconds on a fresh one); a runner calls
+        this before it serves, so the first armed step does not pay that inside the
+        simulation (at 100x real time, 50 ms of wall time is 5 simulated seconds).
+        This vehicle is left as it was.
+        """
+        scratch = Vehicle(self.config)
+        scratch._arm(force=True)
+        for mode in (modes.AUTO_TAKEOFF, modes.MANUAL):  # fused hold step, plain track
+            scratch.request_mode(mode)
+            scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
+        scratch.autopilot.tilt_for_acceleration(0.0, 0.0, 0.0)
 
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""
@@ -454,7 +471,8 @@ class Vehicle:
             return None
         return self._sticks
 
-    def _control(self, state: np.ndarray, dt: float) -> np.ndarray:
+    def _control(self, state: np.ndarray, dt: float) -> np.ndarray | None:
+        """U1..U4 for this step; None when the mode stepped the plant itself (``_hold``)."""
         mode = self.mode
         if mode is modes.OFFBOARD:
             return self._control_offboard(state, dt)
@@ -494,6 +512,8 @@ class Vehicle:
             if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
                 self._reset_hold(state)
                 return ap.idle()
+            if mode is modes.POSCTL and abs(pitch_fwd) <= 0.05 and abs(roll_right) <= 0.05:
+                return self._hold(up, down, dt)
             self.z_ref.advance(up, down, dt)
             psi = self._hold_psi
             if mode is modes.ALTCTL:
@@ -514,26 +534,25 @@ class Vehicle:
             return ap.track(state, phi, theta, psi, dt, z_ref=self.z_ref)
         if mode is modes.AUTO_TAKEOFF:
             self.z_ref.target_m = self._takeoff_target_m
-            self.z_ref.advance(up, down, dt)
-            phi, theta = self._hold_position_tilt(state, self._hold_psi)
-            return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+            return self._hold(up, down, dt)
         if mode is modes.AUTO_LAND:
             if self.landed:
                 return ap.idle()
-            land_speed = self.params["MPC_LAND_SPEED"]
             self.z_ref.target_m = -1.0  # below the ground: keep descending until touchdown
-            self.z_ref.advance(up, land_speed, dt)
-            phi, theta = self._hold_position_tilt(state, self._hold_psi)
-            return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+            return self._hold(up, self.params["MPC_LAND_SPEED"], dt)
         if mode is modes.AUTO_RTL:
             return self._control_rtl(state, dt, up, down)
         # AUTO.LOITER (Hold) and anything else: hold where we are.
         if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
             self._reset_hold(state)
             return ap.idle()
-        self.z_ref.advance(up, down, dt)
-        phi, theta = self._hold_position_tilt(state, self._hold_psi)
-        return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+        return self._hold(up, down, dt)
+
+    def _hold(self, up: float, down: float, dt: float) -> None:
+        """Hold position and heading, z on its ramp, and step the plant (one compiled call:
+        the modes that fly themselves spend most of their time here)."""
+        self._feasible = self.autopilot.hold_step(self.plant, self._hold_xy, self._hold_psi,
+                                                  self.z_ref, up, down, dt)  # fmt: skip
 
     def _hold_position_tilt(self, state: np.ndarray, psi: float) -> tuple[float, float]:
         vx, vy = self.autopilot.position_to_velocity(state, *self._hold_xy)

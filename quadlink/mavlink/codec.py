@@ -18,6 +18,8 @@ from dataclasses import dataclass, field  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
+from quadlink.mavlink.fastpack import FramePacker  # noqa: E402
+
 MavlinkMessage = mavlink2.MAVLink_message
 
 #: First byte of a MAVLink 1 frame (the v2 marker is 0xFD).
@@ -94,6 +96,7 @@ class MavlinkCodec:
             raise ValueError(f"bad MAVLink ids {system_id}/{component_id}")
         self._mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._mav.robust_parsing = True
+        self._packer = FramePacker(mavlink2)
         self.accept_mavlink1 = accept_mavlink1
         self.counters = CodecCounters()
 
@@ -112,7 +115,10 @@ class MavlinkCodec:
 
     def encode(self, message: MavlinkMessage) -> bytes:
         """Frame ``message`` as MAVLink 2 from our ids with the next sequence number."""
-        data = message.pack(self._mav)
+        mav = self._mav
+        data = None if mav.signing.sign_outgoing else self._packer.frame(message, mav)
+        if data is None:
+            data = message.pack(mav)
         self._mav.seq = (self._mav.seq + 1) % 256
         self.counters.sent += 1
         return data

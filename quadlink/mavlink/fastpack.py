@@ -1,0 +1,108 @@
+"""MAVLink 2 framing without pymavlink's per-message ``_pack``: the same bytes, faster.
+
+pymavlink's ``msg.pack(mav)`` builds a header object, trims trailing zeros a byte at a
+time in Python and runs two CRC objects: about 3 us a message, more than building the
+message. A vehicle streaming 372 messages per simulated second at 100x real time spends
+a tenth of its time there. ``FramePacker`` packs the payload with the message class's
+own ``struct.Struct`` over its fields in wire order (the argument list pymavlink's
+generated ``pack`` uses), trims with ``bytes.rstrip`` and runs pymavlink's CRC function
+once. Unsigned frames only: the caller keeps pymavlink's ``pack`` for signing.
+
+Every message class is checked on first use against pymavlink's own frame; a class
+whose frame differs (a pymavlink release that packs it otherwise) stays on pymavlink's
+path. tests/test_codec_fastpack.py compares every message the SITL sends.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from typing import Any
+
+#: MAVLink 2 header after the marker: len, incompat, compat, seq, sysid, compid, msgid (24 bit).
+_HEADER = struct.Struct("<BBBBBBHB")
+_CRC = struct.Struct("<H")
+
+Values = Callable[[Any], tuple[Any, ...]]
+
+
+def _values_function(cls: type) -> Values:
+    """``lambda m: (m.a, m.b[0], m.b[1], m._c_raw, ...)``: the fields of ``cls`` in wire
+    order as its generated ``pack`` passes them (numeric arrays element by element, char
+    arrays as their raw bytes)."""
+    terms = []
+    for name, kind, length in zip(cls.ordered_fieldnames, _ordered_types(cls),
+                                  cls.array_lengths, strict=True):  # fmt: skip
+        if length and kind == "char":
+            terms.append(f"m._{name}_raw")
+        elif length:
+            terms += [f"m.{name}[{i}]" for i in range(length)]
+        else:
+            terms.append(f"m.{name}")
+    source = f"lambda m: ({', '.join(terms)},)"
+    return eval(compile(source, f"<fastpack {cls.__name__}>", "eval"))  # noqa: S307 - our own text
+
+
+def _ordered_types(cls: type) -> list[str]:
+    """``fieldtypes`` (in ``fieldnames`` order) rearranged into wire order."""
+    by_name = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    return [by_name[name] for name in cls.ordered_fieldnames]
+
+
+class FramePacker:
+    """Unsigned MAVLink 2 frames, byte for byte pymavlink's, over a generated dialect."""
+
+    def __init__(self, dialect: Any) -> None:
+        self._dialect = dialect
+        self._plans: dict[type, _Plan | None] = {}
+        self.enabled = getattr(dialect, "mcrf4xx", None) is not None
+        """pymavlink's C CRC (fastcrc) is there; without it nothing is faster than pack."""
+
+    def frame(self, msg: Any, mav: Any) -> bytes | None:
+        """The frame ``msg.pack(mav)`` would give with ``mav.seq``, with the same side
+        effects on ``msg`` (``get_msgbuf``, ``get_header``, ...); None: call ``pack``."""
+        plan = self._plans.get(type(msg), _UNCHECKED)
+        if plan is None or not self.enabled:
+            return None
+        if plan is _UNCHECKED:
+            return self._first(msg, mav)
+        return self._pack(plan, msg, mav)  # type: ignore[arg-type]
+
+    def _pack(self, plan: _Plan, msg: Any, mav: Any) -> bytes:
+        values, packer, crc_extra, msg_id = plan
+        payload = packer.pack(*values(msg)).rstrip(b"\0") or b"\0"
+        seq, src, comp = mav.seq, mav.srcSystem, mav.srcComponent
+        body = _HEADER.pack(len(payload), 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16)
+        body += payload
+        mcrf4xx = self._dialect.mcrf4xx
+        crc = mcrf4xx(bytes((crc_extra,)), mcrf4xx(body))
+        frame = b"\xfd" + body + _CRC.pack(crc)
+        msg._payload = payload
+        msg._header = self._dialect.MAVLink_header(msg_id, 0, 0, len(payload), seq, src, comp)
+        msg._msgbuf = frame
+        msg._crc = crc
+        return frame
+
+    def _first(self, msg: Any, mav: Any) -> bytes | None:
+        """Pack ``msg`` both ways; keep the plan only if the frames are equal."""
+        cls = type(msg)
+        try:
+            plan = (_values_function(cls), cls.unpacker, cls.crc_extra, cls.id)
+        except Exception:  # noqa: BLE001 - an unusual generated class: pymavlink's path
+            self._plans[cls] = None
+            return None
+        try:
+            ours: bytes | None = self._pack(plan, msg, mav)
+        except Exception:  # noqa: BLE001 - struct.error and friends
+            ours = None
+        try:
+            reference = msg.pack(mav)  # also leaves msg as pymavlink leaves it
+        except Exception:  # noqa: BLE001 - a value pymavlink refuses: let the caller's pack raise
+            return None
+        self._plans[cls] = plan if ours == reference else None
+        return reference
+
+
+_Plan = tuple[Values, struct.Struct, int, int]
+#: Marks a message class not yet compared with pymavlink.
+_UNCHECKED: Any = object()

@@ -1,0 +1,108 @@
+"""The codec's own framing gives pymavlink's frames byte for byte, and steps aside for signing."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from quadlink.mavlink.codec import MavlinkCodec, mavlink2
+from quadlink.mavlink.fastpack import FramePacker
+from sitl.vehicle import Vehicle
+
+M = mavlink2
+
+
+def _reference(msg: M.MAVLink_message, sysid: int, compid: int, seq: int) -> bytes:
+    mav = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.seq = seq
+    return bytes(msg.pack(mav))
+
+
+def _everything_a_vehicle_sends() -> list[M.MAVLink_message]:
+    """Telemetry of every stream on the ground and in the air, plus command answers."""
+    v = Vehicle()
+    gcs = MavlinkCodec(255, 190)
+    side = MavlinkCodec(1, 1)
+    sent = []
+
+    def send(msg: M.MAVLink_message) -> None:
+        for m in side.decode(gcs.encode(msg)):
+            v.receive(m, "gcs")
+
+    for msg_id in v.telemetry.requestable():
+        send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, msg_id,
+                                            *[0.0] * 6))  # fmt: skip
+    v.advance_to(1.0)
+    send(M.MAVLink_param_request_read_message(1, 1, b"MIS_TAKEOFF_ALT", -1))
+    send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1.0,
+                                        *[math.nan] * 6))  # fmt: skip
+    send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_NAV_TAKEOFF, 0, *[math.nan] * 7))
+    v.advance_to(4.0)
+    sent = [out.message for out in v.drain()]
+    assert len({m.get_type() for m in sent}) >= 20
+    return sent
+
+
+def test_every_message_the_vehicle_sends_frames_as_pymavlink_does() -> None:
+    codec = MavlinkCodec(1, 1)
+    kinds = set()
+    for i, msg in enumerate(_everything_a_vehicle_sends()):
+        expected = _reference(msg, 1, 1, i % 256)
+        assert codec.encode(msg) == expected, msg.get_type()
+        assert bytes(msg.get_msgbuf()) == expected  # what a tlog records
+        assert (msg.get_seq(), msg.get_srcSystem(), msg.get_srcComponent()) == (i % 256, 1, 1)
+        kinds.add(msg.get_type())
+    assert {"ATTITUDE", "LOCAL_POSITION_NED", "HIGHRES_IMU", "COMMAND_ACK", "PARAM_VALUE",
+            "STATUSTEXT", "ACTUATOR_OUTPUT_STATUS", "NAMED_VALUE_FLOAT"} <= kinds  # fmt: skip
+
+
+def test_the_hot_messages_take_the_fast_path_with_random_values() -> None:
+    rng = random.Random(7)
+    packer = FramePacker(M)
+    mav = M.MAVLink(None, srcSystem=42, srcComponent=1)
+    if not packer.enabled:
+        pytest.skip("pymavlink without fastcrc: the codec always uses pack")
+    for _ in range(300):
+        values = [rng.choice([0.0, -0.0, rng.uniform(-1e3, 1e3), math.inf]) for _ in range(6)]
+        msgs = [
+            M.MAVLink_attitude_message(rng.randrange(2**32), *values),
+            M.MAVLink_local_position_ned_message(rng.randrange(2**32), *values),
+            M.MAVLink_attitude_target_message(rng.randrange(2**32), rng.randrange(256),
+                                              values[:4], *values[4:], 0.0, 0.0),
+            M.MAVLink_named_value_float_message(rng.randrange(2**32),
+                                                rng.choice([b"S_Z", b"", b"0123456789"]),
+                                                values[0]),
+            M.MAVLink_global_position_int_message(rng.randrange(2**32),
+                                                  *(rng.randrange(-2**31, 2**31) for _ in range(2)),
+                                                  0, 0, 0, 0, 0, rng.randrange(65536)),
+        ]  # fmt: skip
+        for msg in msgs:
+            mav.seq = rng.randrange(256)
+            expected = _reference(msg, 42, 1, mav.seq)
+            got = packer.frame(msg, mav)
+            assert got is None or got == expected, msg.get_type()
+            assert packer.frame(msg, mav) == expected  # checked once: now always ours
+    # Trailing zeros are cut down to one byte, as MAVLink 2 and pymavlink do.
+    zero = M.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert packer.frame(zero, mav) == _reference(zero, 42, 1, mav.seq)
+    assert zero.get_msgbuf()[1] == 1
+
+
+def test_signed_links_keep_pymavlink_packing() -> None:
+    codec = MavlinkCodec(1, 1)
+    msg = M.MAVLink_attitude_message(1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
+    unsigned = codec.encode(msg)
+    signing = codec._mav.signing  # the codec's pymavlink state, as signing support sets it
+    signing.secret_key = bytes(range(32))
+    signing.sign_outgoing = True
+    signing.link_id = 1
+    signing.timestamp = 1
+    signed = codec.encode(msg)
+    assert signed[2] & M.MAVLINK_IFLAG_SIGNED
+    assert len(signed) == len(unsigned) + M.MAVLINK_SIGNATURE_BLOCK_LEN
+    parser = M.MAVLink(None)
+    parser.signing.secret_key = bytes(range(32))
+    decoded = parser.parse_buffer(signed)
+    assert decoded and decoded[0].get_type() == "ATTITUDE" and decoded[0].roll == pytest.approx(0.1)
