@@ -182,6 +182,38 @@ def hold_step_kernel(
     return z_m, vz, thrust, feasible, on_ground
 
 
+@kernel
+def hold_steps_kernel(
+    state: np.ndarray, reference: np.ndarray, integrals: np.ndarray, gains: np.ndarray,
+    controls: np.ndarray, sigmas: np.ndarray, out: np.ndarray, outer: np.ndarray,
+    p: np.ndarray, speeds: np.ndarray, work: np.ndarray, hold_x: float, hold_y: float,
+    psi: float, z_m: float, z_target_m: float, up_m_s: float, down_m_s: float,
+    thrust_ff_n: float, dt_s: float, integrator: int, literal: bool, saturate: bool,
+    ground: bool, n_steps: int,
+) -> tuple[int, float, float, float, bool, bool, float, float, float]:  # fmt: skip
+    """``hold_step_kernel`` ``n_steps`` times, or until a step ends on the ground.
+
+    Returns (steps run, z_ref, vz_ref, U1, feasible, on_ground) of the last step and the
+    velocity (vx, vy, vz) before it, which the vehicle differences into an acceleration.
+    """
+    vz = thrust = 0.0
+    feasible = True
+    on_ground = False
+    prev_vx, prev_vy, prev_vz = state[VX], state[VY], state[VZ]
+    done = 0
+    while done < n_steps:
+        prev_vx, prev_vy, prev_vz = state[VX], state[VY], state[VZ]
+        z_m, vz, thrust, feasible, on_ground = hold_step_kernel(
+            state, reference, integrals, gains, controls, sigmas, out, outer, p, speeds, work,
+            hold_x, hold_y, psi, z_m, z_target_m, up_m_s, down_m_s, thrust_ff_n, dt_s,
+            integrator, literal, saturate, ground,
+        )  # fmt: skip
+        done += 1
+        if on_ground:
+            break
+    return done, z_m, vz, thrust, feasible, on_ground, prev_vx, prev_vy, prev_vz
+
+
 class Autopilot:
     """Produces U1..U4 for each way the vehicle can be flown."""
 
@@ -279,24 +311,27 @@ class Autopilot:
         )  # fmt: skip
         return self._controls
 
-    def hold_step(
+    def hold_steps(
         self, plant: Quadrotor, hold_xy: tuple[float, float], psi_rad: float, z_ref: ZReference,
-        up_m_s: float, down_m_s: float, dt_s: float,
-    ) -> bool:  # fmt: skip
+        up_m_s: float, down_m_s: float, dt_s: float, n_steps: int = 1,
+    ) -> tuple[int, bool, list[float]]:  # fmt: skip
         """Hold (x, y) and heading with z on a ramp, and step the plant: ``z_ref.advance``,
         ``position_to_velocity``, ``velocity_to_tilt``, ``track`` and
-        ``plant.apply_controls`` in one compiled call. Returns whether U was realisable."""
+        ``plant.apply_controls`` in one compiled call, ``n_steps`` times or until the
+        plant is on the ground. Returns (steps run, whether the last U was realisable,
+        the velocity before the last step)."""
         hosmc = self.hosmc
         options = plant.options
         self._stopped = False
-        z_ref.z_m, z_ref.vz_m_s, self.thrust_n, feasible, plant.on_ground = hold_step_kernel(
+        (done, z_ref.z_m, z_ref.vz_m_s, self.thrust_n, feasible, plant.on_ground, pvx, pvy,
+         pvz) = hold_steps_kernel(
             plant.state, self.reference, hosmc.integrals, hosmc.gain_matrix, hosmc.controls,
             hosmc.sigmas, self._controls, self.outer_array, plant.param_array,
             plant.rotor_speeds_rad_s, plant.work, hold_xy[0], hold_xy[1], psi_rad, z_ref.z_m,
             z_ref.target_m, up_m_s, down_m_s, hosmc.thrust_ff_n, dt_s, plant.integrator_code,
-            options.literal_equations, options.rotor_saturation, options.ground_plane,
+            options.literal_equations, options.rotor_saturation, options.ground_plane, n_steps,
         )  # fmt: skip
-        return feasible
+        return done, feasible, [pvx, pvy, pvz]
 
     def idle(self) -> np.ndarray:
         """Rotors spinning at idle on the ground, no torque; the loops forget their past."""

@@ -40,6 +40,10 @@ DEFAULT_RATES_HZ: Mapping[int, float] = {
     mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 40.0,
 }
 
+#: A message is due once ``now + DUE_TOLERANCE_S`` reaches its deadline: float steps of
+#: 1 ms must not make a 4 ms stream slip by a step now and then.
+DUE_TOLERANCE_S = 1e-9
+
 #: SET_MESSAGE_INTERVAL's special values (common.xml MAV_CMD_SET_MESSAGE_INTERVAL).
 INTERVAL_DISABLE_US = -1
 INTERVAL_DEFAULT_US = 0
@@ -133,7 +137,7 @@ class StreamScheduler:
         Deadlines are compared with a tolerance of a microsecond so float steps of 1 ms
         do not make a 4 ms stream slip by a step now and then.
         """
-        limit = now_s + 1e-9
+        limit = now_s + DUE_TOLERANCE_S
         if limit < self._earliest:
             return []
         out: list[int] = []

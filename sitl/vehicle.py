@@ -42,7 +42,7 @@ from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
 from sitl.messages import TelemetryBuilder
 from sitl.parameters import INT32, ParameterTable, ParamSpec, gain_param_names
 from sitl.plant import ModelOptions, Quadrotor
-from sitl.telemetry import DEFAULT_RATES_HZ, StreamScheduler
+from sitl.telemetry import DEFAULT_RATES_HZ, DUE_TOLERANCE_S, StreamScheduler
 
 M = mavlink2
 #: PX4's force-arm/disarm magic number in COMPONENT_ARM_DISARM param2 (MAVSDK kill/QGC force).
@@ -389,7 +389,11 @@ class Vehicle:
         """Run physics steps until simulated time reaches ``t_s`` (never backwards)."""
         # Half a step of slack: float time must not skip or repeat a step.
         while self.now_s + 0.5 * self.dt_s <= t_s:
-            self.step()
+            n = self._quiet_hold_steps(t_s)
+            if n > 1:
+                self._hold_in_the_air(n)
+            else:
+                self.step()
 
     def step(self) -> None:
         """One physics period: control, plant, detectors, timers, telemetry."""
@@ -405,14 +409,44 @@ class Vehicle:
             controls = self._control(state, dt)
             if controls is not None:
                 self._feasible = plant.apply_controls(controls, dt)
-        self._step_count += 1
-        self.now_s = self._step_count * dt
-        self._prev_velocity = self._last_velocity  # type: ignore[assignment]
-        self._last_velocity = state[VX : VZ + 1 : 2].tolist()  # (vx, vy, vz)
+        self._finish_steps(1, self._last_velocity)
+
+    def _finish_steps(self, steps: int, velocity_before: list[float] | tuple[float, ...]) -> None:
+        """After ``steps`` physics steps: the clock, then the last step's detectors, timers
+        and telemetry."""
+        self._step_count += steps
+        self.now_s = self._step_count * self.dt_s
+        self._prev_velocity = velocity_before  # type: ignore[assignment]
+        self._last_velocity = self.plant.state[VX : VZ + 1 : 2].tolist()  # (vx, vy, vz)
         self._detect_landing()
         self._check_timers()
         for msg_id in self.streams.due(self.now_s):
             self._emit(self._builder_table[msg_id]())
+
+    def _quiet_hold_steps(self, t_s: float) -> int:
+        """How many of the next steps up to ``t_s`` can run as one compiled call: in Hold
+        in the air, the steps before the next telemetry deadline. There, every step is
+        the same ``_hold``, and the landing detector and the timers have nothing to do
+        until the plant touches the ground (the kernel stops there); only the last step
+        can emit telemetry. 1 everywhere else."""
+        if not (self.armed and self.mode is modes.AUTO_LOITER) or self.held or self.landed \
+                or self.plant.on_ground:  # fmt: skip
+            return 1
+        dt = self.dt_s
+        count = self._step_count
+        earliest = self.streams.next_due_s - DUE_TOLERANCE_S
+        n = 1
+        while (count + n) * dt < earliest and (count + n) * dt + 0.5 * dt <= t_s:
+            n += 1
+        return n
+
+    def _hold_in_the_air(self, n: int) -> None:
+        """``n`` steps of ``step()`` in Hold in the air (see ``_quiet_hold_steps``)."""
+        up, down = self.params["MPC_TKO_SPEED"], self.config.outer.descent_speed_m_s
+        done, self._feasible, velocity_before = self.autopilot.hold_steps(
+            self.plant, self._hold_xy, self._hold_psi, self.z_ref, up, down, self.dt_s, n
+        )
+        self._finish_steps(done, velocity_before)
 
     @property
     def accel_nwu_m_s2(self) -> tuple[float, float, float]:
@@ -551,8 +585,9 @@ class Vehicle:
     def _hold(self, up: float, down: float, dt: float) -> None:
         """Hold position and heading, z on its ramp, and step the plant (one compiled call:
         the modes that fly themselves spend most of their time here)."""
-        self._feasible = self.autopilot.hold_step(self.plant, self._hold_xy, self._hold_psi,
-                                                  self.z_ref, up, down, dt)  # fmt: skip
+        _, self._feasible, _ = self.autopilot.hold_steps(self.plant, self._hold_xy,
+                                                         self._hold_psi, self.z_ref, up, down,
+                                                         dt)  # fmt: skip
 
     def _hold_position_tilt(self, state: np.ndarray, psi: float) -> tuple[float, float]:
         vx, vy = self.autopilot.position_to_velocity(state, *self._hold_xy)

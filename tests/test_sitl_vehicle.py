@@ -437,3 +437,48 @@ def test_manual_control_sticks_fly_posctl(client: Client) -> None:
     lpos = client.take("LOCAL_POSITION_NED")[-1]
     assert lpos.vx > 2.0 and abs(lpos.vy) < 0.2
     assert -lpos.z == pytest.approx(v.z_ref.z_m, abs=0.3)
+
+
+def _frames(vehicle: Vehicle) -> list[bytes]:
+    codec = MavlinkCodec(1, 1)
+    return [codec.encode(out.message) for out in vehicle.drain()]
+
+
+def test_hold_runs_several_steps_per_call_with_the_same_result() -> None:
+    """advance_to runs the quiet steps of Hold in the air as one compiled call; flown a
+    step at a time the vehicle ends in the same state to the bit, with the same frames."""
+    fused, single = Client(Vehicle()), Client(Vehicle())
+    for c in (fused, single):
+        assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        assert c.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+        c.vehicle.drain()
+    one_by_one = []
+    step = fused.vehicle.step
+    fused.vehicle.step = lambda: (one_by_one.append(1), step())  # type: ignore[method-assign]
+    fused.vehicle.advance_to(8.0)
+    while single.vehicle.now_s + 0.5e-3 <= 8.0:
+        single.vehicle.step()
+    assert len(one_by_one) < 0.7 * 8000  # Hold (from about 4 s) mostly ran fused
+    assert fused.vehicle.mode is modes.AUTO_LOITER and not fused.vehicle.landed
+    assert fused.vehicle.now_s == single.vehicle.now_s
+    assert fused.vehicle.plant.state.tobytes() == single.vehicle.plant.state.tobytes()
+    assert _frames(fused.vehicle) == _frames(single.vehicle)
+    # A PARAM_SET between calls takes effect at the next step, as one step at a time.
+    for c in (fused, single):
+        c.send(M.MAVLink_param_set_message(1, 1, b"MPC_XY_P", 2.0, M.MAV_PARAM_TYPE_REAL32))
+        c.vehicle.plant.state[0] += 1.0  # pushed 1 m north: Hold flies back
+        c.vehicle.drain()
+    fused.vehicle.advance_to(9.0)
+    while single.vehicle.now_s + 0.5e-3 <= 9.0:
+        single.vehicle.step()
+    assert fused.vehicle.plant.state.tobytes() == single.vehicle.plant.state.tobytes()
+    assert _frames(fused.vehicle) == _frames(single.vehicle)
+
+
+def test_hold_steps_stop_when_the_plant_touches_the_ground() -> None:
+    v = Vehicle()
+    plant = v.plant
+    plant.state[Z] = 0.0015
+    plant.state[Z + 1] = -2.0  # falling: on the ground within the first step
+    done, _, _ = v.autopilot.hold_steps(plant, (0.0, 0.0), 0.0, v.z_ref, 1.0, 1.0, v.dt_s, 50)
+    assert done == 1 and plant.on_ground and plant.state[Z] == 0.0
