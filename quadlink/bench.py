@@ -221,6 +221,20 @@ def _start(args: list[str]) -> tuple[subprocess.Popen[str], str]:
     raise RuntimeError(f"{args[0]} did not become READY: {proc.communicate()[1][-500:]}")
 
 
+def warm_compile_cache() -> None:
+    """Compile, in this process, every kernel the SITL and offboard processes call, so
+    that they load them from numba's on-disk cache instead of compiling while timed (a
+    first run in a fresh environment compiles for tens of seconds)."""
+    from quadlink.offboard.controller import Estimate, OffboardController
+    from quadlink.offboard.scenarios import Target
+    from sitl.vehicle import Vehicle
+
+    Vehicle().warm_up()
+    controller = OffboardController()
+    estimate = Estimate(0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    _ = controller.update(estimate, Target(0.0, 0.0, 2.0, 0.0), 0.004).quaternion
+
+
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -256,6 +270,7 @@ def _free_run(sim_s: float, fly: bool) -> tuple[float, float, int | None]:
     from collections import deque
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # a GCS that reads and drops
+    sink.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)  # what 100x real time sends
     sink.bind(("127.0.0.1", 0))
     sink.setblocking(False)
     port = sink.getsockname()[1]
@@ -302,6 +317,7 @@ def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
     off, holding: the target) and disarmed on the ground (no control loops run)."""
     from quadlink.mavlink.codec import mavlink2 as m
 
+    warm_compile_cache()
     sim_s = 20.0 if quick else 60.0
     flying, flying_msgs, landed_state = _free_run(sim_s, fly=True)
     if landed_state != m.MAV_LANDED_STATE_IN_AIR:
@@ -374,6 +390,7 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
 
 
 def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
+    warm_compile_cache()
     api = _free_udp_port()
     sitl, _ = _start(["sitl", "--lockstep", "--api", f"127.0.0.1:{api}", "--gcs", "none",
                       "--api-local-port", "0", "--bind", "127.0.0.1"])  # fmt: skip
@@ -429,7 +446,13 @@ def _optional_gcs() -> None:
         from gcs.bench import bench_gcs
     except ImportError:
         return
-    SECTIONS["gcs"] = lambda quick, _repeats: bench_gcs(quick)
+
+    def run(quick: bool, _repeats: int) -> dict[str, Figure]:
+        from sitl.telemetry import DEFAULT_RATES_HZ
+
+        return bench_gcs(quick, vehicle_rate_msg_per_s=sum(DEFAULT_RATES_HZ.values()))
+
+    SECTIONS["gcs"] = run
 
 
 def _fmt(value: float) -> str:

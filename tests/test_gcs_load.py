@@ -99,3 +99,16 @@ def test_keeps_up_with_1000_messages_per_second(flood: int) -> None:
             assert last < first + 0.1, "lag grows"
 
     asyncio.run(body())
+
+
+def test_bench_rung_keeps_up_only_without_loss_or_growing_lag() -> None:
+    """``quadlink bench --only gcs`` climbs rates until a rung fails these checks."""
+    from gcs.bench import _rung
+
+    steady = [(100.0 + i / 10, int((100.0 + i / 10) * 1000) - 3, 0.0) for i in range(40)]
+    ageing = [(t, ms - 30 * i, rx) for i, (t, ms, rx) in enumerate(steady)]
+    assert _rung(1000.0, 4000, 0, 1.0, 4.0, steady).kept_up
+    assert not _rung(1000.0, 4000, 40, 1.0, 4.0, steady).kept_up  # 1 % lost
+    assert not _rung(1000.0, 3000, 0, 1.0, 4.0, steady).kept_up  # 75 % received
+    assert not _rung(1000.0, 4000, 0, 1.0, 4.0, ageing).kept_up  # lag grows to 1.2 s
+    assert not _rung(1000.0, 4000, 0, 1.0, 4.0, []).kept_up  # the screen never refreshed

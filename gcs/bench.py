@@ -1,0 +1,166 @@
+"""``quadlink bench --only gcs``: the highest telemetry rate the GCS keeps up with.
+
+The GCS runs headless (Textual's test driver, 200x50, the Plots tab: the costliest view
+to draw) in this process; ``gcs.loadgen``, a separate process, floods it at a ladder of
+rates, a few seconds each, stopping at the first rate it does not keep up with. Keeping
+up is what tests/test_gcs_load.py asserts at 1000 msg/s, applied at every rung: it
+receives what is sent, loses (almost) nothing, the screen refreshes, and the newest
+sample on screen stays young and does not age over the window.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import resource
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from gcs.app import GcsConfig, make_app
+from quadlink.bench import Figure, figure
+
+REPO = Path(__file__).resolve().parent.parent
+#: Offered rates, msg/s (half of them ATTITUDE, see gcs.loadgen); the ladder stops at the
+#: first rung the GCS fails, and the figure is the rung below (a lower bound if it
+#: passes them all).
+#: gcs.loadgen itself sends 50 000 msg/s on this project's machine.
+RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0, 15000.0, 20000.0, 30000.0, 40000.0, 50000.0)
+QUICK_RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0)
+#: Keeping up: received at least this share of what was offered (the window's edges
+#: cut bursts of the sender's 1 ms pacing) ...
+MIN_RECEIVED_SHARE = 0.95
+#: ... with at most this share lost (sequence gaps; 0.1 %: a rare kernel-buffer drop) ...
+MAX_LOST_SHARE = 0.001
+#: ... the newest sample on screen never older than this (s) ...
+MAX_AGE_S = 0.5
+#: ... and not ageing from the first third of the window to the last by more than this.
+MAX_AGE_GROWTH_S = 0.1
+#: Screen refreshes per second at least (the app refreshes at 10 Hz).
+MIN_DRAWS_PER_S = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class Rung:
+    """One offered rate and what the GCS made of it."""
+
+    offered_hz: float
+    received_hz: float
+    lost: int
+    received: int
+    cpu_pct: float
+    draws_per_s: float
+    age_mean_ms: float
+    age_max_ms: float
+    age_growth_ms: float
+
+    @property
+    def kept_up(self) -> bool:
+        return (
+            self.received_hz >= MIN_RECEIVED_SHARE * self.offered_hz
+            and self.lost <= MAX_LOST_SHARE * max(1, self.received)
+            and self.draws_per_s >= MIN_DRAWS_PER_S
+            and self.age_max_ms < MAX_AGE_S * 1e3
+            and self.age_growth_ms < MAX_AGE_GROWTH_S * 1e3
+        )
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _loadgen(port: int, rate_hz: float, duration_s: float) -> subprocess.Popen[str]:
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.loadgen", "--to",
+                             f"udpout:127.0.0.1:{port}", "--rate-hz", str(rate_hz),
+                             "--duration-s", str(duration_s)],
+                            cwd=REPO, stdout=subprocess.PIPE, text=True)  # fmt: skip
+    assert proc.stdout is not None
+    if not proc.stdout.readline().startswith("READY"):
+        proc.kill()
+        raise RuntimeError("gcs.loadgen did not start")
+    return proc
+
+
+def _rung(rate: float, rx: int, lost: int, cpu_s: float, dt: float,
+          samples: Sequence[tuple[float, int, float]]) -> Rung:  # fmt: skip
+    """A rung from a window's counters and screen samples (refresh time, ATTITUDE stamp)."""
+    ages = [((int(t * 1000) - ms) & 0xFFFFFFFF) / 1000 for t, ms, _ in samples] or [math.inf]
+    third = max(1, len(ages) // 3)
+    growth = statistics.mean(ages[-third:]) - statistics.mean(ages[:third])
+    return Rung(rate, rx / dt, lost, rx, 100.0 * cpu_s / dt, len(samples) / dt,
+                statistics.mean(ages) * 1e3, max(ages) * 1e3, growth * 1e3)  # fmt: skip
+
+
+async def _ladder(rates_hz: Sequence[float], settle_s: float, measure_s: float) -> list[Rung]:
+    port = _free_udp_port()
+    app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{port}"))
+    rungs: list[Rung] = []
+    async with app.run_test(size=(200, 50)) as pilot:
+        for rate in rates_hz:
+            gen = _loadgen(port, rate, 600.0)  # stopped when the rung is done
+            try:
+                deadline = time.monotonic() + 10.0
+                while not ((v := app.current_vehicle()) and v.attitude_stamp_ms > 0):
+                    if time.monotonic() > deadline:
+                        raise RuntimeError("no telemetry from gcs.loadgen")
+                    await pilot.pause(0.05)
+                if not rungs:
+                    await pilot.press("2")  # the Plots tab
+                    await pilot.pause(settle_s)  # its first draws
+                await pilot.pause(settle_s)  # past the new sender's sequence restart
+                link = v.link
+                rx0, lost0, cpu0, t0 = link.received, link.lost, _cpu_s(), time.monotonic()
+                app.shown_samples.clear()
+                while time.monotonic() - t0 < measure_s:
+                    await pilot.pause(0.1)
+                dt = time.monotonic() - t0
+                rx, lost, cpu = link.received - rx0, link.lost - lost0, _cpu_s() - cpu0
+                samples = list(app.shown_samples)
+            finally:
+                gen.terminate()
+                gen.communicate(timeout=10)
+            rungs.append(_rung(rate, rx, lost, cpu, dt, samples))
+            rung = rungs[-1]
+            if not rung.kept_up:
+                break
+    return rungs
+
+
+def bench_gcs(quick: bool, vehicle_rate_msg_per_s: float = math.nan) -> dict[str, Figure]:
+    """Figures of the ladder; ``vehicle_rate_msg_per_s`` (one SITL vehicle's default
+    telemetry) is the baseline of the top rate, so its ratio counts vehicles."""
+    rates = QUICK_RATES_HZ if quick else RATES_HZ
+    rungs = asyncio.run(_ladder(rates, 1.0, 2.0 if quick else 4.0))
+    kept = [r for r in rungs if r.kept_up]
+    if not kept:
+        raise RuntimeError(f"the GCS did not keep up with {rates[0]:g} msg/s: {rungs[0]}")
+    top = kept[-1]
+    failed = rungs[-1] if not rungs[-1].kept_up else None
+    beyond = ("the whole ladder" if failed is None else
+              f"not {failed.offered_hz:g} (lost {failed.lost}, received "
+              f"{failed.received_hz:.0f}/s, age max {failed.age_max_ms:.0f} ms)")  # fmt: skip
+    return {
+        "gcs_max_rate_kept_up_msg_per_s": figure(
+            top.offered_hz, "msg/s", vehicle_rate_msg_per_s,
+            f"highest offered rate with no lag and <= 0.1 % loss, headless Plots tab; {beyond}; "
+            "baseline: one vehicle's default telemetry"),
+        "gcs_received_at_max_msg_per_s": figure(
+            top.received_hz, "msg/s", top.offered_hz, "received / offered at that rate"),
+        "gcs_cpu_at_max_percent": figure(
+            top.cpu_pct, "% of a core", math.nan, "GCS process (reader thread + UI)"),
+        "gcs_sample_age_at_max_ms": figure(
+            top.age_mean_ms, "ms", math.nan,
+            f"newest sample on screen, mean (max {top.age_max_ms:.0f} ms)"),
+    }  # fmt: skip
