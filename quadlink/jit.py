@@ -56,3 +56,15 @@ KERNEL_OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy"}
 def kernel(function: F) -> F:
     """Compile ``function`` in nopython mode, cached on disk across processes."""
     return numba.njit(**KERNEL_OPTIONS)(function)  # type: ignore[no-any-return]
+
+
+def inline_kernel(function: F) -> F:
+    """``kernel``, inlined into its compiled callers by numba itself.
+
+    For the per-step kernels of the inner loops: LLVM declines to inline a function as
+    long as the plant's rates into a caller that calls it four times (RK4), and the call
+    (spilled arguments, a 12-tuple returned through memory) cost about a fifth of a
+    batch vehicle-step. Inlining does not change the arithmetic (no fast-math), so
+    every caller still computes the same bits.
+    """
+    return numba.njit(inline="always", **KERNEL_OPTIONS)(function)  # type: ignore[no-any-return]

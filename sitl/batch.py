@@ -36,6 +36,11 @@ class BatchResult:
     """(N,) no step needed more than the rotors give."""
 
 
+#: Vehicles are handed to the threads in this many contiguous chunks (enough to balance
+#: any core count numba is likely to get; each chunk allocates its scratch once).
+BATCH_CHUNKS = 256
+
+
 @numba.njit(parallel=True, **KERNEL_OPTIONS)
 def _batch_kernel(
     states: np.ndarray, integrals: np.ndarray, p: np.ndarray, gains: np.ndarray,
@@ -44,27 +49,31 @@ def _batch_kernel(
     feasible: np.ndarray,
 ) -> None:  # fmt: skip
     n = states.shape[0]
-    for v in numba.prange(n):
-        x = states[v]
-        u = integrals[v]
-        g = gains[v]  # one view per vehicle: a view is an atomic refcount pair
+    chunks = min(n, BATCH_CHUNKS)
+    for c in numba.prange(chunks):
+        # Scratch space once per chunk, not per vehicle: with 20 steps a vehicle, as in
+        # the bench at N = 10 000, four allocations per vehicle were a tenth of the time.
         controls = np.empty(4)
         sigmas = np.empty(4)
         speeds = np.empty(4)
         work = np.empty((WORK_ROWS, 12))
-        ok = True
-        for k in range(n_steps):
-            hosmc_step(x, reference, u, g, 0.0, dt_s, controls, sigmas)
-            ok = mix_kernel(controls, p, saturate, speeds) and ok
-            for ch in range(4):
-                if abs(controls[ch]) > peak[v, ch]:
-                    peak[v, ch] = abs(controls[ch])
-            step(x, speeds, p, dt_s, integrator, literal, ground, work)
-            for ch in range(4):
-                i = CHANNEL_STATE_INDEX[ch]
-                if abs(x[i] - reference[i]) > bands[v, ch]:
-                    last_out[v, ch] = k + 2  # state k + 1 is out: settled from k + 2
-        feasible[v] = ok
+        for v in range(c * n // chunks, (c + 1) * n // chunks):
+            x = states[v]
+            u = integrals[v]
+            g = gains[v if gains.shape[0] > 1 else 0]  # a view: an atomic refcount pair
+            ok = True
+            for k in range(n_steps):
+                hosmc_step(x, reference, u, g, 0.0, dt_s, controls, sigmas)
+                ok = mix_kernel(controls, p, saturate, speeds) and ok
+                for ch in range(4):
+                    if abs(controls[ch]) > peak[v, ch]:
+                        peak[v, ch] = abs(controls[ch])
+                step(x, speeds, p, dt_s, integrator, literal, ground, work)
+                for ch in range(4):
+                    i = CHANNEL_STATE_INDEX[ch]
+                    if abs(x[i] - reference[i]) > bands[v, ch]:
+                        last_out[v, ch] = k + 2  # state k + 1 is out: settled from k + 2
+            feasible[v] = ok
 
 
 def simulate_batch(
@@ -97,7 +106,9 @@ def simulate_batch(
     ref = np.zeros(12) if reference is None else np.asarray(reference, dtype=np.float64)
     gains = np.asarray(gains, dtype=np.float64)
     if gains.shape == (4, 6):
-        gains = np.broadcast_to(gains, (n, 4, 6))
+        gains = gains[np.newaxis]  # one row for all vehicles: no N copies to make
+    if gains.shape not in ((1, 4, 6), (n, 4, 6)):
+        raise ValueError("gains must be (4, 6) or (N, 4, 6)")
     gains = np.ascontiguousarray(gains)
     bands = np.ascontiguousarray(bands, dtype=np.float64)
     channel_index = list(CHANNEL_STATE_INDEX)

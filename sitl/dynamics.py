@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadlink.frames import thrust_direction
-from quadlink.jit import kernel
+from quadlink.jit import inline_kernel, kernel
 from quadlink.model import (
     PARAM_G,
     PARAM_IXX,
@@ -51,7 +51,7 @@ RK4 = 1
 INTEGRATORS = {"euler": EULER, "rk4": RK4}
 
 
-@kernel
+@inline_kernel
 def rates(
     x: np.ndarray, u1: float, u2: float, u3: float, u4: float, omega_r: float, p: np.ndarray,
     literal: bool,
