@@ -13,7 +13,7 @@ from typing import Literal
 import numpy as np
 
 from quadlink.jit import kernel
-from quadlink.model import PAPER_PARAMS, QuadParams, initial_state
+from quadlink.model import PAPER_PARAMS, VX, VY, VZ, QuadParams, initial_state
 from sitl import dynamics
 from sitl.mixer import mix_kernel
 
@@ -48,6 +48,26 @@ def mix_and_step(
     feasible = mix_kernel(controls, p, saturate, speeds)
     on_ground = dynamics.step(x, speeds, p, dt_s, integrator, literal, ground, work)
     return feasible, on_ground
+
+
+@kernel
+def steps_kernel(
+    x: np.ndarray, speeds: np.ndarray, p: np.ndarray, dt_s: float, integrator: int,
+    literal: bool, ground: bool, work: np.ndarray, n_steps: int, on_ground: bool,
+) -> tuple[int, bool, float, float, float]:  # fmt: skip
+    """``dynamics.step`` ``n_steps`` times with the rotor speeds held, or until the ground
+    contact differs from ``on_ground``. Returns (steps run, on ground, velocity before
+    the last step)."""
+    before = on_ground
+    prev_vx, prev_vy, prev_vz = x[VX], x[VY], x[VZ]
+    done = 0
+    while done < n_steps:
+        prev_vx, prev_vy, prev_vz = x[VX], x[VY], x[VZ]
+        on_ground = dynamics.step(x, speeds, p, dt_s, integrator, literal, ground, work)
+        done += 1
+        if on_ground != before:
+            break
+    return done, on_ground, prev_vx, prev_vy, prev_vz
 
 
 class Quadrotor:
@@ -96,6 +116,19 @@ class Quadrotor:
             self.state, self.rotor_speeds_rad_s, self._p, dt_s, self._integrator,
             self.options.literal_equations, self.options.ground_plane, self._work,
         )  # fmt: skip
+
+    def steps(self, rotor_speeds_rad_s: np.ndarray, dt_s: float, n_steps: int
+              ) -> tuple[int, list[float]]:  # fmt: skip
+        """``step`` up to ``n_steps`` times in one compiled call, stopping after a step that
+        makes or breaks ground contact. Returns (steps run, velocity before the last)."""
+        self.rotor_speeds_rad_s[:] = rotor_speeds_rad_s
+        options = self.options
+        done, self.on_ground, pvx, pvy, pvz = steps_kernel(
+            self.state, self.rotor_speeds_rad_s, self._p, dt_s, self._integrator,
+            options.literal_equations, options.ground_plane, self._work, n_steps,
+            self.on_ground,
+        )  # fmt: skip
+        return done, [pvx, pvy, pvz]
 
     def apply_controls(self, controls: np.ndarray, dt_s: float) -> bool:
         """Mix U1..U4 to rotor speeds and step; returns whether U was realisable."""

@@ -52,6 +52,8 @@ FORCE_MAGIC = (21196.0, 2989.0)
 MAV_CMD_LOCKSTEP_STEP = M.MAV_CMD_USER_1
 #: Repeats of a state-changing command inside this window are retries: re-ACKed, not re-run.
 DUPLICATE_WINDOW_S = 1.0
+#: Ground contact counts as landed below this vertical speed (land detector), m/s.
+LANDED_MAX_VZ_M_S = 0.3
 #: MANUAL_CONTROL input older than this counts as centred sticks (PX4 COM_RC_LOSS_T 0.5 s).
 STICK_TIMEOUT_S = 0.5
 
@@ -389,11 +391,13 @@ class Vehicle:
         """Run physics steps until simulated time reaches ``t_s`` (never backwards)."""
         # Half a step of slack: float time must not skip or repeat a step.
         while self.now_s + 0.5 * self.dt_s <= t_s:
-            n = self._quiet_hold_steps(t_s)
-            if n > 1:
+            n = self._quiet_steps(t_s)
+            if n <= 1:
+                self.step()
+            elif self.armed:
                 self._hold_in_the_air(n)
             else:
-                self.step()
+                self._rest(n)
 
     def step(self) -> None:
         """One physics period: control, plant, detectors, timers, telemetry."""
@@ -423,15 +427,19 @@ class Vehicle:
         for msg_id in self.streams.due(self.now_s):
             self._emit(self._builder_table[msg_id]())
 
-    def _quiet_hold_steps(self, t_s: float) -> int:
-        """How many of the next steps up to ``t_s`` can run as one compiled call: in Hold
-        in the air, the steps before the next telemetry deadline. There, every step is
-        the same ``_hold``, and the landing detector and the timers have nothing to do
-        until the plant touches the ground (the kernel stops there); only the last step
-        can emit telemetry. 1 everywhere else."""
-        if not (self.armed and self.mode is modes.AUTO_LOITER) or self.held or self.landed \
-                or self.plant.on_ground:  # fmt: skip
-            return 1
+    def _quiet_steps(self, t_s: float) -> int:
+        """How many of the next steps up to ``t_s`` can run as one compiled call: the
+        steps before the next telemetry deadline, in Hold in the air or disarmed. There
+        every step is the same (``_hold``; motors off), and the landing detector and the
+        timers have nothing to do until the ground contact changes (the kernels stop
+        there); only the last step can emit telemetry. 1 everywhere else."""
+        plant = self.plant
+        if self.armed:
+            if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
+                return 1
+        elif not self.held and self.landed != (plant.on_ground
+                                               and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S):
+            return 1  # the detector changes its mind this step  # fmt: skip
         dt = self.dt_s
         count = self._step_count
         earliest = self.streams.next_due_s - DUE_TOLERANCE_S
@@ -440,8 +448,17 @@ class Vehicle:
             n += 1
         return n
 
+    def _rest(self, n: int) -> None:
+        """``n`` steps of ``step()`` disarmed (see ``_quiet_steps``)."""
+        if self.held:  # the plant is frozen: before the last step it was as it is
+            self._finish_steps(n, self.plant.state[VX : VZ + 1 : 2].tolist())
+            return
+        self.autopilot.off()
+        done, velocity_before = self.plant.steps(_ZERO4, self.dt_s, n)
+        self._finish_steps(done, velocity_before)
+
     def _hold_in_the_air(self, n: int) -> None:
-        """``n`` steps of ``step()`` in Hold in the air (see ``_quiet_hold_steps``)."""
+        """``n`` steps of ``step()`` in Hold in the air (see ``_quiet_steps``)."""
         up, down = self.params["MPC_TKO_SPEED"], self.config.outer.descent_speed_m_s
         done, self._feasible, velocity_before = self.autopilot.hold_steps(
             self.plant, self._hold_xy, self._hold_psi, self.z_ref, up, down, self.dt_s, n
@@ -672,7 +689,7 @@ class Vehicle:
             self.landed = False
             return
         plant = self.plant
-        ground = plant.on_ground and abs(plant.state[VZ]) < 0.3
+        ground = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
         low_thrust = self.autopilot.thrust_n < self._landed_below_thrust_n
         landed = ground and (not self.armed or low_thrust)
         if landed and not self.landed:

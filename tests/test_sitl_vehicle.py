@@ -482,3 +482,20 @@ def test_hold_steps_stop_when_the_plant_touches_the_ground() -> None:
     plant.state[Z + 1] = -2.0  # falling: on the ground within the first step
     done, _, _ = v.autopilot.hold_steps(plant, (0.0, 0.0), 0.0, v.z_ref, 1.0, 1.0, v.dt_s, 50)
     assert done == 1 and plant.on_ground and plant.state[Z] == 0.0
+
+
+@pytest.mark.parametrize("initial", ["ground", "falling", "held"])
+def test_disarmed_steps_run_several_per_call_with_the_same_result(initial: str) -> None:
+    """Disarmed (on the ground, falling onto it, or held at eq. 3.17) advance_to runs the
+    steps before each telemetry deadline as one call; the result is the same to the bit."""
+    config = VehicleConfig(initial_state=None if initial == "ground" else PAPER_INITIAL_STATE,
+                           hold_until_armed=initial == "held")  # fmt: skip
+    fused, single = Vehicle(config), Vehicle(config)
+    fused.advance_to(3.0)
+    while single.now_s + 0.5e-3 <= 3.0:
+        single.step()
+    assert fused.plant.state.tobytes() == single.plant.state.tobytes()
+    assert (fused.landed, fused.now_s) == (single.landed, single.now_s)
+    assert _frames(fused) == _frames(single)  # HIGHRES_IMU carries the acceleration
+    if initial == "falling":
+        assert fused.landed and fused.plant.state[Z] == 0.0
