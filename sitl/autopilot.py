@@ -49,6 +49,16 @@ class OuterLoopGains:
     """MPC_THR_MIN: spinning-on-the-ground thrust, as a fraction of the maximum."""
 
 
+@kernel
+def ramp_kernel(
+    z_m: float, target_m: float, up_m_s: float, down_m_s: float, dt_s: float
+) -> tuple[float, float]:
+    """One step of a z reference toward ``target_m`` at bounded speeds: (z, vz)."""
+    gap = target_m - z_m
+    step = min(max(gap, -down_m_s * dt_s), up_m_s * dt_s)
+    return z_m + step, (step / dt_s if dt_s > 0.0 else 0.0)
+
+
 class ZReference:
     """A rate-limited z reference: moves toward a target at a bounded speed."""
 
@@ -65,10 +75,7 @@ class ZReference:
         self.target_m = z_m if target_m is None else target_m
 
     def advance(self, up_m_s: float, down_m_s: float, dt_s: float) -> None:
-        gap = self.target_m - self.z_m
-        step = min(max(gap, -down_m_s * dt_s), up_m_s * dt_s)
-        self.z_m += step
-        self.vz_m_s = step / dt_s if dt_s > 0.0 else 0.0
+        self.z_m, self.vz_m_s = ramp_kernel(self.z_m, self.target_m, up_m_s, down_m_s, dt_s)
 
     @property
     def settled(self) -> bool:
@@ -167,10 +174,7 @@ def hold_step_kernel(
     Takeoff, Hold and Land fly this every step; as separate calls, the Python between
     the kernels and the argument passing cost more than the arithmetic.
     """
-    gap = z_target_m - z_m
-    z_step = min(max(gap, -down_m_s * dt_s), up_m_s * dt_s)
-    z_m += z_step
-    vz = z_step / dt_s if dt_s > 0.0 else 0.0
+    z_m, vz = ramp_kernel(z_m, z_target_m, up_m_s, down_m_s, dt_s)
     vx, vy = position_to_velocity_kernel(state, hold_x, hold_y, outer[OUTER_POS_P],
                                          outer[OUTER_MAX_SPEED])  # fmt: skip
     phi, theta = velocity_to_tilt_kernel(state, vx, vy, psi, outer)

@@ -437,9 +437,10 @@ class Vehicle:
         if self.armed:
             if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
                 return 1
-        elif not self.held and self.landed != (plant.on_ground
-                                               and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S):
-            return 1  # the detector changes its mind this step  # fmt: skip
+        elif not self.held:
+            resting = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
+            if self.landed != resting:
+                return 1  # the land detector changes its mind this step
         dt = self.dt_s
         count = self._step_count
         earliest = self.streams.next_due_s - DUE_TOLERANCE_S
