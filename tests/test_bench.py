@@ -29,3 +29,18 @@ def test_json_schema_of_a_quick_section() -> None:
     for fig in figures.values():
         assert {"value", "unit", "baseline", "ratio"} <= set(fig)
         assert fig["value"] > 0 and fig["ratio"] == pytest.approx(fig["value"] / fig["baseline"])
+
+
+def test_sitl_section_measures_a_flying_vehicle() -> None:
+    """The SITL figure the issue's 100x target reads is of a vehicle that took off (the
+    section fails if the last EXTENDED_SYS_STATE is not in the air), beside disarmed."""
+    proc = subprocess.run([sys.executable, "-m", "quadlink.cli", "bench", "--quick", "--only",
+                           "sitl", "--json"], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["failed"] == {}
+    figures = out["figures"]
+    for name in ("sitl_free_running_flying_real_time_factor", "sitl_free_running_real_time_factor"):
+        assert figures[name]["value"] > 1.0 and figures[name]["baseline"] == 100.0
+    assert figures["sitl_free_running_flying_messages_per_s"]["value"] > 0
