@@ -42,7 +42,7 @@ from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
 from sitl.messages import TelemetryBuilder
 from sitl.parameters import INT32, ParameterTable, ParamSpec, gain_param_names
 from sitl.plant import ModelOptions, Quadrotor
-from sitl.telemetry import DEFAULT_RATES_HZ, StreamScheduler
+from sitl.telemetry import DEFAULT_RATES_HZ, DUE_TOLERANCE_S, StreamScheduler
 
 M = mavlink2
 #: PX4's force-arm/disarm magic number in COMPONENT_ARM_DISARM param2 (MAVSDK kill/QGC force).
@@ -52,6 +52,8 @@ FORCE_MAGIC = (21196.0, 2989.0)
 MAV_CMD_LOCKSTEP_STEP = M.MAV_CMD_USER_1
 #: Repeats of a state-changing command inside this window are retries: re-ACKed, not re-run.
 DUPLICATE_WINDOW_S = 1.0
+#: Ground contact counts as landed below this vertical speed (land detector), m/s.
+LANDED_MAX_VZ_M_S = 0.3
 #: MANUAL_CONTROL input older than this counts as centred sticks (PX4 COM_RC_LOSS_T 0.5 s).
 STICK_TIMEOUT_S = 0.5
 #: A setpoint quaternion's norm may differ from 1 by this much (then it is renormalised).
@@ -410,7 +412,13 @@ class Vehicle:
         """Run physics steps until simulated time reaches ``t_s`` (never backwards)."""
         # Half a step of slack: float time must not skip or repeat a step.
         while self.now_s + 0.5 * self.dt_s <= t_s:
-            self.step()
+            n = self._quiet_steps(t_s)
+            if n <= 1:
+                self.step()
+            elif self.armed:
+                self._hold_in_the_air(n)
+            else:
+                self._rest(n)
 
     def step(self) -> None:
         """One physics period: control, plant, detectors, timers, telemetry."""
@@ -424,15 +432,60 @@ class Vehicle:
             plant.step(_ZERO4, dt)
         else:
             controls = self._control(state, dt)
-            self._feasible = plant.apply_controls(controls, dt)
-        self._step_count += 1
-        self.now_s = self._step_count * dt
-        self._prev_velocity = self._last_velocity  # type: ignore[assignment]
-        self._last_velocity = state[VX : VZ + 1 : 2].tolist()  # (vx, vy, vz)
+            if controls is not None:
+                self._feasible = plant.apply_controls(controls, dt)
+        self._finish_steps(1, self._last_velocity)
+
+    def _finish_steps(self, steps: int, velocity_before: list[float] | tuple[float, ...]) -> None:
+        """After ``steps`` physics steps: the clock, then the last step's detectors, timers
+        and telemetry."""
+        self._step_count += steps
+        self.now_s = self._step_count * self.dt_s
+        self._prev_velocity = velocity_before  # type: ignore[assignment]
+        self._last_velocity = self.plant.state[VX : VZ + 1 : 2].tolist()  # (vx, vy, vz)
         self._detect_landing()
         self._check_timers()
         for msg_id in self.streams.due(self.now_s):
             self._emit(self._builder_table[msg_id]())
+
+    def _quiet_steps(self, t_s: float) -> int:
+        """How many of the next steps up to ``t_s`` can run as one compiled call: the
+        steps before the next telemetry deadline, in Hold in the air or disarmed. There
+        every step is the same (``_hold``; motors off), and the landing detector and the
+        timers have nothing to do until the ground contact changes (the kernels stop
+        there); only the last step can emit telemetry. 1 everywhere else."""
+        plant = self.plant
+        if self.armed:
+            if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
+                return 1
+        elif not self.held:
+            resting = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
+            if self.landed != resting:
+                return 1  # the land detector changes its mind this step
+        dt = self.dt_s
+        count = self._step_count
+        earliest = self.streams.next_due_s - DUE_TOLERANCE_S
+        n = 1
+        while (count + n) * dt < earliest and (count + n) * dt + 0.5 * dt <= t_s:
+            n += 1
+        return n
+
+    def _rest(self, n: int) -> None:
+        """``n`` steps of ``step()`` disarmed (see ``_quiet_steps``)."""
+        if self.held:  # the plant is frozen: before the last step it was as it is
+            self._finish_steps(n, self.plant.state[VX : VZ + 1 : 2].tolist())
+            return
+        self.autopilot.off()
+        done, velocity_before = self.plant.steps(_ZERO4, self.dt_s, n)
+        self._finish_steps(done, velocity_before)
+
+    def _hold_in_the_air(self, n: int) -> None:
+        """``n`` steps of ``step()`` in Hold in the air (see ``_quiet_steps``)."""
+        up, down = self.params["MPC_TKO_SPEED"], self.config.outer.descent_speed_m_s
+        done, self._feasible, velocity_before = self.autopilot.hold_steps(
+            self.plant, self._hold_xy, self._hold_psi, self.z_ref, up, down, self.dt_s, n
+        )
+        self._finish_steps(done, velocity_before)
 
     @property
     def accel_nwu_m_s2(self) -> tuple[float, float, float]:
@@ -443,6 +496,22 @@ class Vehicle:
             return 0.0, 0.0, 0.0
         v, dt = self._last_velocity, self.dt_s
         return (v[0] - pv[0]) / dt, (v[1] - pv[1]) / dt, (v[2] - pv[2]) / dt
+
+    def warm_up(self) -> None:
+        """Run every compiled kernel of the flying paths once, on a scratch vehicle.
+
+        A kernel is compiled, or loaded from numba's cache, the first time it is called
+        (tens of milliseconds from the cache, seconds on a fresh one); a runner calls
+        this before it serves, so the first armed step does not pay that inside the
+        simulation (at 100x real time, 50 ms of wall time is 5 simulated seconds).
+        This vehicle is left as it was.
+        """
+        scratch = Vehicle(self.config)
+        scratch._arm(force=True)
+        for mode in (modes.AUTO_TAKEOFF, modes.MANUAL):  # fused hold step, plain track
+            scratch.request_mode(mode)
+            scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
+        scratch.autopilot.tilt_for_acceleration(0.0, 0.0, 0.0)
 
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""
@@ -475,7 +544,8 @@ class Vehicle:
             return None
         return self._sticks
 
-    def _control(self, state: np.ndarray, dt: float) -> np.ndarray:
+    def _control(self, state: np.ndarray, dt: float) -> np.ndarray | None:
+        """U1..U4 for this step; None when the mode stepped the plant itself (``_hold``)."""
         mode = self.mode
         if mode is modes.OFFBOARD:
             return self._control_offboard(state, dt)
@@ -515,6 +585,8 @@ class Vehicle:
             if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
                 self._reset_hold(state)
                 return ap.idle()
+            if mode is modes.POSCTL and abs(pitch_fwd) <= 0.05 and abs(roll_right) <= 0.05:
+                return self._hold(up, down, dt)
             self.z_ref.advance(up, down, dt)
             psi = self._hold_psi
             if mode is modes.ALTCTL:
@@ -535,26 +607,26 @@ class Vehicle:
             return ap.track(state, phi, theta, psi, dt, z_ref=self.z_ref)
         if mode is modes.AUTO_TAKEOFF:
             self.z_ref.target_m = self._takeoff_target_m
-            self.z_ref.advance(up, down, dt)
-            phi, theta = self._hold_position_tilt(state, self._hold_psi)
-            return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+            return self._hold(up, down, dt)
         if mode is modes.AUTO_LAND:
             if self.landed:
                 return ap.idle()
-            land_speed = self.params["MPC_LAND_SPEED"]
             self.z_ref.target_m = -1.0  # below the ground: keep descending until touchdown
-            self.z_ref.advance(up, land_speed, dt)
-            phi, theta = self._hold_position_tilt(state, self._hold_psi)
-            return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+            return self._hold(up, self.params["MPC_LAND_SPEED"], dt)
         if mode is modes.AUTO_RTL:
             return self._control_rtl(state, dt, up, down)
         # AUTO.LOITER (Hold) and anything else: hold where we are.
         if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
             self._reset_hold(state)
             return ap.idle()
-        self.z_ref.advance(up, down, dt)
-        phi, theta = self._hold_position_tilt(state, self._hold_psi)
-        return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
+        return self._hold(up, down, dt)
+
+    def _hold(self, up: float, down: float, dt: float) -> None:
+        """Hold position and heading, z on its ramp, and step the plant (one compiled call:
+        the modes that fly themselves spend most of their time here)."""
+        _, self._feasible, _ = self.autopilot.hold_steps(self.plant, self._hold_xy,
+                                                         self._hold_psi, self.z_ref, up, down,
+                                                         dt)  # fmt: skip
 
     def _hold_position_tilt(self, state: np.ndarray, psi: float) -> tuple[float, float]:
         vx, vy = self.autopilot.position_to_velocity(state, *self._hold_xy)
@@ -639,7 +711,7 @@ class Vehicle:
             self.landed = False
             return
         plant = self.plant
-        ground = plant.on_ground and abs(plant.state[VZ]) < 0.3
+        ground = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
         low_thrust = self.autopilot.thrust_n < self._landed_below_thrust_n
         landed = ground and (not self.armed or low_thrust)
         if landed and not self.landed:

@@ -459,3 +459,65 @@ def test_malformed_attitude_setpoints_are_dropped_and_thrust_is_clamped() -> Non
     for msg in MavlinkCodec(1, 1).decode(codec.encode(attitude_target(0.5, (3.0, 0, 0, 0)))):
         vehicle.receive(msg, "api")
     assert vehicle.counters["bad_setpoint"] == 1 and vehicle.offboard_attitude is None
+
+
+def _frames(vehicle: Vehicle) -> list[bytes]:
+    codec = MavlinkCodec(1, 1)
+    return [codec.encode(out.message) for out in vehicle.drain()]
+
+
+def test_hold_runs_several_steps_per_call_with_the_same_result() -> None:
+    """advance_to runs the quiet steps of Hold in the air as one compiled call; flown a
+    step at a time the vehicle ends in the same state to the bit, with the same frames."""
+    fused, single = Client(Vehicle()), Client(Vehicle())
+    for c in (fused, single):
+        assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        assert c.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+        c.vehicle.drain()
+    one_by_one = []
+    step = fused.vehicle.step
+    fused.vehicle.step = lambda: (one_by_one.append(1), step())  # type: ignore[method-assign]
+    fused.vehicle.advance_to(8.0)
+    while single.vehicle.now_s + 0.5e-3 <= 8.0:
+        single.vehicle.step()
+    assert len(one_by_one) < 0.7 * 8000  # Hold (from about 4 s) mostly ran fused
+    assert fused.vehicle.mode is modes.AUTO_LOITER and not fused.vehicle.landed
+    assert fused.vehicle.now_s == single.vehicle.now_s
+    assert fused.vehicle.plant.state.tobytes() == single.vehicle.plant.state.tobytes()
+    assert _frames(fused.vehicle) == _frames(single.vehicle)
+    # A PARAM_SET between calls takes effect at the next step, as one step at a time.
+    for c in (fused, single):
+        c.send(M.MAVLink_param_set_message(1, 1, b"MPC_XY_P", 2.0, M.MAV_PARAM_TYPE_REAL32))
+        c.vehicle.plant.state[0] += 1.0  # pushed 1 m north: Hold flies back
+        c.vehicle.drain()
+    fused.vehicle.advance_to(9.0)
+    while single.vehicle.now_s + 0.5e-3 <= 9.0:
+        single.vehicle.step()
+    assert fused.vehicle.plant.state.tobytes() == single.vehicle.plant.state.tobytes()
+    assert _frames(fused.vehicle) == _frames(single.vehicle)
+
+
+def test_hold_steps_stop_when_the_plant_touches_the_ground() -> None:
+    v = Vehicle()
+    plant = v.plant
+    plant.state[Z] = 0.0015
+    plant.state[Z + 1] = -2.0  # falling: on the ground within the first step
+    done, _, _ = v.autopilot.hold_steps(plant, (0.0, 0.0), 0.0, v.z_ref, 1.0, 1.0, v.dt_s, 50)
+    assert done == 1 and plant.on_ground and plant.state[Z] == 0.0
+
+
+@pytest.mark.parametrize("initial", ["ground", "falling", "held"])
+def test_disarmed_steps_run_several_per_call_with_the_same_result(initial: str) -> None:
+    """Disarmed (on the ground, falling onto it, or held at eq. 3.17) advance_to runs the
+    steps before each telemetry deadline as one call; the result is the same to the bit."""
+    config = VehicleConfig(initial_state=None if initial == "ground" else PAPER_INITIAL_STATE,
+                           hold_until_armed=initial == "held")  # fmt: skip
+    fused, single = Vehicle(config), Vehicle(config)
+    fused.advance_to(3.0)
+    while single.now_s + 0.5e-3 <= 3.0:
+        single.step()
+    assert fused.plant.state.tobytes() == single.plant.state.tobytes()
+    assert (fused.landed, fused.now_s) == (single.landed, single.now_s)
+    assert _frames(fused) == _frames(single)  # HIGHRES_IMU carries the acceleration
+    if initial == "falling":
+        assert fused.landed and fused.plant.state[Z] == 0.0
