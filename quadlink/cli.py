@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plot": ("quadlink.logs.plot", "plot a .tlog (altitude, attitude, controls); CSV export"),
     "replay": ("quadlink.logs.replay", "replay a .tlog onto a UDP port or into the GCS"),
     "bench": ("quadlink.bench", "measure every speed figure against its baseline"),
+    "lossy": ("quadlink.lossy", "lossy UDP proxy between components (drop, delay, outages)"),
 }
 
 

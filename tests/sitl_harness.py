@@ -129,3 +129,62 @@ def command(
     conn.mav.command_long_send(ts, tc, cmd, 0, *p)
     ack = wait_for(conn, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
     return ack.result
+
+
+@dataclass
+class LossyProcess:
+    """A ``quadlink lossy`` proxy child; ``outage(True)`` cuts the link at once."""
+
+    proc: subprocess.Popen
+    ready_line: str
+    listen_port: int
+
+    def _reply(self, line: str, prefix: str, timeout_s: float = 10.0) -> str:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        ready, _, _ = select.select([self.proc.stdout], [], [], timeout_s)
+        assert ready, f"lossy did not answer {line!r}"
+        reply = self.proc.stdout.readline().strip()
+        assert reply.startswith(prefix), reply
+        return reply
+
+    def outage(self, on: bool) -> str:
+        return self._reply(f"outage {'on' if on else 'off'}", "OUTAGE")
+
+    def stats(self) -> dict[str, int]:
+        reply = self._reply("stats", "STATS")
+        return {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)(?:\s|$)", reply)}
+
+    def stop(self, timeout_s: float = 10.0) -> str:
+        """SIGTERM and return what it printed after READY (the STOPPED line)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            out, _ = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        return out or ""
+
+
+def start_lossy(args: Sequence[str], timeout_s: float = 30.0) -> LossyProcess:
+    """Run ``python -m quadlink.cli lossy ARGS`` and wait for its READY line."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "quadlink.cli", "lossy", *args], cwd=REPO,
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    line = proc.stdout.readline() if ready else ""
+    if not line.startswith("READY "):
+        proc.kill()
+        _, err = proc.communicate()
+        raise RuntimeError(f"lossy did not become READY: {line} {err}")
+    port = int(re.search(r"listen=(\d+)", line).group(1))  # type: ignore[union-attr]
+    return LossyProcess(proc, line.strip(), port)
+
+
+def counts(line: str) -> dict[str, float]:
+    """``key=number`` pairs of a READY/STOPPED/STATS line."""
+    return {k: float(v) for k, v in re.findall(r"(\w+)=(-?[\d.]+)(?:\s|$)", line)}
