@@ -27,9 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
         "Lossy UDP proxy between two MAVLink components: drop, duplicate, reorder, delay, "
         "jitter and outages, seeded. See docs/sitl.md 'Link faults'."))  # fmt: skip
     p.add_argument("--listen", required=True, metavar="HOST:PORT",
-                   help="where the client (e.g. the SITL's --api remote) sends; port 0: any")  # fmt: skip
+                   help="where the client (e.g. the SITL's --api remote) sends; port 0: any")
     p.add_argument("--to", required=True, metavar="HOST:PORT",
-                   help="where datagrams go on (e.g. the offboard program's udpin port)")  # fmt: skip
+                   help="where datagrams go on (e.g. the offboard program's udpin port)")
     p.add_argument("--drop", type=float, default=0.0, metavar="P",
                    help="probability a datagram is lost (0..1, default 0)")  # fmt: skip
     p.add_argument("--duplicate", type=float, default=0.0, metavar="P",
@@ -43,9 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jitter-ms", type=float, default=0.0, metavar="MS",
                    help="extra uniform random delay 0..MS per datagram")  # fmt: skip
     p.add_argument("--outage", action="append", default=[], metavar="START:END",
-                   help="total outage from START to END seconds after READY (repeatable)")  # fmt: skip
+                   help="total outage from START to END seconds after READY (repeatable)")
     p.add_argument("--direction", choices=("both", "forward", "back"), default="both",
-                   help="which way the faults apply: forward (listen -> to), back, or both")  # fmt: skip
+                   help="which way the faults apply: forward (listen -> to), back, or both")
     p.add_argument("--seed", type=int, default=1, help="random seed of the pattern (default 1)")
     return p
 

@@ -327,7 +327,8 @@ def test_commands_complete_through_retries_at_30_percent_loss(lossy_vehicle) -> 
     result, n = _command_with_retries(conn, 400, 1)
     assert result == 0
     tries.append(n)
-    hb = wait_for(conn, "HEARTBEAT", 10.0, lambda m: m.get_srcComponent() == 1 and m.base_mode & 128)
+    hb = wait_for(conn, "HEARTBEAT", 10.0,
+                  lambda m: m.get_srcComponent() == 1 and m.base_mode & 128)  # fmt: skip
     assert mode_from_custom_mode(hb.custom_mode) == ALTCTL
     result, n = _command_with_retries(conn, 400, 0)  # disarm on the ground
     assert result == 0

@@ -170,6 +170,6 @@ class LossyProxy:
             parts += [f"{name}_rx={c.received}", f"{name}_tx={c.delivered}",
                       f"{name}_dropped={c.dropped}", f"{name}_outage={c.outage}",
                       f"{name}_dup={c.duplicated}", f"{name}_reordered={c.reordered}",
-                      f"{name}_overflow={c.overflow}", f"{name}_max_queued={c.max_queued}"]  # fmt: skip
+                      f"{name}_overflow={c.overflow}", f"{name}_max_queued={c.max_queued}"]
         parts.append(f"no_client={self.no_client}")
         return " ".join(parts)
