@@ -71,6 +71,11 @@ OFFBOARD_LOSS_ACTIONS: dict[int, str] = {
     0: "Position", 1: "Altitude", 2: "Stabilized", 3: "Return", 4: "Land", 5: "Hold",
     6: "Terminate", 7: "Disarm",
 }  # fmt: skip
+#: NAV_DLL_ACT values (PX4 commander_params.c: 0 Disabled, 1 Hold, 2 Return, 3 Land,
+#: 5 Terminate, 6 Disarm; 4 is unused there and flies Hold here).
+GCS_LOSS_ACTIONS: dict[int, str] = {
+    0: "None", 1: "Hold", 2: "Return", 3: "Land", 4: "Hold", 5: "Terminate", 6: "Disarm",
+}  # fmt: skip
 
 # SET_ATTITUDE_TARGET type_mask bits (common.xml ATTITUDE_TARGET_TYPEMASK).
 _IGN_ROLL_RATE = 1
@@ -192,6 +197,22 @@ def vehicle_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
             INT32,
             0,
             7,
+        ),
+        ParamSpec(
+            "NAV_DLL_ACT",
+            0,
+            "GCS link loss action: 0 off 1 Hold 2 Return 3 Land 5 Terminate 6 Disarm",
+            INT32,
+            0,
+            6,
+        ),
+        ParamSpec(
+            "COM_DL_LOSS_T",
+            10.0,
+            "GCS link loss timeout (GCS heartbeats)",
+            minimum=5.0,
+            maximum=300.0,
+            unit="s",
         ),
         ParamSpec(
             "COM_DISARM_LAND",
@@ -357,6 +378,11 @@ class Vehicle:
         # Sticks (MANUAL_CONTROL), normalised: pitch fwd, roll right, throttle 0..1, yaw right.
         self._sticks = (0.0, 0.0, 0.5, 0.0)
         self._sticks_at_s = -math.inf
+        # GCS link (heartbeats of MAV_TYPE_GCS peers), for the NAV_DLL_ACT failsafe.
+        self.gcs_link_lost = False
+        """A GCS was heard and then stayed silent for COM_DL_LOSS_T."""
+        self._gcs_deadline_s = math.inf
+        """When the GCS link counts as lost without another GCS heartbeat (inf: none seen)."""
         # Lockstep grant and command retry cache.
         self._lockstep_request_s = 0.0
         self._last_command: tuple[tuple, float] | None = None
@@ -365,7 +391,7 @@ class Vehicle:
         self.set_home_here()
         self.counters: dict[str, int] = {"ignored_target": 0, "bad_setpoint": 0}
         self._handlers: dict[str, Callable[[MavlinkMessage, str], None]] = {
-            "HEARTBEAT": lambda m, link: None,
+            "HEARTBEAT": self._on_heartbeat,
             "COMMAND_LONG": self._on_command_long,
             "COMMAND_INT": self._on_command_int,
             "SET_MODE": self._on_set_mode,
@@ -630,6 +656,8 @@ class Vehicle:
         self.landed = landed
 
     def _check_timers(self) -> None:
+        if self.now_s > self._gcs_deadline_s:
+            self._gcs_link_lost()
         if not self.armed:
             return
         now = self.now_s
@@ -667,6 +695,29 @@ class Vehicle:
             self._disarm("Disarmed by failsafe", announce=True)
         else:
             self._set_mode(target or modes.AUTO_LOITER, announce=True)
+        self.failsafe = True
+
+    def _gcs_link_lost(self) -> None:
+        """PX4 commander: "Data link lost" once a GCS stays silent for COM_DL_LOSS_T; the
+        NAV_DLL_ACT failsafe only in the air (armed), and never to interrupt a landing or
+        a return already under way."""
+        self._gcs_deadline_s = math.inf
+        self.gcs_link_lost = True
+        self.statustext(SEV_CRITICAL, "Data link lost")
+        action = int(self.params["NAV_DLL_ACT"])
+        if not self.armed or action == 0:
+            return
+        if self.mode in (modes.AUTO_LAND, modes.AUTO_RTL) and action not in (5, 6):
+            return
+        self._last_command = None
+        name = GCS_LOSS_ACTIONS.get(action, "Hold")
+        self.statustext(SEV_CRITICAL, f"Failsafe: GCS link lost, action: {name}")
+        if action in (5, 6):
+            self._set_mode(modes.AUTO_LOITER, announce=False)
+            self._disarm("Disarmed by failsafe", announce=True)
+        else:
+            target = {2: modes.AUTO_RTL, 3: modes.AUTO_LAND}.get(action, modes.AUTO_LOITER)
+            self._set_mode(target, announce=True)
         self.failsafe = True
 
     # ==== arming and modes ========================================================
@@ -812,6 +863,15 @@ class Vehicle:
         handler = self._handlers.get(message.get_type())
         if handler is not None:
             handler(message, link)
+
+    def _on_heartbeat(self, msg: MavlinkMessage, link: str) -> None:
+        """A GCS's heartbeat is its proof of life (PX4 tracks MAV_TYPE_GCS heartbeats)."""
+        if msg.type != M.MAV_TYPE_GCS:
+            return
+        if self.gcs_link_lost:
+            self.gcs_link_lost = False
+            self.statustext(SEV_INFO, "Data link regained")
+        self._gcs_deadline_s = self.now_s + self.params["COM_DL_LOSS_T"]
 
     def _targets_us(self, target_system: int, target_component: int | None = None) -> bool:
         ok = target_system in (0, self.config.system_id) and (
