@@ -50,6 +50,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="vehicle mass (default: QL_MASS_KG)")  # fmt: skip
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="how long to wait for the vehicle's heartbeat (default 10)")  # fmt: skip
+    p.add_argument("--link-timeout", type=float, default=0.5, metavar="S",
+                   help="seconds without telemetry before the link counts as lost (default 0.5)")
+    p.add_argument("--recover", type=float, default=30.0, metavar="S",
+                   help="keep trying this long after a link loss: stream setpoints, switch "
+                        "back to OFFBOARD from the failsafe (default 30; 0: stop at once)")
     p.add_argument("--tlog", type=Path, metavar="FILE",
                    help="record the link (both directions) as a .tlog")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the flight's figures as JSON")
@@ -79,6 +84,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--rate must be between 1 and 1000 Hz")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         parser.error("--duration must be a positive number of seconds")
+    if not (math.isfinite(args.link_timeout) and 0.05 <= args.link_timeout <= 60.0):
+        parser.error("--link-timeout must be between 0.05 and 60 seconds")
+    if not (math.isfinite(args.recover) and 0.0 <= args.recover <= 3600.0):
+        parser.error("--recover must be between 0 and 3600 seconds")
     if (args.max_thrust is None) != (args.mass is None):
         parser.error("give --max-thrust and --mass together (or neither, to ask the vehicle)")
     scenario = _scenario(args, parser)
@@ -97,6 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         vehicle=vehicle,
         z_start="bumpless" if args.scenario == "paper" else "feedforward",
         target_system=args.sysid,
+        link_timeout_s=args.link_timeout,
+        recover_s=args.recover,
     )
     try:
         conn = open_connection(args.url)

@@ -49,6 +49,11 @@ GROUND_SPEED_M_S = 0.1
 #: CPU (a virtual machine's above all) costs more than that. Bounded, so a stalled
 #: vehicle costs one core for at most this long per wait.
 LOCKSTEP_BUSY_WAIT_S = 0.002
+#: While the link is lost, wait this long for telemetry between setpoints resent: 20 Hz,
+#: well above the 2 Hz PX4 needs to count the stream as alive (docs "Offboard mode").
+LOST_POLL_S = 0.05
+#: Least wall time between two attempts to switch back to OFFBOARD after a failsafe.
+REENTRY_INTERVAL_S = 1.0
 
 
 class FlightError(Exception):
@@ -69,6 +74,13 @@ class ProgramConfig:
     """None: ask the vehicle (QL_THR_MAX_N, QL_MASS_KG) and fall back to quadlink's SITL."""
     z_start: Literal["feedforward", "bumpless"] = "feedforward"
     target_system: int | None = None
+    link_timeout_s: float = 0.5
+    """Wall seconds without telemetry after which the link counts as lost and is reported:
+    half PX4's default COM_OF_LOSS_T (1 s), so we know before the vehicle acts."""
+    recover_s: float = 30.0
+    """How long a lost link (or the failsafe it caused) may last before we give up; while
+    it lasts, setpoints keep streaming and, once the vehicle answers again from its
+    failsafe, we switch it back to OFFBOARD. 0: stop at the first loss."""
 
 
 @dataclass(slots=True)
@@ -131,6 +143,16 @@ class OffboardProgram:
         self._in_offboard = False
         self._keepalive_wall_s = 0.0
         self._keepalive_stamp_ms = -1
+        self._start_ms = 0
+        self._lost_since: float | None = None
+        """Wall time (perf_counter) the current link loss began, None while the link is up."""
+        self._loss_seen_s = -math.inf
+        """When the last loss ended (or now, while one lasts): a failsafe after it is ours."""
+        self._failsafe_since: float | None = None
+        self._next_reentry_s = 0.0
+        self.link_losses: list[dict[str, float]] = []
+        """Each loss: scenario time it began and wall seconds it lasted."""
+        self.offboard_reentries = 0
         if config.lockstep:
             conn.busy_wait_s = LOCKSTEP_BUSY_WAIT_S
 
@@ -311,7 +333,7 @@ class OffboardProgram:
             self._loop()
         finally:
             self.hand_back()
-        return self.flight.summary(lockstep=self.config.lockstep)
+        return {**self.flight.summary(lockstep=self.config.lockstep), "link": self.link_summary()}
 
     def _wait_estimate(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -337,7 +359,7 @@ class OffboardProgram:
         cfg, ctrl, tm = self.config, self.controller, self.tm
         assert ctrl is not None
         duration = cfg.duration_s if cfg.duration_s is not None else cfg.scenario.duration_s
-        start_ms = tm.stamp_ms
+        start_ms = self._start_ms = tm.stamp_ms
         used_ms = -1
         used_att_ms = used_pos_ms = -1
         period_ms = 1000.0 / cfg.rate_hz
@@ -348,21 +370,29 @@ class OffboardProgram:
         nan_reported = False
         while True:
             if not tm.fresh_since(used_att_ms, used_pos_ms):
-                if not self.pump(0.2):
-                    if cfg.lockstep:
-                        self._resend_setpoint()  # a lost datagram must not stall lockstep
-                    elif time.perf_counter() - tm.arrived_s > 1.0:
-                        raise FlightError("telemetry stopped for 1 s: link lost?")
+                got = self.pump(LOST_POLL_S if self._lost_since is not None else 0.2)
+                self._watch_link((tm.stamp_ms - start_ms) / 1000.0)
+                if self._lost_since is not None:
+                    self._keep_alive()  # the vehicle has setpoints the instant it is back
+                elif not got and cfg.lockstep:
+                    self._resend_setpoint()  # a lost datagram must not stall lockstep
                 continue
             t_s = (tm.stamp_ms - start_ms) / 1000.0
+            if self._lost_since is not None:
+                self._link_back(t_s)
             if t_s > duration:
                 break
             armed_seen = armed_seen or tm.armed
             if not armed_seen and t_s > ARM_CONFIRM_S:
                 raise FlightError("vehicle acknowledged arming but never reported armed")
             if tm.mode != "OFFBOARD" or (armed_seen and not tm.armed):
+                if tm.armed and self._failsafe_of_ours(t_s):
+                    self._reenter_offboard(t_s)
+                    used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
+                    continue
                 raise FlightError(f"vehicle left OFFBOARD at t = {t_s:.1f} s (now {tm.mode}, "
                                   f"{'armed' if tm.armed else 'disarmed'})")  # fmt: skip
+            self._failsafe_since = None
             dt = (tm.stamp_ms - used_ms) / 1000.0 if used_ms >= 0 else period_ms / 1000.0
             used_ms = tm.stamp_ms
             used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
@@ -393,6 +423,74 @@ class OffboardProgram:
             if int(t_s) != int(t_s - dt):
                 self._timesync()
         self.flight.wall_s = time.perf_counter() - wall_start
+
+    # --- link loss and recovery ----------------------------------------------------------
+
+    def _watch_link(self, t_s: float) -> None:
+        """Report a link that went silent for ``link_timeout_s``; give up after ``recover_s``."""
+        cfg, now = self.config, time.perf_counter()
+        silent_s = now - self.tm.arrived_s
+        if self._lost_since is None:
+            if silent_s <= cfg.link_timeout_s:
+                return
+            if cfg.recover_s <= 0.0:
+                raise FlightError(f"telemetry stopped for {cfg.link_timeout_s:g} s: link lost")
+            self._lost_since = self.tm.arrived_s
+            self.link_losses.append({"t_s": round(t_s, 3), "lost_s": math.nan})
+            self.say(f"link lost at t = {t_s:.1f} s: no telemetry for {silent_s:.1f} s; "
+                     f"streaming setpoints, recovering for up to {cfg.recover_s:g} s")  # fmt: skip
+        self._loss_seen_s = now
+        if now - self._lost_since > cfg.recover_s:
+            raise FlightError(f"link lost for {now - self._lost_since:.0f} s: giving up "
+                              "(the vehicle's failsafe has it)")  # fmt: skip
+
+    def _link_back(self, t_s: float) -> None:
+        assert self._lost_since is not None
+        now = time.perf_counter()
+        lost_s = now - self._lost_since
+        self.link_losses[-1]["lost_s"] = round(lost_s, 3)
+        self._lost_since = None
+        self._loss_seen_s = now
+        self.say(f"link back at t = {t_s:.1f} s after {lost_s:.1f} s without telemetry")
+
+    def _failsafe_of_ours(self, t_s: float) -> bool:
+        """The vehicle left OFFBOARD for a failsafe (heartbeat CRITICAL) after our link was
+        lost, and the recovery window is still open: then we may take it back. A mode a
+        pilot picked (not CRITICAL), or a failsafe with our link fine, stops us instead."""
+        hb, now = self.tm.heartbeat, time.perf_counter()
+        if hb is None or hb.system_status != M.MAV_STATE_CRITICAL or self.config.recover_s <= 0:
+            return False
+        if now - self._loss_seen_s > self.config.recover_s:
+            return False
+        if self._failsafe_since is None:
+            self._failsafe_since = now
+            self.say(f"vehicle in failsafe ({self.tm.mode}) at t = {t_s:.1f} s; "
+                     "switching back to OFFBOARD")  # fmt: skip
+        elif now - self._failsafe_since > self.config.recover_s:
+            raise FlightError(f"vehicle still in {self.tm.mode} after {self.config.recover_s:g} s "
+                              "of trying to switch back to OFFBOARD")  # fmt: skip
+        return True
+
+    def _reenter_offboard(self, t_s: float) -> None:
+        """One attempt (at most every REENTRY_INTERVAL_S) to switch back to OFFBOARD, with
+        setpoints streaming; a refusal or no answer is reported and tried again later."""
+        now = time.perf_counter()
+        if now < self._next_reentry_s:
+            self._keep_alive()
+            return
+        self._next_reentry_s = now + REENTRY_INTERVAL_S
+        try:
+            self.set_mode("OFFBOARD", keep_streaming=True)
+        except FlightError as exc:
+            self.say(f"switching back to OFFBOARD failed: {exc}; trying again")
+            return
+        self.offboard_reentries += 1
+        self._failsafe_since = None
+        self.say(f"OFFBOARD again at t = {(self.tm.stamp_ms - self._start_ms) / 1000.0:.1f} s: "
+                 f"resuming {self.config.scenario.name}")  # fmt: skip
+
+    def link_summary(self) -> dict[str, Any]:
+        return {"losses": self.link_losses, "offboard_reentries": self.offboard_reentries}
 
     def _timesync(self) -> None:
         self.conn.mav.timesync_send(0, time.monotonic_ns())
