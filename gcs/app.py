@@ -229,6 +229,13 @@ class GcsApp(App[None]):
             style += " red" if stale else ""
             t.append(f" [{v.system_id}] " if vehicle is v else f" {v.system_id} ", style=style)
         if vehicle is not None:
+            state = vehicle.link_state(now_s)
+            if state == "lost":
+                age = vehicle.heartbeat_age_s(now_s)
+                t.append(f" LINK LOST {age:.0f} s ", style="bold white on red")
+            elif state == "regained":
+                t.append(f" link regained ({vehicle.last_outage_s:.0f} s out) ",
+                         style="bold black on green")  # fmt: skip
             t.append(f" {vehicle.mode} ", style="bold")
             t.append(
                 "ARMED" if vehicle.armed else "disarmed",

@@ -38,6 +38,12 @@ SERIES_LEN = 2000
 #: STATUSTEXT lines kept (MAVProxy's console keeps a similar few hundred).
 STATUS_LOG_LEN = 500
 
+#: A vehicle heartbeat older than this is a lost link: QGroundControl's communication-lost
+#: timeout is 3.5 s (MAVSDK's heartbeat timeout 3 s), i.e. three 1 Hz heartbeats missed.
+LINK_LOST_S = 3.5
+#: How long the screen says "link regained" once heartbeats come back.
+LINK_REGAINED_SHOW_S = 5.0
+
 #: MAV_SEVERITY names, for the log (common.xml).
 SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
 
@@ -167,6 +173,13 @@ class VehicleModel:
         """False once its heartbeat says it is a GCS/companion: then not listed."""
         self.heartbeat: Any = None
         self.heartbeat_s = math.nan
+        self.link_lost = False
+        """No vehicle heartbeat for LINK_LOST_S (set by ``check_link``, cleared by the next
+        heartbeat)."""
+        self.link_losses = 0
+        self.link_regained_s = math.nan
+        self.last_outage_s = math.nan
+        """How long the last loss lasted, heartbeat to heartbeat."""
         self.mode = "—"
         self.armed = False
         self.system_status = "—"
@@ -231,6 +244,32 @@ class VehicleModel:
     def heartbeat_age_s(self, now_s: float) -> float:
         return now_s - self.heartbeat_s
 
+    def check_link(self, now_s: float) -> None:
+        """Declare the link lost once the vehicle's heartbeat is LINK_LOST_S old; the log
+        says so, as QGC's "communication lost" does."""
+        if self.link_lost or self.heartbeat is None:
+            return
+        age = now_s - self.heartbeat_s
+        if age > LINK_LOST_S:
+            self.link_lost = True
+            self.link_losses += 1
+            self._local_status(now_s, mavlink2.MAV_SEVERITY_CRITICAL,
+                               f"GCS: vehicle heartbeat lost ({age:.1f} s)")  # fmt: skip
+
+    def link_state(self, now_s: float) -> str:
+        """``lost``, ``regained`` (for LINK_REGAINED_SHOW_S after a loss) or ``ok``."""
+        if self.link_lost or (self.heartbeat is not None
+                              and now_s - self.heartbeat_s > LINK_LOST_S):  # fmt: skip
+            return "lost"
+        if now_s - self.link_regained_s <= LINK_REGAINED_SHOW_S:
+            return "regained"
+        return "ok"
+
+    def _local_status(self, now_s: float, severity: int, text: str) -> None:
+        """A line of the GCS's own in the STATUSTEXT log."""
+        self.status_log.append(StatusLine(now_s, severity, text))
+        self.status_total += 1
+
     # -- commands and params (the reader records what it sent) -------------------------------
 
     def command_sent(self, command: int, label: str, now_s: float) -> CommandRecord:
@@ -257,6 +296,13 @@ class VehicleModel:
         if msg.get_srcComponent() != mavlink2.MAV_COMP_ID_AUTOPILOT1:
             return  # a camera or gimbal of this system: its heartbeat is not the vehicle's
         self.is_vehicle = True
+        self.check_link(now_s)  # a gap no check saw is still a loss
+        if self.link_lost:
+            self.link_lost = False
+            self.link_regained_s = now_s
+            self.last_outage_s = now_s - self.heartbeat_s
+            text = f"GCS: vehicle heartbeat regained after {self.last_outage_s:.1f} s"
+            self._local_status(now_s, mavlink2.MAV_SEVERITY_NOTICE, text)
         self.heartbeat = msg
         self.heartbeat_s = now_s
         self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -430,6 +476,8 @@ class Fleet:
         if math.isnan(self._last_tick_s):
             self._last_tick_s = now_s
             return
+        for vehicle in self.by_sysid.values():
+            vehicle.check_link(now_s)
         dt_s = now_s - self._last_tick_s
         if dt_s >= 1.0:
             for vehicle in self.by_sysid.values():

@@ -77,6 +77,8 @@ class StatusPanel(Panel):
         age = vehicle.heartbeat_age_s(now_s)
         t.append("HB    ", style="dim")
         t.append(f"{fmt(age, '.1f', ' s ago')}", style="red bold" if age > 3.0 else "")
+        if vehicle.link_state(now_s) == "lost":
+            t.append("  LINK LOST", style="bold white on red")
         self.draw(t)
 
 
