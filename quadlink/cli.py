@@ -25,6 +25,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("quadlink.logs.replay", "replay a .tlog onto a UDP port or into the GCS"),
     "bench": ("quadlink.bench", "measure every speed figure against its baseline"),
     "lossy": ("quadlink.lossy", "lossy UDP proxy between components (drop, delay, outages)"),
+    "soak": ("quadlink.soak", "long headless flight through a lossy link: memory, queues, bands"),
 }
 
 

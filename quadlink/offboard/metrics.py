@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import time
+from array import array
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,30 +22,37 @@ FIXED_BAND = 0.01
 HOLD_WINDOW_S = 30.0
 
 
-def _percentiles_us(values: list[float]) -> dict[str, float] | None:
-    if not values:
+def _percentiles_us(values: Sequence[float]) -> dict[str, float] | None:
+    if not len(values):
         return None
     arr = np.asarray(values) * 1e6
     return {"p50": float(np.percentile(arr, 50)), "p99": float(np.percentile(arr, 99)),
             "max": float(arr.max())}  # fmt: skip
 
 
+def _samples() -> array[float]:
+    """A growable float64 column: 8 bytes a sample where a list of floats takes 32, so a
+    long flight (a 10-minute soak is ~50 000 setpoints) costs a quarter of the memory."""
+    return array("d")
+
+
 @dataclass(slots=True)
 class FlightLog:
-    """Samples of one flight, one per setpoint sent."""
+    """Samples of one flight, one per setpoint sent (kept whole: the settling figures need
+    every sample, so memory grows with the flight, 88 bytes a setpoint)."""
 
-    t_s: list[float] = field(default_factory=list)
+    t_s: array[float] = field(default_factory=_samples)
     """Scenario time (vehicle clock) of each setpoint's estimate."""
-    z_m: list[float] = field(default_factory=list)
-    phi: list[float] = field(default_factory=list)
-    theta: list[float] = field(default_factory=list)
-    psi: list[float] = field(default_factory=list)
-    target_alt_m: list[float] = field(default_factory=list)
-    thrust_n: list[float] = field(default_factory=list)
-    send_wall_s: list[float] = field(default_factory=list)
-    controller_s: list[float] = field(default_factory=list)
+    z_m: array[float] = field(default_factory=_samples)
+    phi: array[float] = field(default_factory=_samples)
+    theta: array[float] = field(default_factory=_samples)
+    psi: array[float] = field(default_factory=_samples)
+    target_alt_m: array[float] = field(default_factory=_samples)
+    thrust_n: array[float] = field(default_factory=_samples)
+    send_wall_s: array[float] = field(default_factory=_samples)
+    controller_s: array[float] = field(default_factory=_samples)
     """Telemetry arrival -> setpoint sent, inside this program."""
-    end_to_end_s: list[float] = field(default_factory=list)
+    end_to_end_s: array[float] = field(default_factory=_samples)
     """Vehicle state stamp -> setpoint at the vehicle (sent + half the shortest TIMESYNC
     round trip), on the vehicle's clock via TIMESYNC; stamps are whole milliseconds."""
     wall_s: float = 0.0
@@ -90,6 +99,12 @@ class FlightLog:
         window = t >= t[-1] - HOLD_WINDOW_S
         err = np.abs(np.asarray(self.z_m) - np.asarray(self.target_alt_m))[window]
         out["altitude_error_last_30s_m"] = {"max": float(err.max()), "mean": float(err.mean())}
+        # Worst altitude error of each whole minute after the first: a long flight's drift.
+        abs_err = np.abs(np.asarray(self.z_m) - np.asarray(self.target_alt_m))
+        minute = ((t - t[0]) // 60.0).astype(int)
+        out["altitude_error_per_minute_m"] = [
+            round(float(abs_err[minute == m].max()), 4) for m in range(1, int(minute[-1]))
+        ]
         out["final"] = {
             "z_m": float(self.z_m[-1]),
             "phi_rad": float(self.phi[-1]),

@@ -385,7 +385,9 @@ class OffboardProgram:
             armed_seen = armed_seen or tm.armed
             if not armed_seen and t_s > ARM_CONFIRM_S:
                 raise FlightError("vehicle acknowledged arming but never reported armed")
-            if tm.mode != "OFFBOARD" or (armed_seen and not tm.armed):
+            if armed_seen and not tm.armed:
+                raise FlightError(f"vehicle disarmed at t = {t_s:.1f} s (in {tm.mode})")
+            if tm.mode != "OFFBOARD":
                 if tm.armed and self._failsafe_of_ours(t_s):
                     self._reenter_offboard(t_s)
                     used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
