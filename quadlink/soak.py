@@ -31,6 +31,8 @@ SAMPLE_PERIOD_S = 1.0
 #: The baseline sample is taken this long (wall) after the offboard starts flying, once
 #: imports, kernel compilation and socket buffers have settled.
 WARMUP_S = 5.0
+#: Memory samples left out at the end of a child's run (its summary, its shut-down).
+TAIL_SAMPLES = 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,12 +169,16 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
                for c in children if c.name != "offboard"}  # fmt: skip
     memory = {}
     for name, series in samples.items():
+        # The offboard's last seconds are its summary and hand-back (numpy copies of the
+        # whole flight log): not the flight's growth, so the end sample is taken before.
+        series = series[:-TAIL_SAMPLES] if len(series) > 2 * TAIL_SAMPLES else series
         if series:
             memory[name] = {"start_kb": series[0][1], "end_kb": series[-1][1],
                             "growth_kb": series[-1][1] - series[0][1],
                             "max_kb": max(kb for _, kb in series),
                             "slope_kb_per_wall_min": round(_slope_kb_per_min(series), 1),
-                            "samples": len(series)}  # fmt: skip
+                            "samples": len(series),
+                            "every_10s_kb": [kb for _, kb in series[::10]]}  # fmt: skip
     return {
         "config": {"sim_minutes": config.sim_minutes, "speedup": config.speedup,
                    "drop": config.drop, "duplicate": config.duplicate,

@@ -1,7 +1,8 @@
 """``quadlink offboard``: fly a vehicle with the paper's HOSMC by streaming setpoints.
 
 Exit status: 0 flown and handed back; 1 the vehicle never showed up, refused, or the
-link failed (one line on stderr); 2 bad command line; 130 Ctrl-C (vehicle handed back).
+link stayed lost past ``--recover`` (one line on stderr); 2 bad command line; 130 Ctrl-C
+(vehicle handed back).
 """
 
 from __future__ import annotations
