@@ -39,7 +39,7 @@ def _samples() -> array[float]:
 @dataclass(slots=True)
 class FlightLog:
     """Samples of one flight, one per setpoint sent (kept whole: the settling figures need
-    every sample, so memory grows with the flight, 88 bytes a setpoint)."""
+    every sample, so memory grows with the flight: ten columns, 80 bytes a setpoint)."""
 
     t_s: array[float] = field(default_factory=_samples)
     """Scenario time (vehicle clock) of each setpoint's estimate."""
@@ -103,7 +103,9 @@ class FlightLog:
         abs_err = np.abs(np.asarray(self.z_m) - np.asarray(self.target_alt_m))
         minute = ((t - t[0]) // 60.0).astype(int)
         out["altitude_error_per_minute_m"] = [
-            round(float(abs_err[minute == m].max()), 4) for m in range(1, int(minute[-1]))
+            round(float(abs_err[minute == m].max()), 4)
+            for m in range(1, int(round(sim_s / 60.0)))
+            if np.any(minute == m)
         ]
         out["final"] = {
             "z_m": float(self.z_m[-1]),
