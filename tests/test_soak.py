@@ -29,6 +29,7 @@ def test_ten_simulated_minutes_through_a_lossy_link_grow_nothing() -> None:
     report = json.loads(proc.stdout)
     print(json.dumps({k: report[k] for k in ("wall_s", "memory")}, indent=1))
     print(json.dumps(report["flight"]))
+    print(json.dumps(report["proxy"]))
     flight, memory, proxy = report["flight"], report["memory"], report["proxy"]
 
     # memory: the SITL and the proxy hold steady; the offboard grows by its flight log only
