@@ -77,6 +77,7 @@ def random_message(rng: random.Random, cls: type) -> M.MAVLink_message:  # noqa:
 def test_hostile_messages_never_break_the_vehicle(seed: int, lockstep: bool) -> None:
     rng = random.Random(seed)
     vehicle = Vehicle(VehicleConfig(lockstep_period_s=0.004 if lockstep else None))
+    table_size = len(vehicle.params)
     client = MavlinkCodec(255, 190)
     vehicle_codec = MavlinkCodec(1, 1)
     by_name = {cls.msgname: cls for cls in M.mavlink_map.values()}
@@ -100,7 +101,7 @@ def test_hostile_messages_never_break_the_vehicle(seed: int, lockstep: bool) -> 
             vehicle_codec.encode(out.message)  # raises if a field is out of range
     assert sent > 1000
     assert all(math.isfinite(v) for v in vehicle.plant.state)
-    assert len(vehicle.params) == 38  # the table never changes shape
+    assert len(vehicle.params) == table_size  # the table never changes shape
     # And it still answers and streams: restore the heartbeat stream, ask for a message.
     replies = []
     for cmd in (

@@ -22,6 +22,8 @@ from pathlib import Path
 import pytest
 from sitl_harness import SitlProcess, free_udp_port, start_sitl
 
+from sitl.vehicle import Vehicle
+
 pytest.importorskip("MAVProxy", reason="MAVProxy not installed (pip install --no-deps MAVProxy)")
 pytest.importorskip("serial", reason="MAVProxy needs pyserial")
 
@@ -96,7 +98,7 @@ def test_mavproxy_connects_arms_takes_off_sets_params_and_lands(vehicle_and_mavp
     _, mp = vehicle_and_mavproxy
     mp.expect("Detected vehicle 1:1")
     mp.expect("Mode POSCTL")  # decoded from PX4 custom_mode by pymavlink
-    mp.expect("Received 38 parameters", 30)
+    mp.expect(f"Received {len(Vehicle().params)} parameters", 30)
     mp.send("param set MIS_TAKEOFF_ALT 4")
     mp.poll("param show MIS_TAKEOFF_ALT", "MIS_TAKEOFF_ALT  4.0")  # after the echo
     mp.send("long DO_SET_MODE 1 4 2")  # AUTO.TAKEOFF
