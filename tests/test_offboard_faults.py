@@ -171,3 +171,24 @@ def test_a_pilots_mode_change_still_stops_the_program(clean: Rig) -> None:
         proc.kill()
         proc.wait()
     assert code == 1 and "vehicle left OFFBOARD" in err and "(now POSCTL" in err, err
+
+
+@pytest.fixture
+def gcs_failsafe() -> Iterator[Rig]:
+    yield from rig(["--speedup", "2", "--param", "NAV_DLL_ACT=1", "--param", "COM_DL_LOSS_T=5"],
+                   [])  # fmt: skip
+
+
+def test_someone_elses_failsafe_is_not_overridden(gcs_failsafe: Rig) -> None:
+    """A GCS-loss failsafe while our own link is fine is the GCS's: the program stops."""
+    obs = gcs_failsafe.observer
+    proc = gcs_failsafe.offboard("--scenario", "hover", "--duration", "60")
+    try:
+        _watch(obs, 30.0, lambda m: m == "OFFBOARD")  # (and the observer knows the vehicle)
+        obs.mav.heartbeat_send(6, 8, 0, 0, 0)  # type: ignore[attr-defined]  # a GCS, heard once
+        code, _, err = _finish(proc, 60)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert code == 1 and "(now AUTO.LOITER, armed)" in err, err
+    assert "GCS link lost" in err and "switching back" not in err, err

@@ -54,6 +54,12 @@ LOCKSTEP_BUSY_WAIT_S = 0.002
 LOST_POLL_S = 0.05
 #: Least wall time between two attempts to switch back to OFFBOARD after a failsafe.
 REENTRY_INTERVAL_S = 1.0
+#: A failsafe first seen within this long (wall) of a telemetry gap of ours is taken as
+#: caused by it: three 1 Hz heartbeats and a margin for the one that shows it.
+FAILSAFE_AFTER_GAP_S = 5.0
+#: A telemetry gap this long (wall) counts for that even below ``link_timeout_s``: against
+#: a sped-up vehicle a short gap here is a long one in simulated time (COM_OF_LOSS_T).
+GAP_S = 0.2
 
 
 class FlightError(Exception):
@@ -147,7 +153,8 @@ class OffboardProgram:
         self._lost_since: float | None = None
         """Wall time (perf_counter) the current link loss began, None while the link is up."""
         self._loss_seen_s = -math.inf
-        """When the last loss ended (or now, while one lasts): a failsafe after it is ours."""
+        """When our last telemetry gap ended (or now, while one lasts): a failsafe soon
+        after it is ours."""
         self._failsafe_since: float | None = None
         self._next_reentry_s = 0.0
         self.link_losses: list[dict[str, float]] = []
@@ -432,6 +439,8 @@ class OffboardProgram:
         """Report a link that went silent for ``link_timeout_s``; give up after ``recover_s``."""
         cfg, now = self.config, time.perf_counter()
         silent_s = now - self.tm.arrived_s
+        if silent_s > GAP_S:
+            self._loss_seen_s = now
         if self._lost_since is None:
             if silent_s <= cfg.link_timeout_s:
                 return
@@ -441,7 +450,6 @@ class OffboardProgram:
             self.link_losses.append({"t_s": round(t_s, 3), "lost_s": math.nan})
             self.say(f"link lost at t = {t_s:.1f} s: no telemetry for {silent_s:.1f} s; "
                      f"streaming setpoints, recovering for up to {cfg.recover_s:g} s")  # fmt: skip
-        self._loss_seen_s = now
         if now - self._lost_since > cfg.recover_s:
             raise FlightError(f"link lost for {now - self._lost_since:.0f} s: giving up "
                               "(the vehicle's failsafe has it)")  # fmt: skip
@@ -462,9 +470,9 @@ class OffboardProgram:
         hb, now = self.tm.heartbeat, time.perf_counter()
         if hb is None or hb.system_status != M.MAV_STATE_CRITICAL or self.config.recover_s <= 0:
             return False
-        if now - self._loss_seen_s > self.config.recover_s:
-            return False
         if self._failsafe_since is None:
+            if self._lost_since is None and now - self._loss_seen_s > FAILSAFE_AFTER_GAP_S:
+                return False  # our link was fine: someone else's failsafe (a GCS loss)
             self._failsafe_since = now
             self.say(f"vehicle in failsafe ({self.tm.mode}) at t = {t_s:.1f} s; "
                      "switching back to OFFBOARD")  # fmt: skip
