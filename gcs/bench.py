@@ -13,7 +13,6 @@ from __future__ import annotations
 import asyncio
 import math
 import resource
-import socket
 import statistics
 import subprocess
 import sys
@@ -24,6 +23,7 @@ from pathlib import Path
 
 from gcs.app import GcsConfig, make_app
 from quadlink.bench import Figure, figure
+from quadlink.io.process import free_udp_port
 
 REPO = Path(__file__).resolve().parent.parent
 #: Offered rates, msg/s (half of them ATTITUDE, see gcs.loadgen); the ladder stops at the
@@ -70,12 +70,6 @@ class Rung:
         )
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _cpu_s() -> float:
     usage = resource.getrusage(resource.RUSAGE_SELF)
     return usage.ru_utime + usage.ru_stime
@@ -104,7 +98,7 @@ def _rung(rate: float, rx: int, lost: int, cpu_s: float, dt: float,
 
 
 async def _ladder(rates_hz: Sequence[float], settle_s: float, measure_s: float) -> list[Rung]:
-    port = _free_udp_port()
+    port = free_udp_port()
     app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{port}"))
     rungs: list[Rung] = []
     async with app.run_test(size=(200, 50)) as pilot:

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from quadlink.cliutil import OneLineArgumentParser
+from quadlink.io.process import free_udp_port
 
 Figure = dict[str, Any]
 REPO = Path(__file__).resolve().parent.parent
@@ -235,12 +236,6 @@ def warm_compile_cache() -> None:
     _ = controller.update(estimate, Target(0.0, 0.0, 2.0, 0.0), 0.004).quaternion
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _takeoff_frames() -> list[bytes]:
     """COMMAND_LONG arm, then NAV_TAKEOFF, as a GCS (255/190) sends them to vehicle 1."""
     from quadlink.mavlink.codec import MavlinkCodec
@@ -391,7 +386,7 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
 
 def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
     warm_compile_cache()
-    api = _free_udp_port()
+    api = free_udp_port()
     sitl, _ = _start(["sitl", "--lockstep", "--api", f"127.0.0.1:{api}", "--gcs", "none",
                       "--api-local-port", "0", "--bind", "127.0.0.1"])  # fmt: skip
     try:

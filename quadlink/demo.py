@@ -16,10 +16,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import select
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -30,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from quadlink.cliutil import OneLineArgumentParser
+from quadlink.io.process import Child, ChildError, free_udp_port
 
 #: The paper's altitude settling time (2 %) over MAVLink in lockstep (docs/offboard.md),
 #: and the demo's tolerance on it.
@@ -71,85 +69,6 @@ def waypoint_plan(altitude_m: float) -> list[dict[str, float]]:
     ]
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@dataclass
-class Child:
-    """A child ``quadlink`` process in its own process group, its output collected."""
-
-    name: str
-    proc: subprocess.Popen[str]
-    stdout: list[str] = field(default_factory=list)
-    stderr: list[str] = field(default_factory=list)
-    threads: list[threading.Thread] = field(default_factory=list)
-
-    @classmethod
-    def start(cls, name: str, args: Sequence[str],
-              on_line: Callable[[str], None] | None = None) -> Child:  # fmt: skip
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "quadlink.cli", *args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-            env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        )  # fmt: skip
-        child = cls(name, proc)
-        if name != "sitl":  # the SITL's stdout is read for READY first
-            child.drain("stdout", None)
-        child.drain("stderr", on_line)
-        return child
-
-    def drain(self, stream: str, on_line: Callable[[str], None] | None) -> None:
-        """Read a pipe to its end in a thread (a full pipe would block the child)."""
-        pipe, sink = getattr(self.proc, stream), getattr(self, stream)
-
-        def run() -> None:
-            for line in pipe:
-                sink.append(line)
-                if on_line is not None:
-                    on_line(line.rstrip())
-
-        thread = threading.Thread(target=run, name=f"{self.name}-{stream}", daemon=True)
-        thread.start()
-        self.threads.append(thread)
-
-    def wait_ready(self, timeout_s: float) -> str:
-        """The SITL's READY line (never a sleep: its output says when it is bound)."""
-        assert self.proc.stdout is not None
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            ready, _, _ = select.select([self.proc.stdout], [], [], 0.5)
-            if ready:
-                line = self.proc.stdout.readline()
-                if not line:
-                    break
-                self.stdout.append(line)
-                if line.startswith("READY "):
-                    self.drain("stdout", None)
-                    return line.strip()
-            elif self.proc.poll() is not None:
-                break
-        err = "".join(self.stderr).strip().splitlines()
-        raise DemoError(f"the SITL did not start: {err[-1] if err else 'no READY line'}")
-
-    def stop(self, timeout_s: float = 10.0) -> None:
-        """SIGTERM the whole group, SIGKILL if it lingers; idempotent."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
-            try:
-                self.proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
-        for thread in self.threads:
-            thread.join(timeout=2.0)
-
-
 @dataclass
 class Session:
     """What one demo run started, and what it has measured so far."""
@@ -181,10 +100,10 @@ class Session:
         self.recorder = Recorder(RecorderConfig(self.config.out_dir / "flight.tlog",
                                                 clock="vehicle"))  # fmt: skip
         self.recorder.start()
-        self.api_port = _free_udp_port()
+        self.api_port = free_udp_port()
         gcs = "none"
         if not self.config.headless:
-            self.gcs_port = _free_udp_port()
+            self.gcs_port = free_udp_port()
             gcs = f"127.0.0.1:{self.gcs_port}"
         sitl = self.spawn("sitl", ["sitl", "--lockstep", "--initial", "paper",
                                     "--bind", "127.0.0.1",
@@ -192,7 +111,10 @@ class Session:
                                     "--gcs", gcs, "--gcs-local-port", "0",
                                     "--out", f"udpout:127.0.0.1:{self.recorder.port}"])  # fmt: skip
         self.say("starting the SITL (lockstep, paper initial state) ...")
-        self.say(sitl.wait_ready(self.config.ready_timeout_s))
+        try:
+            self.say(sitl.wait_ready(self.config.ready_timeout_s))
+        except ChildError as exc:
+            raise DemoError(str(exc)) from None
 
     def fly(self, label: str, args: Sequence[str]) -> dict[str, Any]:
         """One ``quadlink offboard --json`` flight; its figures, or DemoError."""

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
-import socket
 import subprocess
 import sys
 import threading
@@ -24,7 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from quadlink.cliutil import OneLineArgumentParser
-from quadlink.demo import Child, DemoError
+from quadlink.demo import DemoError
+from quadlink.io.process import Child, ChildError, counts, free_udp_port
 
 #: Wall seconds between memory samples.
 SAMPLE_PERIOD_S = 1.0
@@ -66,30 +65,6 @@ def rss_kb(pid: int) -> int | None:
     return None
 
 
-def _wait_line(child: Child, prefix: str, timeout_s: float) -> str:
-    """The first line of ``child``'s stdout (read by its drain thread) starting ``prefix``."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        for line in list(child.stdout):
-            if line.startswith(prefix):
-                return line.strip()
-        if child.proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    err = "".join(child.stderr).strip().splitlines()
-    raise DemoError(f"{child.name} did not start: {err[-1] if err else 'no READY line'}")
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _counts(line: str) -> dict[str, float]:
-    return {k: float(v) for k, v in re.findall(r"(\w+)=(-?[\d.]+)(?:\s|$)", line)}
-
-
 def _slope_kb_per_min(samples: list[tuple[float, int]]) -> float:
     """Least-squares slope of RSS over wall time, kB per wall minute."""
     if len(samples) < 3:
@@ -108,7 +83,7 @@ def _stderr(line: str) -> None:
 def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, Any]:
     """Fly the soak; returns the report (DemoError if a child fails to start or finish)."""
     sim_s = config.sim_minutes * 60.0
-    listen, offboard_port = _free_udp_port(), _free_udp_port()
+    listen, offboard_port = free_udp_port(), free_udp_port()
     children: list[Child] = []
     flying = threading.Event()
 
@@ -127,7 +102,7 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
                                       "--jitter-ms", f"{config.jitter_ms / config.speedup:g}",
                                       "--seed", str(config.seed)])  # fmt: skip
         children.append(lossy)
-        say(_wait_line(lossy, "READY ", config.ready_timeout_s))
+        say(lossy.wait_ready(config.ready_timeout_s))
         sitl = Child.start("sitl", ["sitl", "--api", f"127.0.0.1:{listen}", "--gcs", "none",
                                     "--api-local-port", "0", "--bind", "127.0.0.1",
                                     "--speedup", f"{config.speedup:g}"])  # fmt: skip
@@ -186,8 +161,8 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
                    "jitter_ms": config.jitter_ms},  # fmt: skip
         "wall_s": round(wall_s, 1),
         "memory": memory,
-        "proxy": _counts(stopped.get("lossy", "")),
-        "sitl": _counts(stopped.get("sitl", "")),
+        "proxy": counts(stopped.get("lossy", "")),
+        "sitl": counts(stopped.get("sitl", "")),
         "flight": {k: flight.get(k) for k in ("sim_s", "setpoints", "settle_2pct_s",
                                                "settle_band_s", "altitude_error_last_30s_m",
                                                "altitude_error_per_minute_m",
@@ -228,7 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         seed=args.seed)  # fmt: skip
     try:
         report = run(config)
-    except DemoError as exc:
+    except (DemoError, ChildError) as exc:
         print(f"quadlink soak: {exc}", file=sys.stderr)
         return 1
     print(json.dumps(report, indent=2))

@@ -14,7 +14,6 @@ import math  # noqa: E402
 import re  # noqa: E402
 import select  # noqa: E402
 import signal  # noqa: E402
-import socket  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -24,15 +23,10 @@ from pathlib import Path  # noqa: E402
 
 from pymavlink import mavutil  # noqa: E402
 
+from quadlink.io.process import counts, free_udp_port  # noqa: E402, F401 - re-exported for tests
+
 REPO = Path(__file__).resolve().parent.parent
 NAN = math.nan
-
-
-def free_udp_port() -> int:
-    """A port nobody on loopback is bound to right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @dataclass
@@ -184,7 +178,3 @@ def start_lossy(args: Sequence[str], timeout_s: float = 30.0) -> LossyProcess:
     port = int(re.search(r"listen=(\d+)", line).group(1))  # type: ignore[union-attr]
     return LossyProcess(proc, line.strip(), port)
 
-
-def counts(line: str) -> dict[str, float]:
-    """``key=number`` pairs of a READY/STOPPED/STATS line."""
-    return {k: float(v) for k, v in re.findall(r"(\w+)=(-?[\d.]+)(?:\s|$)", line)}

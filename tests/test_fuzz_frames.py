@@ -123,7 +123,7 @@ def test_random_frames_through_the_codec_into_the_handlers_never_break_the_vehic
     assert c.bad_crc > 0 and c.unknown_id > 0 and c.truncated > 0 and c.bad_prefix > 0
     assert "invalid incompat_flags" in c.reasons and len(c.reasons) <= MAX_REASONS  # bounded
     assert all(math.isfinite(v) for v in vehicle.plant.state)
-    assert len(vehicle.params) == 38
+    assert len(vehicle.params) == len(Vehicle().params)  # the table never changes shape
 
 
 def test_hostile_datagrams_on_the_real_socket_leave_the_vehicle_answering_and_unchanged(

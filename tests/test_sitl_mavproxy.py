@@ -126,7 +126,7 @@ def test_mavproxy_sets_up_signing_and_then_commands_signed(vehicle_and_mavproxy)
 
     sitl, mp = vehicle_and_mavproxy
     mp.expect("Detected vehicle 1:1")
-    mp.expect("Received 38 parameters", 30)
+    mp.expect(f"Received {len(Vehicle().params)} parameters", 30)
     mp.send("signing setup quadlink-mavproxy")
     mp.expect("Signing key set")  # the vehicle's STATUSTEXT, signed with the new key
     mp.send("arm throttle")
