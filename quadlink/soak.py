@@ -166,6 +166,7 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
         "flight": {k: flight.get(k) for k in ("sim_s", "setpoints", "settle_2pct_s",
                                                "settle_band_s", "altitude_error_last_30s_m",
                                                "altitude_error_per_minute_m",
+                                               "altitude_in_band_fraction",
                                                "final", "handback", "link")},  # fmt: skip
     }
 

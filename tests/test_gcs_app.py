@@ -433,6 +433,9 @@ def test_signing_gcs_commands_a_signed_vehicle_and_an_unkeyed_one_is_told_why_no
         keyed = signed_rig.app(signing_key=SigningKey.from_passphrase(SIGNING_PASSPHRASE))
         async with keyed.run_test(size=(120, 30)) as pilot:
             await until(pilot, lambda: "signed" in topbar(keyed), 10, "the signed badge")
+            # The badge is the link's; arming needs the vehicle heard (signed heartbeats).
+            await until(pilot, lambda: "POSCTL" in text_of(keyed, StatusPanel), 10,
+                        "the vehicle on a signed link")  # fmt: skip
             await press(pilot, "a", "y")
             await until(pilot, lambda: keyed.current_vehicle().armed, 10, "armed")
             await press(pilot, "3")

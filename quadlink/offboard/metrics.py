@@ -20,6 +20,8 @@ from quadlink.offboard.scenarios import Target
 FIXED_BAND = 0.01
 #: The hold figure looks at the last this many seconds of a flight.
 HOLD_WINDOW_S = 30.0
+#: The hover's altitude band (docs/offboard.md: hover holds within +-5 cm).
+HOVER_BAND_M = 0.05
 
 
 def _percentiles_us(values: Sequence[float]) -> dict[str, float] | None:
@@ -107,6 +109,12 @@ class FlightLog:
             for m in range(1, int(round(sim_s / 60.0)))
             if np.any(minute == m)
         ]
+        # Share of setpoints after the first minute with the altitude within the hover
+        # band: robust to a short excursion (a host stall), unlike the worst per minute.
+        settled = minute >= 1
+        out["altitude_in_band_fraction"] = (
+            round(float(np.mean(abs_err[settled] <= HOVER_BAND_M)), 5) if settled.any() else None
+        )
         out["final"] = {
             "z_m": float(self.z_m[-1]),
             "phi_rad": float(self.phi[-1]),
