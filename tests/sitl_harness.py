@@ -29,6 +29,39 @@ REPO = Path(__file__).resolve().parent.parent
 NAN = math.nan
 
 
+def terminate(proc: subprocess.Popen, timeout_s: float = 10.0) -> str:
+    """SIGTERM a child (SIGKILL if it lingers) and return the rest of its stdout."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return out or ""
+
+
+def watch_mode(link: mavutil.mavfile, timeout_s: float,
+               wanted: Callable[[str], bool]) -> tuple[str, int]:  # fmt: skip
+    """Until a vehicle heartbeat's PX4 mode satisfies ``wanted``: (mode, vehicle time ms
+    of the last ATTITUDE before it); AssertionError on timeout."""
+    from quadlink.mavlink.px4_modes import mode_from_custom_mode
+
+    deadline = time.monotonic() + timeout_s
+    last_ms = 0
+    while time.monotonic() < deadline:
+        msg = link.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.2)
+        if msg is None:
+            continue
+        if msg.get_type() == "ATTITUDE":
+            last_ms = msg.time_boot_ms
+        elif msg.get_srcComponent() == 1:
+            mode = mode_from_custom_mode(msg.custom_mode)
+            if mode is not None and wanted(mode.name):
+                return mode.name, last_ms
+    raise AssertionError("mode never reached")
+
+
 @dataclass
 class SitlProcess:
     proc: subprocess.Popen
@@ -38,14 +71,7 @@ class SitlProcess:
 
     def stop(self, timeout_s: float = 10.0) -> str:
         """SIGTERM, wait, and return everything printed after READY."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        try:
-            out, _ = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            out, _ = self.proc.communicate()
-        self.output.append(out or "")
+        self.output.append(terminate(self.proc, timeout_s))
         return "".join(self.output)
 
     def kill(self) -> None:
@@ -152,14 +178,7 @@ class LossyProcess:
 
     def stop(self, timeout_s: float = 10.0) -> str:
         """SIGTERM and return what it printed after READY (the STOPPED line)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        try:
-            out, _ = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            out, _ = self.proc.communicate()
-        return out or ""
+        return terminate(self.proc, timeout_s)
 
 
 def start_lossy(args: Sequence[str], timeout_s: float = 30.0) -> LossyProcess:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -23,9 +22,8 @@ from sitl_harness import (
     start_lossy,
     start_sitl,
     wait_for,
+    watch_mode,
 )
-
-from quadlink.mavlink.px4_modes import mode_from_custom_mode
 
 
 @dataclass
@@ -91,39 +89,22 @@ def test_hover_holds_its_band_at_10_percent_loss(lossy10: Rig) -> None:
     assert flight["link"]["losses"] == [] and flight["handback"] == "AUTO.LOITER"
 
 
-def _watch(link, timeout_s: float, wanted):  # type: ignore[no-untyped-def]
-    """Until a vehicle heartbeat's mode satisfies ``wanted``: (mode, vehicle time ms)."""
-    deadline = time.monotonic() + timeout_s
-    last_ms = 0
-    while time.monotonic() < deadline:
-        msg = link.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.2)
-        if msg is None:
-            continue
-        if msg.get_type() == "ATTITUDE":
-            last_ms = msg.time_boot_ms
-        elif msg.get_srcComponent() == 1:
-            mode = mode_from_custom_mode(msg.custom_mode)
-            if mode is not None and wanted(mode.name):
-                return mode.name, last_ms
-    raise AssertionError("mode never reached")
-
-
 def test_total_outage_trips_the_failsafe_and_the_program_recovers(clean: Rig) -> None:
     obs = clean.observer
     proc = clean.offboard("--scenario", "hover", "--duration", "40", "--json")
     try:
-        _watch(obs, 30.0, lambda m: m == "OFFBOARD")
+        watch_mode(obs, 30.0, lambda m: m == "OFFBOARD")
         wait_for(obs, "LOCAL_POSITION_NED", 20.0, lambda m: m.z < -2.3)  # type: ignore[arg-type]
         cut_ms = wait_for(obs, "ATTITUDE", 2.0).time_boot_ms  # type: ignore[arg-type]
         clean.proxy.outage(True)
-        mode, at_ms = _watch(obs, 10.0, lambda m: m != "OFFBOARD")
+        mode, at_ms = watch_mode(obs, 10.0, lambda m: m != "OFFBOARD")
         lost_s = (at_ms - cut_ms) / 1000.0
         # COM_OF_LOSS_T (1 s) and the heartbeat that shows it (1 s), simulated time
         assert mode == "AUTO.LOITER" and lost_s < 1.0 + 1.0 + 0.1, (mode, lost_s)
         wait_for(obs, "ATTITUDE", 10.0,
                  lambda m: m.time_boot_ms > at_ms + 3000)  # type: ignore[arg-type]  # fmt: skip
         clean.proxy.outage(False)
-        _, back_ms = _watch(obs, 20.0, lambda m: m == "OFFBOARD")
+        _, back_ms = watch_mode(obs, 20.0, lambda m: m == "OFFBOARD")
         code, flight, err = _finish(proc, 90)
     finally:
         proc.kill()
@@ -144,7 +125,7 @@ def test_total_outage_trips_the_failsafe_and_the_program_recovers(clean: Rig) ->
 def test_a_link_that_never_returns_is_given_up_after_the_recovery_window(clean: Rig) -> None:
     proc = clean.offboard("--scenario", "hover", "--duration", "60", "--recover", "2")
     try:
-        _watch(clean.observer, 30.0, lambda m: m == "OFFBOARD")
+        watch_mode(clean.observer, 30.0, lambda m: m == "OFFBOARD")
         wait_for(clean.observer, "LOCAL_POSITION_NED", 20.0,
                  lambda m: m.z < -2.0)  # type: ignore[arg-type]  # fmt: skip
         clean.proxy.outage(True)
@@ -154,7 +135,7 @@ def test_a_link_that_never_returns_is_given_up_after_the_recovery_window(clean: 
         proc.wait()
     assert code == 1 and "Traceback" not in err
     assert "quadlink offboard: link lost for 2 s: giving up" in err, err
-    mode, _ = _watch(clean.observer, 5.0, lambda m: m != "OFFBOARD")
+    mode, _ = watch_mode(clean.observer, 5.0, lambda m: m != "OFFBOARD")
     assert mode == "AUTO.LOITER", "the vehicle's own failsafe has it"
 
 
@@ -163,7 +144,7 @@ def test_a_pilots_mode_change_still_stops_the_program(clean: Rig) -> None:
     obs = clean.observer
     proc = clean.offboard("--scenario", "hover", "--duration", "60")
     try:
-        _watch(obs, 30.0, lambda m: m == "OFFBOARD")
+        watch_mode(obs, 30.0, lambda m: m == "OFFBOARD")
         wait_for(obs, "LOCAL_POSITION_NED", 20.0, lambda m: m.z < -1.0)  # type: ignore[arg-type]
         obs.mav.command_long_send(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0)  # type: ignore[attr-defined]  # POSCTL
         code, _, err = _finish(proc, 60)
@@ -184,7 +165,7 @@ def test_someone_elses_failsafe_is_not_overridden(gcs_failsafe: Rig) -> None:
     obs = gcs_failsafe.observer
     proc = gcs_failsafe.offboard("--scenario", "hover", "--duration", "60")
     try:
-        _watch(obs, 30.0, lambda m: m == "OFFBOARD")  # (and the observer knows the vehicle)
+        watch_mode(obs, 30.0, lambda m: m == "OFFBOARD")  # (and the observer knows the vehicle)
         obs.mav.heartbeat_send(6, 8, 0, 0, 0)  # type: ignore[attr-defined]  # a GCS, heard once
         code, _, err = _finish(proc, 60)
     finally:

@@ -6,12 +6,19 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from sitl_harness import REPO, SitlProcess, connect, free_udp_port, start_sitl, wait_for
+from sitl_harness import (
+    REPO,
+    SitlProcess,
+    connect,
+    free_udp_port,
+    start_sitl,
+    wait_for,
+    watch_mode,
+)
 
 from quadlink.mavlink.px4_modes import mode_from_custom_mode
 from sitl.paper import VARIANTS, run_variant
@@ -88,23 +95,6 @@ def test_flies_to_waypoints_from_a_file(vehicle, tmp_path: Path) -> None:  # typ
     assert abs(flight["final"]["psi_err_rad"]) < 0.02
 
 
-def _watch_mode(link, timeout_s: float, wanted) -> tuple[str, int]:  # type: ignore[no-untyped-def]
-    """Until a vehicle heartbeat's mode satisfies ``wanted``: (mode, vehicle time ms)."""
-    deadline = time.monotonic() + timeout_s
-    last_ms = 0
-    while time.monotonic() < deadline:
-        msg = link.recv_match(type=["HEARTBEAT", "ATTITUDE"], blocking=True, timeout=0.2)
-        if msg is None:
-            continue
-        if msg.get_type() == "ATTITUDE":
-            last_ms = msg.time_boot_ms
-        elif msg.get_srcComponent() == 1:
-            mode = mode_from_custom_mode(msg.custom_mode)
-            if mode is not None and wanted(mode.name):
-                return mode.name, last_ms
-    raise AssertionError("mode never reached")
-
-
 def test_killing_the_offboard_program_trips_the_failsafe(vehicle) -> None:  # type: ignore[no-untyped-def]
     _, api, gcs = vehicle
     gcs_link = connect(gcs)
@@ -115,7 +105,7 @@ def test_killing_the_offboard_program_trips_the_failsafe(vehicle) -> None:  # ty
         stderr=subprocess.PIPE,
     )
     try:
-        _watch_mode(gcs_link, 20.0, lambda m: m == "OFFBOARD")
+        watch_mode(gcs_link, 20.0, lambda m: m == "OFFBOARD")
         wait_for(gcs_link, "LOCAL_POSITION_NED", 10.0, lambda m: m.z < -1.0)
         last = wait_for(gcs_link, "ATTITUDE", 2.0)
         proc.kill()
@@ -123,7 +113,7 @@ def test_killing_the_offboard_program_trips_the_failsafe(vehicle) -> None:  # ty
     finally:
         proc.kill()
         proc.wait()
-    mode, at_ms = _watch_mode(gcs_link, 5.0, lambda m: m != "OFFBOARD")
+    mode, at_ms = watch_mode(gcs_link, 5.0, lambda m: m != "OFFBOARD")
     assert mode in ("AUTO.LOITER", "AUTO.LAND")
     # COM_OF_LOSS_T is 1 s; the heartbeat that shows the change comes at most 1 s later.
     assert (at_ms - killed_ms) / 1000.0 < 1.0 + 1.0 + 0.1
@@ -136,7 +126,7 @@ def test_ctrl_c_hands_the_vehicle_back_in_hold(vehicle) -> None:  # type: ignore
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)  # fmt: skip
     try:
-        _watch_mode(gcs_link, 20.0, lambda m: m == "OFFBOARD")
+        watch_mode(gcs_link, 20.0, lambda m: m == "OFFBOARD")
         wait_for(gcs_link, "LOCAL_POSITION_NED", 10.0, lambda m: m.z < -1.0)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=15)
@@ -145,7 +135,7 @@ def test_ctrl_c_hands_the_vehicle_back_in_hold(vehicle) -> None:  # type: ignore
         proc.wait()
     assert proc.returncode == 130, err
     assert "handed back in AUTO.LOITER" in err and "Traceback" not in err
-    mode, _ = _watch_mode(gcs_link, 5.0, lambda m: m != "OFFBOARD")
+    mode, _ = watch_mode(gcs_link, 5.0, lambda m: m != "OFFBOARD")
     assert mode == "AUTO.LOITER"
 
 
