@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadlink.control.cascade import tilt_for_acceleration_kernel
 from quadlink.control.hosmc import Hosmc, HosmcGains, hosmc_step
 from quadlink.frames import wrap_angle, wrap_angle_kernel
 from quadlink.jit import kernel
@@ -115,23 +116,6 @@ def track_kernel(
 OUTER_POS_P, OUTER_VEL_P, OUTER_MAX_SPEED, OUTER_MAX_TILT, OUTER_DRAG_X, OUTER_DRAG_Y, OUTER_G = (
     range(7)
 )
-
-
-@kernel
-def tilt_for_acceleration_kernel(
-    ax_m_s2: float, ay_m_s2: float, psi_rad: float, g: float, max_tilt_rad: float
-) -> tuple[float, float]:
-    """``Autopilot.tilt_for_acceleration`` (the equations are documented there)."""
-    cp, sp = math.cos(psi_rad), math.sin(psi_rad)
-    a_fwd = ax_m_s2 * cp + ay_m_s2 * sp
-    a_left = -ax_m_s2 * sp + ay_m_s2 * cp
-    theta = math.atan2(a_fwd, g)
-    phi = math.atan2(-a_left * math.cos(theta), g)
-    tilt = math.hypot(phi, theta)
-    if tilt > max_tilt_rad:
-        phi *= max_tilt_rad / tilt
-        theta *= max_tilt_rad / tilt
-    return phi, theta
 
 
 @kernel
@@ -262,12 +246,8 @@ class Autopilot:
     def tilt_for_acceleration(
         self, ax_m_s2: float, ay_m_s2: float, psi_rad: float
     ) -> tuple[float, float]:
-        """(phi, theta) whose thrust line gives this horizontal acceleration at hover.
-
-        From eq. 2.26, thrust direction (c(phi)s(theta)c(psi) + s(psi)s(phi),
-        c(phi)s(theta)s(psi) - s(phi)c(psi), c(theta)c(phi)): rotate the demand into the
-        heading frame, then theta = atan(a_fwd / g), phi = atan(-a_left c(theta) / g).
-        """
+        """(phi, theta) whose thrust line gives this horizontal acceleration at hover
+        (``quadlink.control.cascade.tilt_for_acceleration_kernel``)."""
         return tilt_for_acceleration_kernel(ax_m_s2, ay_m_s2, psi_rad, self.params.gravity_m_s2,
                                             self._outer.max_tilt_rad)  # fmt: skip
 

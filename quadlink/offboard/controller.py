@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import Literal
 
+from quadlink.control.cascade import tilt_for_acceleration_kernel
 from quadlink.control.hosmc import PAPER_GAINS
 from quadlink.control.supertwisting import SaturationOn, SuperTwisting, SuperTwistingGains
 from quadlink.frames import euler_to_quaternion, wrap_angle
@@ -183,15 +184,8 @@ class OffboardController:
             vn, ve = vn * g.max_speed_m_s / speed, ve * g.max_speed_m_s / speed
         an = g.vel_p_per_s * (vn - est.v_north_m_s)
         ae = g.vel_p_per_s * (ve - est.v_east_m_s)
-        # Into the heading frame; NED/FRD: nose down (negative pitch) to go forward,
-        # right wing down (positive roll) to go right.
-        cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
-        a_fwd = an * cy + ae * sy
-        a_right = -an * sy + ae * cy
+        # The SITL's own tilt equation, in the paper's frame: NED -> NWU is west = -east
+        # and psi = -yaw; back to FRD, roll is shared and pitch negated (quadlink/frames.py).
         gravity = self.vehicle.gravity_m_s2
-        pitch = -math.atan2(a_fwd, gravity)
-        roll = math.atan2(a_right * math.cos(pitch), gravity)
-        tilt = math.hypot(roll, pitch)
-        if tilt > g.max_tilt_rad:
-            roll, pitch = roll * g.max_tilt_rad / tilt, pitch * g.max_tilt_rad / tilt
-        return roll, pitch
+        phi, theta = tilt_for_acceleration_kernel(an, -ae, -est.yaw_rad, gravity, g.max_tilt_rad)
+        return phi, -theta
