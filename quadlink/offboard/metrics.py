@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -62,7 +61,7 @@ class FlightLog:
 
     def record(self, t_s: float, est: Estimate, target: Target, sp: Setpoint, sent_s: float,
                arrived_s: float, stamp_ms: int, offset_ns: float | None,
-               rtt_ns: float) -> None:  # fmt: skip
+               rtt_ns: float, now_ns: int) -> None:  # fmt: skip
         phi, theta, psi = euler_ned_to_nwu(est.roll_rad, est.pitch_rad, est.yaw_rad)
         self.t_s.append(t_s)
         self.z_m.append(-est.down_m)
@@ -74,7 +73,7 @@ class FlightLog:
         self.send_wall_s.append(sent_s)
         self.controller_s.append(sent_s - arrived_s)
         if offset_ns is not None:
-            at_vehicle_ns = time.monotonic_ns() + offset_ns + rtt_ns / 2
+            at_vehicle_ns = now_ns + offset_ns + rtt_ns / 2
             self.end_to_end_s.append((at_vehicle_ns - stamp_ms * 1e6) * 1e-9)
 
     def summary(self, *, lockstep: bool) -> dict[str, Any]:

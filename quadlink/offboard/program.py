@@ -91,7 +91,7 @@ class ProgramConfig:
 
 @dataclass(slots=True)
 class Telemetry:
-    """The latest of each message the loop needs, with when it arrived (wall, perf_counter)."""
+    """The latest of each message the loop needs, with when it arrived (program clock, s)."""
 
     attitude: Any = None
     position: Any = None
@@ -99,7 +99,7 @@ class Telemetry:
     landed_state: int = M.MAV_LANDED_STATE_UNDEFINED
     arrived_s: float = 0.0
     timesync_offset_ns: float | None = None
-    """vehicle clock - our clock (monotonic) at the shortest TIMESYNC round trip yet."""
+    """vehicle clock - our clock at the shortest TIMESYNC round trip yet."""
     timesync_rtt_ns: float = math.inf
     acks: dict[int, int] = field(default_factory=dict)
     params: dict[str, float] = field(default_factory=dict)
@@ -138,8 +138,13 @@ class OffboardProgram:
         config: ProgramConfig,
         *,
         log: Callable[[str], None] = lambda line: print(line, file=sys.stderr),
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.conn = conn
+        self.clock = clock
+        """Seconds on the program's clock: every timeout, loss rule and retry reads it.
+        The wall clock by default; an in-process test rig passes simulated time, so the
+        same rules are judged deterministically whatever the host is doing."""
         self.config = config
         self.say = log
         self.tm = Telemetry()
@@ -151,7 +156,7 @@ class OffboardProgram:
         self._keepalive_stamp_ms = -1
         self._start_ms = 0
         self._lost_since: float | None = None
-        """Wall time (perf_counter) the current link loss began, None while the link is up."""
+        """Program-clock time the current link loss began, None while the link is up."""
         self._loss_seen_s = -math.inf
         """When our last telemetry gap ended (or now, while one lasts): a failsafe soon
         after it is ours."""
@@ -180,7 +185,7 @@ class OffboardProgram:
             return
         kind = msg.get_type()
         tm = self.tm
-        now = time.perf_counter()
+        now = self.clock()
         if kind == "ATTITUDE":
             tm.attitude, tm.arrived_s = msg, now
         elif kind == "LOCAL_POSITION_NED":
@@ -194,7 +199,7 @@ class OffboardProgram:
         elif kind == "PARAM_VALUE":
             tm.params[msg.param_id] = msg.param_value
         elif kind == "TIMESYNC" and msg.tc1 != 0:
-            ours = time.monotonic_ns()
+            ours = int(self.clock() * 1e9)
             rtt = ours - msg.ts1
             if 0 < rtt <= tm.timesync_rtt_ns:  # NTP's rule: the shortest trip is truest
                 tm.timesync_rtt_ns = rtt
@@ -211,8 +216,8 @@ class OffboardProgram:
             self.tm.acks.pop(command, None)
             self.conn.mav.command_long_send(self.conn.target_system, self.conn.target_component,
                                             command, attempt, *values)  # fmt: skip
-            deadline = time.monotonic() + COMMAND_TIMEOUT_S
-            while time.monotonic() < deadline:
+            deadline = self.clock() + COMMAND_TIMEOUT_S
+            while self.clock() < deadline:
                 if keep_streaming:
                     self._keep_alive()
                 self.pump(0.02)
@@ -238,8 +243,8 @@ class OffboardProgram:
             raise FlightError(f"vehicle refused to arm (result {result})")
 
     def _await(self, condition: Callable[[], bool], what: str, keep_streaming: bool) -> None:
-        deadline = time.monotonic() + 3.0  # three heartbeats
-        while time.monotonic() < deadline:
+        deadline = self.clock() + 3.0  # three heartbeats
+        while self.clock() < deadline:
             if condition():
                 return
             if keep_streaming:
@@ -256,8 +261,8 @@ class OffboardProgram:
         self.tm.params.pop(name, None)
         self.conn.mav.param_request_read_send(self.conn.target_system, self.conn.target_component,
                                               name.encode(), -1)  # fmt: skip
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and name not in self.tm.params:
+        deadline = self.clock() + timeout_s
+        while self.clock() < deadline and name not in self.tm.params:
             self.pump(0.05)
         return self.tm.params.get(name)
 
@@ -275,7 +280,7 @@ class OffboardProgram:
         vehicle every setpoint is a step, so resend only once the last step's telemetry
         is in (or after 0.2 s, for a lost datagram): a flood would queue seconds of stale
         setpoints in front of the real ones."""
-        now = time.perf_counter()
+        now = self.clock()
         stamp = self.tm.stamp_ms if self.tm.attitude and self.tm.position else -1
         if self.config.lockstep:
             if stamp <= self._keepalive_stamp_ms and now - self._keepalive_wall_s < 0.2:
@@ -302,7 +307,8 @@ class OffboardProgram:
 
     def connect(self) -> None:
         hb = self.conn.wait_vehicle(self.config.heartbeat_timeout_s,
-                                    system_id=self.config.target_system)  # fmt: skip
+                                    system_id=self.config.target_system,
+                                    clock=self.clock)  # fmt: skip
         self.tm.heartbeat = hb
         self.say(f"vehicle {self.conn.target_system} found: {self.tm.mode}")
         if self.conn.vehicle_signs and self.conn.signing is None:
@@ -346,9 +352,9 @@ class OffboardProgram:
         return {**self.flight.summary(lockstep=self.config.lockstep), "link": self.link_summary()}
 
     def _wait_estimate(self, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
+        deadline = self.clock() + timeout_s
         while self.tm.attitude is None or self.tm.position is None:
-            if time.monotonic() > deadline:
+            if self.clock() > deadline:
                 raise FlightError("vehicle sends no ATTITUDE/LOCAL_POSITION_NED (no position?)")
             if self.config.lockstep:
                 self._keep_alive()
@@ -358,9 +364,9 @@ class OffboardProgram:
         """Stream setpoints for PRE_STREAM_S of *vehicle* time, one per telemetry update,
         so a lockstep vehicle does not race ahead (and auto-disarm) while we warm up."""
         start_ms = self.tm.stamp_ms
-        wall_deadline = time.monotonic() + 5.0
+        wall_deadline = self.clock() + 5.0
         while self.tm.stamp_ms - start_ms < PRE_STREAM_S * 1000.0:
-            if time.monotonic() > wall_deadline:
+            if self.clock() > wall_deadline:
                 raise FlightError("vehicle time does not advance while setpoints stream")
             self._keep_alive()
             self.pump(1.0 / self.config.rate_hz)
@@ -373,7 +379,7 @@ class OffboardProgram:
         used_ms = -1
         used_att_ms = used_pos_ms = -1
         period_ms = 1000.0 / cfg.rate_hz
-        wall_start = time.perf_counter()
+        wall_start = self.clock()
         self._timesync()
         on_ground_since: float | None = None
         armed_seen = False
@@ -420,9 +426,10 @@ class OffboardProgram:
             target = cfg.scenario.target(t_s)
             sp = ctrl.update(est, target, min(max(dt, 1e-4), 0.1))
             self._send(sp, used_ms)
-            sent = time.perf_counter()
+            sent = self.clock()
             self.flight.record(t_s, est, target, sp, sent, tm.arrived_s, used_ms,
-                               tm.timesync_offset_ns, tm.timesync_rtt_ns)  # fmt: skip
+                               tm.timesync_offset_ns, tm.timesync_rtt_ns,
+                               int(sent * 1e9))  # fmt: skip
             if target.land:
                 near = tm.landed_state == M.MAV_LANDED_STATE_ON_GROUND or (
                     -est.down_m < GROUND_ALTITUDE_M and abs(est.v_down_m_s) < GROUND_SPEED_M_S
@@ -434,13 +441,13 @@ class OffboardProgram:
                     break
             if int(t_s) != int(t_s - dt):
                 self._timesync()
-        self.flight.wall_s = time.perf_counter() - wall_start
+        self.flight.wall_s = self.clock() - wall_start
 
     # --- link loss and recovery ----------------------------------------------------------
 
     def _watch_link(self, t_s: float) -> None:
         """Report a link that went silent for ``link_timeout_s``; give up after ``recover_s``."""
-        cfg, now = self.config, time.perf_counter()
+        cfg, now = self.config, self.clock()
         silent_s = now - self.tm.arrived_s
         if silent_s > GAP_S:
             self._loss_seen_s = now
@@ -459,7 +466,7 @@ class OffboardProgram:
 
     def _link_back(self, t_s: float) -> None:
         assert self._lost_since is not None
-        now = time.perf_counter()
+        now = self.clock()
         lost_s = now - self._lost_since
         self.link_losses[-1]["lost_s"] = round(lost_s, 3)
         self._lost_since = None
@@ -470,7 +477,7 @@ class OffboardProgram:
         """The vehicle left OFFBOARD for a failsafe (heartbeat CRITICAL) after our link was
         lost, and the recovery window is still open: then we may take it back. A mode a
         pilot picked (not CRITICAL), or a failsafe with our link fine, stops us instead."""
-        hb, now = self.tm.heartbeat, time.perf_counter()
+        hb, now = self.tm.heartbeat, self.clock()
         if hb is None or hb.system_status != M.MAV_STATE_CRITICAL or self.config.recover_s <= 0:
             return False
         if self._failsafe_since is None:
@@ -487,7 +494,7 @@ class OffboardProgram:
     def _reenter_offboard(self, t_s: float) -> None:
         """One attempt (at most every REENTRY_INTERVAL_S) to switch back to OFFBOARD, with
         setpoints streaming; a refusal or no answer is reported and tried again later."""
-        now = time.perf_counter()
+        now = self.clock()
         if now < self._next_reentry_s:
             self._keep_alive()
             return
@@ -506,7 +513,7 @@ class OffboardProgram:
         return {"losses": self.link_losses, "offboard_reentries": self.offboard_reentries}
 
     def _timesync(self) -> None:
-        self.conn.mav.timesync_send(0, time.monotonic_ns())
+        self.conn.mav.timesync_send(0, int(self.clock() * 1e9))
 
     def hand_back(self) -> None:
         """Never leave the vehicle armed in OFFBOARD with setpoints stopped: Land if it is

@@ -19,7 +19,7 @@ from quadlink.logs.replay import ReplayConfig, Replayer
 from quadlink.logs.tlogfile import TlogError, read_tlog
 from quadlink.mavlink.tlog import TlogWriter
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 T0 = 1_700_000_000.0
 
 

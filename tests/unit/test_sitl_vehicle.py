@@ -380,7 +380,7 @@ def test_the_core_stays_sans_io() -> None:
     import ast
     from pathlib import Path
 
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     forbidden = {"socket", "asyncio", "threading", "time", "select", "selectors", "signal"}
     for rel in ("sitl/vehicle.py", "sitl/messages.py", "sitl/autopilot.py", "sitl/parameters.py",
                 "sitl/telemetry.py", "quadlink/mavlink/codec.py",

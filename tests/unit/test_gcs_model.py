@@ -16,7 +16,7 @@ from gcs.model import Fleet
 from quadlink.mavlink.params import decode_param_value, encode_param_value
 from quadlink.mavlink.tlog import TlogWriter
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _codec(sysid: int = 1, compid: int = 1) -> mavlink2.MAVLink:

@@ -24,7 +24,7 @@ from sitl_harness import free_udp_port
 
 from gcs.app import GcsConfig, make_app
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = float(os.environ.get("QUADLINK_GCS_LOAD_HZ", "1000"))
 MEASURE_S = 6.0
 

@@ -21,7 +21,7 @@ import pytest
 
 from quadlink.logs.tlogfile import read_tlog
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _marked(marker: str) -> list[int]:

@@ -20,7 +20,7 @@ import pytest
 
 from quadlink.cli import SUBCOMMANDS
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 #: Commands the docs may show that are not quadlink's: run (or not) elsewhere.
 KNOWN_TOOLS = {"mavproxy.py", "ip", ".", "source", "export", "cd", "pip", "python", "python3"}
