@@ -73,8 +73,8 @@ class SimLink:
         self,
         vehicle: Vehicle,
         *,
-        up: LinkFaults = LinkFaults(),
-        down: LinkFaults = LinkFaults(),
+        up: LinkFaults | None = None,
+        down: LinkFaults | None = None,
         seed: int = 1,
         link_name: str = "api",
         source_system: int = 245,
@@ -82,8 +82,8 @@ class SimLink:
     ) -> None:
         self.vehicle = vehicle
         self.link_name = link_name
-        self.up = FaultyChannel(up, seed=f"{seed}-up")
-        self.down = FaultyChannel(down, seed=f"{seed}-down")
+        self.up = FaultyChannel(up or LinkFaults(), seed=f"{seed}-up")
+        self.down = FaultyChannel(down or LinkFaults(), seed=f"{seed}-down")
         self.vehicle_codec = MavlinkCodec(vehicle.config.system_id, vehicle.config.component_id)
         self.other_links: dict[str, MavlinkCodec] = {}
         self.observers: dict[str, Observer] = {}
@@ -194,17 +194,17 @@ class SimLink:
 
 
 def make_vehicle(params: dict[str, float] | None = None,
-                 config: VehicleConfig = VehicleConfig()) -> Vehicle:  # fmt: skip
+                 config: VehicleConfig | None = None) -> Vehicle:  # fmt: skip
     """A vehicle at rest at home with ``DEFAULT_PARAMS`` and ``params`` set."""
-    vehicle = Vehicle(config)
+    vehicle = Vehicle(config or VehicleConfig())
     for name, value in {**DEFAULT_PARAMS, **(params or {})}.items():
         vehicle.params.set(name, value)
     return vehicle
 
 
 def heartbeat_gcs() -> Any:
-    return mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_GCS,
-                                              mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)  # fmt: skip
+    return mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
 
 
 def lines_starting(lines: Iterable[str], prefix: str) -> list[str]:

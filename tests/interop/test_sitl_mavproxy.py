@@ -20,14 +20,15 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from interop_peers import require
 from sitl_harness import SitlProcess, free_udp_port, start_sitl
 
 from sitl.vehicle import Vehicle
 
-pytest.importorskip("MAVProxy", reason="MAVProxy not installed (pip install --no-deps MAVProxy)")
-pytest.importorskip("serial", reason="MAVProxy needs pyserial")
+require("MAVProxy", "pip install --no-deps MAVProxy==1.8.75")
+require("serial", "pip install pyserial (MAVProxy's one runtime need besides pymavlink)")
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = pytest.mark.timeout(300)
 
 
 class Console:
@@ -49,18 +50,28 @@ class Console:
         self.proc.stdin.write(line + "\n")
         self.proc.stdin.flush()
 
-    def expect(self, needle: str, timeout_s: float = 20.0) -> None:
-        """Wait until ``needle`` shows up in output not yet consumed by an earlier expect."""
+    def expect(self, needle: str, timeout_s: float = 60.0) -> None:
+        """Wait until ``needle`` shows up in output not yet consumed by an earlier expect.
+
+        Timeouts are for a stuck run, not a pace: MAVProxy's start-up alone takes 10-20 s
+        of wall time with another job on the machine."""
+        self.expect_all([needle], timeout_s)
+
+    def expect_all(self, needles: list[str], timeout_s: float = 60.0) -> None:
+        """Wait until every one of ``needles`` shows up, in any order (a STATUSTEXT and
+        the heartbeat showing the same change come from different streams)."""
         deadline = time.monotonic() + timeout_s
-        while needle not in self.text:
+        while not all(needle in self.text for needle in needles):
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise AssertionError(f"MAVProxy never printed {needle!r}; got:\n{self.text}")
+                missing = [needle for needle in needles if needle not in self.text]
+                raise AssertionError(f"MAVProxy never printed {missing!r}; got:\n{self.text}")
             try:
                 self.text += self._lines.get(timeout=min(remaining, 0.5))
             except queue.Empty:
                 pass
-        self.text = self.text[self.text.index(needle) + len(needle) :]
+        end = max(self.text.index(needle) + len(needle) for needle in needles)
+        self.text = self.text[end:]
 
     def poll(self, command: str, needle: str, tries: int = 20) -> None:
         """Repeat ``command`` once a second until its output contains ``needle``."""
@@ -98,25 +109,21 @@ def test_mavproxy_connects_arms_takes_off_sets_params_and_lands(vehicle_and_mavp
     _, mp = vehicle_and_mavproxy
     mp.expect("Detected vehicle 1:1")
     mp.expect("Mode POSCTL")  # decoded from PX4 custom_mode by pymavlink
-    mp.expect(f"Received {len(Vehicle().params)} parameters", 30)
+    mp.expect(f"Received {len(Vehicle().params)} parameters", 90)
     mp.send("param set MIS_TAKEOFF_ALT 4")
     mp.poll("param show MIS_TAKEOFF_ALT", "MIS_TAKEOFF_ALT  4.0")  # after the echo
     mp.send("long DO_SET_MODE 1 4 2")  # AUTO.TAKEOFF
-    mp.expect("DO_SET_MODE: ACCEPTED")
-    mp.expect("Mode TAKEOFF")
+    mp.expect_all(["DO_SET_MODE: ACCEPTED", "Mode TAKEOFF"])
     mp.send("arm throttle")
-    mp.expect("COMPONENT_ARM_DISARM: ACCEPTED")
-    mp.expect("ARMED")
-    mp.expect("Takeoff complete", 30)
-    mp.expect("Mode LOITER")
+    mp.expect_all(["COMPONENT_ARM_DISARM: ACCEPTED", "ARMED"])
+    mp.expect_all(["Takeoff complete", "Mode LOITER"], 90)
     mp.send("status GLOBAL_POSITION_INT")
     mp.expect("relative_alt : ")
     relative_alt_mm = int(mp.text.split(",", 1)[0])
     assert relative_alt_mm == pytest.approx(4000, abs=250)
     mp.send("long DO_SET_MODE 1 4 6")  # AUTO.LAND
     mp.expect("Mode LAND")
-    mp.expect("Disarmed by landing", 60)
-    mp.expect("DISARMED")
+    mp.expect_all(["Disarmed by landing", "DISARMED"], 120)
 
 
 def test_mavproxy_sets_up_signing_and_then_commands_signed(vehicle_and_mavproxy) -> None:  # noqa: ANN001
@@ -126,12 +133,11 @@ def test_mavproxy_sets_up_signing_and_then_commands_signed(vehicle_and_mavproxy)
 
     sitl, mp = vehicle_and_mavproxy
     mp.expect("Detected vehicle 1:1")
-    mp.expect(f"Received {len(Vehicle().params)} parameters", 30)
+    mp.expect(f"Received {len(Vehicle().params)} parameters", 90)
     mp.send("signing setup quadlink-mavproxy")
     mp.expect("Signing key set")  # the vehicle's STATUSTEXT, signed with the new key
     mp.send("arm throttle")
-    mp.expect("COMPONENT_ARM_DISARM: ACCEPTED")
-    mp.expect("ARMED")
+    mp.expect_all(["COMPONENT_ARM_DISARM: ACCEPTED", "ARMED"])
     stopped = next(line for line in sitl.stop().splitlines() if line.startswith("STOPPED"))
     fields = dict(item.split("=", 1) for item in stopped.split()[1:])
     assert fields["signing"] == "on"

@@ -13,9 +13,10 @@ import time
 from collections.abc import Awaitable, Callable
 
 import pytest
+from interop_peers import require
 from sitl_harness import free_udp_port, start_sitl
 
-pytest.importorskip("mavsdk.asyncio", reason="MAVSDK >= 4 (pip install mavsdk) not installed")
+require("mavsdk.asyncio", "pip install 'mavsdk>=4.1' (the test extra has it)")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync  # noqa: E402

@@ -75,7 +75,12 @@ def fast_rig() -> Iterator[Rig]:
 
 
 async def until(pilot: object, cond: Callable[[], object], timeout_s: float, what: str) -> None:
-    """Let the app run until ``cond()`` holds; fail with ``what`` after ``timeout_s``."""
+    """Let the app run until ``cond()`` holds; fail with ``what`` after ``timeout_s``.
+
+    The timeout is what the step takes on an idle machine; with a core busy elsewhere the
+    app, its reader thread and the SITL share what is left, so each wait is given three
+    times that (at least 10 s). A passing run never waits that long: only a stuck one."""
+    timeout_s = max(3.0 * timeout_s, 10.0)
     deadline = time.monotonic() + timeout_s
     while not cond():
         if time.monotonic() > deadline:
@@ -126,7 +131,8 @@ def test_dashboard_shows_mode_and_altitude_then_arm_and_takeoff(fast_rig: Rig) -
             assert "DISARMED" in text_of(app, StatusPanel)
             assert re.search(r"Alt\s+0\.\d\d m", text_of(app, PositionPanel))
             await press(pilot, "a")
-            assert isinstance(app.screen, ConfirmScreen)  # a confirmation first
+            await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 10,
+                        "a confirmation first")  # fmt: skip
             assert not app.current_vehicle().commands  # nothing sent yet
             await press(pilot, "y")
             await until(pilot, lambda: app.current_vehicle().armed, 5, "armed in heartbeat")
@@ -154,7 +160,7 @@ def test_dashboard_shows_mode_and_altitude_then_arm_and_takeoff(fast_rig: Rig) -
             await press(pilot, "4")
             log = app.main.query_one(MessagesView)
             await until(pilot, lambda: any("Disarmed by landing" in line.text
-                                           for line in log.lines), 2, "log line")  # fmt: skip
+                                           for line in log.lines), 10, "log line")  # fmt: skip
 
     asyncio.run(body())
 
@@ -176,10 +182,11 @@ def test_parameter_edit_reaches_the_vehicle(rig: Rig) -> None:
             )
             await press(pilot, "5", "slash")  # as a user would: tab 5, / to filter
             await press(pilot, *"takeoff", "enter")  # filter, then Enter moves to the table
-            assert app.focused is app.query_one("#param-table")
+            await until(pilot, lambda: app.focused is app.query_one("#param-table"), 10,
+                        "the table focused")  # fmt: skip
             await until(pilot, lambda: app.query_one("#param-table").row_count == 1, 2, "filter")
             await press(pilot, "enter")  # edit the highlighted row
-            await until(pilot, lambda: app.screen.query("#answer"), 2, "edit dialog")
+            await until(pilot, lambda: app.screen.query("#answer"), 10, "edit dialog")
             answer = app.screen.query_one("#answer")
             answer.value = ""
             await press(pilot, *"4.25", "enter")
@@ -271,7 +278,7 @@ def test_main_screen_snapshot_at_80x24_and_200x50(rig: Rig, tmp_path: Path) -> N
         async with app.run_test(size=size) as pilot:
             await until(pilot, lambda: "POSCTL" in text_of(app, StatusPanel), 10, "POSCTL")
             await until(
-                pilot, lambda: "M4" in str(app.query_one("#p-rotors").render()), 5, "rotors"
+                pilot, lambda: "M4" in str(app.query_one("#p-rotors").render()), 15, "rotors"
             )
             wide = size[0] >= 150
 
@@ -363,7 +370,7 @@ def test_two_vehicles_switch_and_commands_reach_only_the_shown_one(two_vehicles:
             one, two = app.fleet.vehicles()
             assert app.current_vehicle() is one  # the first listed, until the user picks
             await press(pilot, "v")
-            assert app.current_vehicle() is two
+            await until(pilot, lambda: app.current_vehicle() is two, 10, "vehicle 2 shown")
             await until(
                 pilot,
                 lambda: "[2]" in str(app.main.query_one("#topbar").render()),

@@ -7,9 +7,9 @@ import asyncio
 from collections.abc import Iterator
 
 import pytest
+from gcs_frames import _codec, _heartbeat
 from sitl_harness import LossyProcess, free_udp_port, start_lossy, start_sitl
 from test_gcs_app import text_of, until
-from test_gcs_model import _codec, _heartbeat
 
 from gcs.app import GcsApp, GcsConfig, make_app
 from gcs.model import LINK_LOST_S, LINK_REGAINED_SHOW_S, Fleet

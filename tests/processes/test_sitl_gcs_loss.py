@@ -7,7 +7,7 @@ import time
 
 import pytest
 from sitl_harness import connect, free_udp_port, start_lossy, start_sitl, wait_for
-from test_sitl_vehicle import Client
+from vehicle_client import Client
 
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import mavlink2 as M

@@ -146,23 +146,51 @@ def test_bad_datagrams_are_counted_and_dropped(gcs_port: int) -> None:
         proc.kill()
 
 
-def test_offboard_over_udp_and_failsafe(sitl: SitlProcess, gcs_port: int) -> None:
-    conn = connect(gcs_port)
-    conn.wait_heartbeat(timeout=10)
-    assert set_mode(conn, modes.OFFBOARD) == M.MAV_RESULT_DENIED  # no setpoint yet
-    hover = 4.905 / 11.78  # MPC_THR_HOVER of the paper's vehicle (mass g / max thrust)
-    conn.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, hover * 1.15)
-    assert set_mode(conn, modes.OFFBOARD) == M.MAV_RESULT_ACCEPTED
-    assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
-    t_end = time.monotonic() + 1.0
-    while time.monotonic() < t_end:  # 20 Hz of simulated time
-        conn.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, hover * 1.15)
-        time.sleep(0.05 / SPEEDUP)
-    wait_for(conn, "LOCAL_POSITION_NED", 5, lambda m: m.z < -0.3)  # climbing (NED up is -z)
-    text = wait_for(conn, "STATUSTEXT", 5, lambda m: "Failsafe" in m.text)
-    assert "Hold" in text.text
-    hb = wait_for(conn, "HEARTBEAT", 5, lambda m: m.custom_mode == modes.AUTO_LOITER.custom_mode)
-    assert hb.system_status == M.MAV_STATE_CRITICAL
+def test_offboard_over_udp_and_failsafe(gcs_port: int) -> None:
+    """OFFBOARD over real UDP, then the offboard-loss failsafe on the vehicle's own clock:
+    a lockstep vehicle steps once per setpoint while they stream, and by
+    MAV_CMD_LOCKSTEP_STEP after they stop, so no host stall can cut the stream early."""
+    proc = start_sitl(["--gcs", f"127.0.0.1:{gcs_port}", "--gcs-local-port", "0",
+                       "--api", "none", "--lockstep"])  # fmt: skip
+    try:
+        conn = connect(gcs_port)
+        conn.wait_heartbeat(timeout=10)
+        assert set_mode(conn, modes.OFFBOARD) == M.MAV_RESULT_DENIED  # no setpoint yet
+        hover = 4.905 / 11.78  # MPC_THR_HOVER of the paper's vehicle (mass g / max thrust)
+        climb = [1, 0, 0, 0], 0, 0, 0, hover * 1.15
+        conn.mav.set_attitude_target_send(0, 1, 1, 0b111, *climb)
+        assert set_mode(conn, modes.OFFBOARD) == M.MAV_RESULT_ACCEPTED
+        assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                       4000) == 0  # fmt: skip
+        z = 0.0
+        for _ in range(2000):  # 4 ms a setpoint: up to 8 simulated seconds
+            conn.mav.set_attitude_target_send(0, 1, 1, 0b111, *climb)
+            z = wait_for(conn, "LOCAL_POSITION_NED", 5).z
+            if z < -0.3:  # climbing (NED up is -z)
+                break
+        assert z < -0.3, z
+        last_ms = conn.messages["LOCAL_POSITION_NED"].time_boot_ms
+        # setpoints stop: COM_OF_LOSS_T (1 s) later the vehicle holds. 2 s in steps of
+        # 0.1 s (a long step's telemetry burst could overflow this client's socket buffer);
+        # everything a step sent comes before its ACK.
+        seen = []
+        for _ in range(20):
+            conn.mav.command_long_send(1, 1, M.MAV_CMD_USER_1, 0, 0.1, 0, 0, 0, 0, 0, 0)
+            while True:
+                msg = conn.recv_match(blocking=True, timeout=5)
+                assert msg is not None, "a step was never acknowledged"
+                seen.append(msg)
+                if msg.get_type() == "COMMAND_ACK" and msg.command == M.MAV_CMD_USER_1:
+                    break
+        texts = [m.text for m in seen if m.get_type() == "STATUSTEXT" and "Failsafe" in m.text]
+        assert texts and "Hold" in texts[0], texts
+        holds = [m for m in seen if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1
+                 and m.custom_mode == modes.AUTO_LOITER.custom_mode]  # fmt: skip
+        assert holds and holds[0].system_status == M.MAV_STATE_CRITICAL
+        assert conn.messages["LOCAL_POSITION_NED"].time_boot_ms - last_ms == 2000
+    finally:
+        proc.kill()
 
 
 def test_lockstep_steps_only_on_setpoints(gcs_port: int) -> None:

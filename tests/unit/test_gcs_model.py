@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from gcs_frames import _codec, _heartbeat, _wire
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -17,31 +18,6 @@ from quadlink.mavlink.params import decode_param_value, encode_param_value
 from quadlink.mavlink.tlog import TlogWriter
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _codec(sysid: int = 1, compid: int = 1) -> mavlink2.MAVLink:
-    return mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-
-
-def _wire(mav: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> mavlink2.MAVLink_message:
-    """Pack and parse back, so seq/src come from a real frame."""
-    buf = msg.pack(mav)
-    mav.seq = (mav.seq + 1) % 256
-    return _codec(99, 99).parse_char(buf)
-
-
-def _heartbeat(mav: mavlink2.MAVLink, custom_mode: int = 0x00030000, armed: bool = False):
-    base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (128 if armed else 0)
-    return _wire(
-        mav,
-        mav.heartbeat_encode(
-            mavlink2.MAV_TYPE_QUADROTOR,
-            mavlink2.MAV_AUTOPILOT_PX4,
-            base,
-            custom_mode,
-            mavlink2.MAV_STATE_STANDBY,
-        ),
-    )
 
 
 def test_heartbeat_mode_armed_and_vehicle_list() -> None:

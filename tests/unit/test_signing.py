@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from interop_peers import require
 
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
@@ -50,7 +51,8 @@ def _codec(session: SigningSession | None, sysid: int = 255, compid: int = 190) 
 
 def test_key_is_sha256_of_the_passphrase_as_mavproxy_derives_it() -> None:
     assert KEY.secret == hashlib.sha256(b"correct horse battery staple").digest()
-    mavproxy = pytest.importorskip("MAVProxy.modules.mavproxy_signing")
+    mavproxy = require("MAVProxy.modules.mavproxy_signing",
+                       "pip install --no-deps MAVProxy==1.8.75")  # fmt: skip
     derived = mavproxy.SigningModule.passphrase_to_key(None, "correct horse battery staple")
     assert derived == KEY.secret
     assert "correct" not in repr(KEY) and KEY.secret.hex() not in repr(KEY)
