@@ -353,4 +353,6 @@ def test_signing_bridge_signs_json_commands_and_never_forwards_a_key() -> None:
     assert status == 0, err
     assert "3 SETUP_SIGNING dropped" in err, err
     stopped = next(line for line in sitl_out.splitlines() if line.startswith("STOPPED"))
-    assert "unsigned_rejected=0" not in stopped  # the unsigned raw ARMs reached it, refused
+    fields = dict(item.split("=", 1) for item in stopped.split()[1:] if "=" in item)
+    # the unsigned raw ARMs reached it and were refused
+    assert int(fields["unsigned_rejected"]) > 0, stopped

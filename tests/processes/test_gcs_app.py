@@ -434,7 +434,10 @@ def test_signing_gcs_commands_a_signed_vehicle_and_an_unkeyed_one_is_told_why_no
             await until(pilot, lambda: "vehicle signs: no key" in topbar(unkeyed), 10,
                         "the unkeyed GCS warns")  # fmt: skip
             await press(pilot, "a", "y")
-            arm = [c for c in unkeyed.current_vehicle().commands if c.label == "ARM"]
+            vehicle = unkeyed.current_vehicle()
+            await until(pilot, lambda: any(c.label == "ARM" for c in vehicle.commands), 5,
+                        "ARM sent")  # fmt: skip
+            arm = [c for c in vehicle.commands if c.label == "ARM"]
             await until(pilot, lambda: arm[0].result == "no answer", 15, "ARM unanswered")
             assert not unkeyed.current_vehicle().armed
         keyed = signed_rig.app(signing_key=SigningKey.from_passphrase(SIGNING_PASSPHRASE))
@@ -449,5 +452,53 @@ def test_signing_gcs_commands_a_signed_vehicle_and_an_unkeyed_one_is_told_why_no
             summary = keyed.main.query_one("#link-summary", Static)
             await until(pilot, lambda: "signed ok, 0 refused" in str(summary.render()), 5,
                         "signing stats")  # fmt: skip
+
+    asyncio.run(body())
+
+
+def test_keys_disarm_mode_hold_tabs_and_quit(fast_rig: Rig) -> None:
+    """The footer's keys a pilot uses besides arm/takeoff/land: d (asks; n keeps it armed),
+    m (the mode picker), h (Hold), 1-4 (tabs), q (quit). Each is checked against the
+    vehicle's own heartbeats on the independent observer link."""
+    from textual.widgets import OptionList, TabbedContent
+
+    from gcs.widgets.dialogs import PickScreen
+
+    def vehicle_armed() -> bool:
+        return bool(fresh(fast_rig.observer, "HEARTBEAT").base_mode & 128)  # type: ignore[attr-defined]
+
+    async def body() -> None:
+        app = fast_rig.app()
+        async with app.run_test(size=(80, 24)) as pilot:
+            await until(pilot, lambda: "POSCTL" in text_of(app, StatusPanel), 10, "POSCTL")
+            tabs = app.main.query_one(TabbedContent)
+            # (5, Params, is tested with its filter above: its table takes the digit keys)
+            for key, tab in (("2", "plots"), ("3", "link"), ("4", "msgs"), ("1", "dash")):
+                await press(pilot, key)
+                await until(pilot, lambda t=tab: tabs.active == t, 5, f"tab {tab}")
+            await press(pilot, "a", "y")
+            await until(pilot, lambda: app.current_vehicle().armed, 5, "armed")
+            await press(pilot, "d")
+            await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), 5, "asks first")
+            await press(pilot, "n")
+            await until(pilot, lambda: not isinstance(app.screen, ConfirmScreen), 5, "closed")
+            assert vehicle_armed(), "n keeps it armed"
+            await press(pilot, "d", "y")
+            await until(pilot, lambda: not app.current_vehicle().armed, 5, "disarmed")
+            assert not vehicle_armed()
+            await press(pilot, "m")
+            await until(pilot, lambda: isinstance(app.screen, PickScreen), 5, "mode picker")
+            options = app.screen.query_one(OptionList)
+            names = [str(options.get_option_at_index(i).prompt)
+                     for i in range(options.option_count)]  # fmt: skip
+            options.highlighted = names.index("ALTCTL")
+            await press(pilot, "enter")
+            await until(pilot, lambda: app.current_vehicle().mode == "ALTCTL", 5, "ALTCTL")
+            await press(pilot, "h")
+            await until(pilot, lambda: app.current_vehicle().mode == "AUTO.LOITER", 5, "Hold")
+            wait_for(fast_rig.observer, "HEARTBEAT", 5,
+                     lambda m: m.custom_mode == 0x03040000)  # AUTO.LOITER  # fmt: skip
+            await press(pilot, "q")
+            await until(pilot, lambda: not app.is_running, 5, "quit")
 
     asyncio.run(body())

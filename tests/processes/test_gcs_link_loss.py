@@ -12,8 +12,13 @@ from sitl_harness import LossyProcess, free_udp_port, start_lossy, start_sitl
 from test_gcs_app import text_of, until
 
 from gcs.app import GcsApp, GcsConfig, make_app
-from gcs.model import LINK_LOST_S, LINK_REGAINED_SHOW_S, Fleet
+from gcs.model import Fleet
 from gcs.widgets.dashboard import StatusPanel
+
+#: QGroundControl's communication-lost timeout (three 1 Hz heartbeats missed and a half),
+#: which the GCS follows; and how long it says "regained" afterwards (docs/gcs.md).
+LINK_LOST_S = 3.5
+LINK_REGAINED_SHOW_S = 5.0
 
 
 def test_model_declares_loss_after_three_and_a_half_seconds_and_the_return() -> None:

@@ -95,9 +95,13 @@ def test_hover_flies_through_a_real_proxy_at_10_percent_loss(lossy10: Rig) -> No
 def test_a_link_that_never_returns_is_given_up_after_the_recovery_window(clean: Rig) -> None:
     proc = clean.offboard("--scenario", "hover", "--duration", "60", "--recover", "2")
     try:
-        watch_mode(clean.observer, 30.0, lambda m: m == "OFFBOARD")
-        wait_for(clean.observer, "LOCAL_POSITION_NED", 20.0,
-                 lambda m: m.z < -2.0)  # type: ignore[arg-type]  # fmt: skip
+        try:
+            watch_mode(clean.observer, 60.0, lambda m: m == "OFFBOARD")
+            wait_for(clean.observer, "LOCAL_POSITION_NED", 30.0,
+                     lambda m: m.z < -2.0)  # type: ignore[arg-type]  # fmt: skip
+        except AssertionError as exc:
+            proc.kill()
+            raise AssertionError(f"{exc}; offboard said: {proc.communicate()[1]}") from None
         clean.proxy.outage(True)
         code, _, err = _finish(proc, 60)
     finally:

@@ -9,9 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from sitl.paper import REPORTED, VARIANTS, run_variant
+from sitl.paper import VARIANTS, run_variant
 
 CHANNELS = ("z", "phi", "theta", "psi")
+#: What the paper reports (Section IV, Fig. 4-11), written from the paper itself: the
+#: 2 % settling times of z, phi, theta, psi and the peaks of U2..U4.
+PAPER_SETTLE_S = {"z": 140.0, "phi": 2.0, "theta": 3.2, "psi": 1.7}
+PAPER_PEAK_ABS = {"U2": 0.6, "U3": 0.45, "U4": 0.12}
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +25,7 @@ def results() -> dict[str, dict]:  # type: ignore[type-arg]
 
 def test_paper_variant_reproduces_the_reported_altitude_time(results) -> None:  # type: ignore[no-untyped-def]
     z = results["paper"]["settle_2pct_s"]["z"]
-    assert z == pytest.approx(REPORTED["settle_s"]["z"], rel=0.10)
+    assert z == pytest.approx(PAPER_SETTLE_S["z"], rel=0.10)
     assert results["paper"]["peak_abs"]["U1"] < 50.0, "inside the paper's 0-50 N region"
 
 
@@ -61,7 +65,7 @@ def test_json_follows_the_schema() -> None:
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert set(doc["variants"]) >= {"literal", "realizable", "paper"}
-    assert doc["reported"] == REPORTED
+    assert doc["reported"] == {"settle_s": PAPER_SETTLE_S, "peak_abs": PAPER_PEAK_ABS}
     for v in doc["variants"].values():
         for key in ("settle_2pct_s", "settle_band_s"):
             assert set(v[key]) == set(CHANNELS)

@@ -150,3 +150,28 @@ def test_commands_complete_through_heavy_loss() -> None:
     assert flight["handback"] == "AUTO.LOITER", said
     z = np.asarray(program.flight.z_m)
     assert z.max() > 1.0, "it flew"
+
+
+def test_step_scenario_follows_altitude_and_yaw_steps() -> None:
+    """``quadlink offboard --scenario step``: 2.5 -> 4 m at 10 s, yaw 0 -> 45 deg at 20 s,
+    both back at 30 s; each step is reached within its 10 s leg."""
+    link = SimLink(make_vehicle())
+    said: list[str] = []
+    program = OffboardProgram(link, ProgramConfig(scenario=scenarios.step()),  # type: ignore[arg-type]
+                              log=said.append, clock=link.now)  # fmt: skip
+    program.connect()
+    flight = program.fly()
+    log = program.flight
+    t, z = np.asarray(log.t_s), np.asarray(log.z_m)
+    yaw_err = np.degrees(np.asarray(log.psi))
+
+    def at(series: np.ndarray, time_s: float) -> float:
+        return float(series[np.searchsorted(t, time_s)])
+
+    assert at(z, 9.9) == pytest.approx(2.5, abs=0.05)
+    assert at(z, 19.9) == pytest.approx(4.0, abs=0.05)
+    assert abs(at(yaw_err, 20.05)) > 40.0  # the target turned by 45 deg
+    assert abs(at(yaw_err, 29.9)) < 2.0
+    assert abs(at(yaw_err, 30.05)) > 40.0  # and back
+    assert abs(at(yaw_err, 39.9)) < 2.0 and at(z, 39.9) == pytest.approx(2.5, abs=0.05)
+    assert flight["handback"] == "AUTO.LOITER", said
