@@ -106,13 +106,11 @@ def test_attitude_stream_holds_the_requested_rate(sitl: SitlProcess, gcs_port: i
         msg = conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
         if msg is not None:
             stamps.append(msg.time_boot_ms)
-    wall = time.monotonic() - t0
     span_s = (stamps[-1] - stamps[0]) / 1000.0
     assert (len(stamps) - 1) / span_s == pytest.approx(rate_hz, rel=0.02)  # simulated time
     assert len(stamps) - 1 >= 0.99 * round(span_s * rate_hz)  # none lost on the way
-    # Wall clock: the vehicle kept (nearly) to its speedup. Loose, as a busy machine (CI,
-    # other test processes) can slow a free-running vehicle down.
-    assert span_s / wall > 0.5 * SPEEDUP
+    # (That the free-running vehicle keeps to its speed-up is a property of its clock:
+    # tests/unit/test_runner_clock.py, on a clock the test moves.)
 
 
 def test_bad_datagrams_are_counted_and_dropped(gcs_port: int) -> None:

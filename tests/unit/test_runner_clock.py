@@ -1,0 +1,35 @@
+"""The free-running runner keeps simulated time at ``speedup`` x its clock, on a clock the
+test moves (no sockets are opened: no links are given)."""
+
+from __future__ import annotations
+
+import pytest
+
+from sitl.runner import Runner, RunnerConfig
+from sitl.vehicle import Vehicle
+
+
+@pytest.mark.parametrize("speedup", [1.0, 4.0, 50.0])
+def test_simulated_time_follows_the_clock_times_the_speedup(speedup: float) -> None:
+    wall = [100.0]
+    runner = Runner(Vehicle(), [], RunnerConfig(speedup=speedup), clock=lambda: wall[0])
+    runner._wall0, runner._sim0 = wall[0], 0.0  # what run() does on entry
+    vehicle = runner.vehicle
+    for wall_s in (0.25, 1.0, 2.5):
+        wall[0] = 100.0 + wall_s
+        before = -1.0
+        while vehicle.now_s != before:  # each call runs a bounded batch: call until caught up
+            before = vehicle.now_s
+            runner._catch_up()
+        assert vehicle.now_s == pytest.approx(wall_s * speedup, abs=vehicle.dt_s)
+
+
+def test_duration_caps_simulated_time() -> None:
+    wall = [0.0]
+    runner = Runner(Vehicle(), [], RunnerConfig(speedup=10.0, duration_s=3.0),
+                    clock=lambda: wall[0])  # fmt: skip
+    runner._wall0, runner._sim0 = 0.0, 0.0
+    wall[0] = 10.0  # 100 simulated seconds' worth
+    for _ in range(1000):
+        runner._catch_up()
+    assert runner.vehicle.now_s == pytest.approx(3.0, abs=runner.vehicle.dt_s)
