@@ -20,6 +20,25 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 
+#: prctl(2) option: the signal a process gets when its parent dies (<linux/prctl.h>).
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """``preexec_fn`` for a child that must not outlive its parent, however the parent
+    goes (SIGKILL and SIGHUP included, which no ``finally`` sees): the kernel sends it
+    SIGTERM when the parent exits (Linux prctl PR_SET_PDEATHSIG). Elsewhere a no-op:
+    the process-group stop in ``Child.stop`` still covers an orderly exit."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 class ChildError(Exception):
     """A child that did not start or did not say what was expected; str() is one line."""
 
@@ -62,7 +81,7 @@ class Child:
             [sys.executable, "-m", module, *args],
             stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            env=dict(os.environ, PYTHONUNBUFFERED="1"), preexec_fn=die_with_parent,
         )  # fmt: skip
         child = cls(name, proc)
         child._drain("stdout", None)

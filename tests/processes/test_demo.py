@@ -107,6 +107,31 @@ def test_ctrl_c_stops_everything(demo) -> None:  # type: ignore[no-untyped-def]
     assert _marked(marker) == []
 
 
+@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGKILL], ids=["hangup", "kill"])
+def test_a_demo_that_dies_takes_its_children_with_it(demo, sig: signal.Signals) -> None:  # type: ignore[no-untyped-def]
+    """Closing the terminal (SIGHUP) or killing the demo outright (SIGKILL, which no
+    ``finally`` sees) leaves no SITL or offboard program holding ports."""
+    marker, out, started = demo
+    proc = _start(marker, "--headless", "--out", str(out))
+    started.append(proc)
+    assert proc.stdout is not None
+    deadline = time.monotonic() + 90
+    seen = ""
+    while "OFFBOARD: flying paper" not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
+        if ready:
+            line = proc.stdout.readline()
+            assert line, "demo exited before flying"
+            seen += line
+    assert len(_marked(marker)) >= 3, seen  # the demo, the SITL, the offboard flight
+    proc.send_signal(sig)
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 20
+    while _marked(marker) and time.monotonic() < deadline:
+        time.sleep(0.05)  # polling the kernel's process table: nothing to wait on
+    assert _marked(marker) == [], "children outlived the demo"
+
+
 def test_bad_out_is_one_line_exit_2(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("")
