@@ -19,7 +19,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-
 #: prctl(2) option: the signal a process gets when its parent dies (<linux/prctl.h>).
 _PR_SET_PDEATHSIG = 1
 
