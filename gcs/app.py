@@ -41,7 +41,7 @@ from gcs.widgets.link import LinkView
 from gcs.widgets.messages import MessagesView
 from gcs.widgets.params import ParamsView
 from gcs.widgets.plots import PlotsView, TrendsPanel
-from quadlink.io.connection import open_connection
+from quadlink.links import open_connection
 from quadlink.mavlink import px4_modes
 from quadlink.mavlink.signing import SigningKey
 

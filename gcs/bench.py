@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.app import GcsConfig, make_app
-from quadlink.bench import Figure, figure
+from quadlink.measure import Figure, figure
 from quadlink.io.process import free_udp_port
 
 REPO = Path(__file__).resolve().parent.parent

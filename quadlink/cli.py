@@ -20,12 +20,12 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),
     "offboard": ("quadlink.offboard.cli", "fly a vehicle with the HOSMC over MAVLink (OFFBOARD)"),
     "gcs": ("gcs.cli", "terminal ground station (Textual)"),
-    "demo": ("quadlink.demo", "SITL + offboard flights (+ GCS), recorded, plotted and checked"),
+    "demo": ("quadlink.apps.demo", "SITL + offboard flights (+ GCS), recorded, plotted, checked"),
     "plot": ("quadlink.logs.plot", "plot a .tlog (altitude, attitude, controls); CSV export"),
-    "replay": ("quadlink.logs.replay", "replay a .tlog onto a UDP port or into the GCS"),
-    "bench": ("quadlink.bench", "measure every speed figure against its baseline"),
+    "replay": ("quadlink.apps.replay", "replay a .tlog onto a UDP port or into the GCS"),
+    "bench": ("quadlink.apps.bench", "measure every speed figure against its baseline"),
     "lossy": ("quadlink.lossy", "lossy UDP proxy between components (drop, delay, outages)"),
-    "soak": ("quadlink.soak", "long headless flight through a lossy link: memory, queues, bands"),
+    "soak": ("quadlink.apps.soak", "long headless flight through a lossy link: memory, queues"),
 }
 
 

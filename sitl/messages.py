@@ -1,9 +1,9 @@
 """The vehicle's outgoing messages, built from its state on demand.
 
-``TelemetryBuilder`` reads a ``Vehicle`` (never changes it) and turns the paper-frame
-plant state into MAVLink's NED/FRD messages with simulated-time stamps. Kept apart from
-the state machine so the encoding rules (PX4's HEARTBEAT, SYS_STATUS health bits,
-specific force in HIGHRES_IMU) sit in one place.
+``TelemetryBuilder`` reads a ``VehicleView`` (``Vehicle`` is one) and never changes it;
+it turns the paper-frame plant state into MAVLink's NED/FRD messages with simulated-time
+stamps. Kept apart from the state machine so the encoding rules (PX4's HEARTBEAT,
+SYS_STATUS health bits, specific force in HIGHRES_IMU) sit in one place.
 
 Frames: roll = phi, pitch = -theta, yaw = -psi; positions and velocities (x, -y, -z); the
 paper's model identifies body rates with Euler-angle rates (eq. 2.37), so rollspeed = phi',
@@ -14,15 +14,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
-from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, R, X, Y, Z
-
-if TYPE_CHECKING:
-    from sitl.vehicle import Vehicle
+from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, R, X, Y, Z, QuadParams
+from sitl.autopilot import Autopilot
+from sitl.plant import Quadrotor
 
 M = mavlink2
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius; flat-earth offsets around home
@@ -56,10 +55,59 @@ FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 #: psi (10 characters at most: the field is char[10]).
 SLIDING_VARIABLE_NAMES = (b"S_Z", b"S_PHI", b"S_THE", b"S_PSI")
 
+class VehicleConfigView(Protocol):
+    """The parts of ``sitl.vehicle.VehicleConfig`` the messages show."""
+
+    @property
+    def system_id(self) -> int: ...
+    @property
+    def quad(self) -> QuadParams: ...
+    @property
+    def home_lat_deg(self) -> float: ...
+    @property
+    def home_lon_deg(self) -> float: ...
+    @property
+    def home_alt_m(self) -> float: ...
+    @property
+    def boot_unix_time_s(self) -> float: ...
+
+
+class VehicleView(Protocol):
+    """What ``TelemetryBuilder`` reads of the vehicle, read-only (``sitl.vehicle.Vehicle``
+    satisfies it structurally): the messages cannot change the state they report, and
+    this module needs not import the state machine that owns it."""
+
+    @property
+    def config(self) -> VehicleConfigView: ...
+    @property
+    def now_s(self) -> float: ...
+    @property
+    def plant(self) -> Quadrotor: ...
+    @property
+    def autopilot(self) -> Autopilot: ...
+    @property
+    def armed(self) -> bool: ...
+    @property
+    def armed_since_s(self) -> float: ...
+    @property
+    def mode(self) -> modes.Px4Mode: ...
+    @property
+    def failsafe(self) -> bool: ...
+    @property
+    def landed(self) -> bool: ...
+    @property
+    def rtl_phase(self) -> int: ...
+    @property
+    def home_ned_m(self) -> tuple[float, float, float]: ...
+    @property
+    def accel_nwu_m_s2(self) -> tuple[float, float, float]: ...
+    def prearm_failure(self) -> str | None: ...
+
+
 class TelemetryBuilder:
     """Builds each message the vehicle streams or sends on request."""
 
-    def __init__(self, vehicle: Vehicle) -> None:
+    def __init__(self, vehicle: VehicleView) -> None:
         self.v = vehicle
         self._sigma_turn = 0
 

@@ -7,12 +7,28 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from quadlink.analysis import decimate_min_max
+from sitl.closed_loop import Trajectory
 
-if TYPE_CHECKING:
-    from sitl.paper import VariantResult
+
+class _Named(Protocol):
+    @property
+    def name(self) -> str: ...
+
+
+class PlottedRun(Protocol):
+    """What a figure needs of one run (``sitl.paper.VariantResult`` is one): its
+    reading's name and its trajectory. A protocol, so this module needs not import the
+    one that calls it."""
+
+    @property
+    def variant(self) -> _Named: ...
+
+    @property
+    def trajectory(self) -> Trajectory: ...
+
 
 #: (file stem, title, what to plot, y label, time window in s or None for the whole run)
 FIGURES = (
@@ -27,7 +43,7 @@ FIGURES = (
 )
 
 
-def write_figures(results: Sequence[VariantResult], out_dir: Path) -> list[Path]:
+def write_figures(results: Sequence[PlottedRun], out_dir: Path) -> list[Path]:
     """Write one PNG per paper figure, every variant overlaid; returns the paths."""
     import matplotlib
 

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from quadlink.bench import pure_python_closed_loop
+from quadlink.apps.bench import pure_python_closed_loop
 from sitl.paper import VARIANTS, run_variant
 
 

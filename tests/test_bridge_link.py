@@ -8,7 +8,7 @@ import pytest
 from test_bridge_process import free_tcp_port
 
 from quadlink.bridge.transport import DropOldestQueue
-from quadlink.io.connection import LinkError, open_connection
+from quadlink.links import LinkError, open_connection
 
 
 def test_drop_oldest_queue_is_bounded_and_counts_what_it_drops() -> None:

@@ -24,7 +24,7 @@ import pytest
 import zenoh
 from sitl_harness import REPO, SitlProcess, free_udp_port, start_sitl
 
-from quadlink.io.connection import open_connection
+from quadlink.links import open_connection
 from quadlink.mavlink.codec import mavlink2 as M
 
 pytestmark = pytest.mark.timeout(60)

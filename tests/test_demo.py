@@ -125,7 +125,7 @@ def test_demo_with_gcs_shows_the_flight_and_quit_stops_everything(tmp_path: Path
 
     from textual import events
 
-    from quadlink.demo import DemoConfig, DemoError, Session, make_demo_app
+    from quadlink.apps.demo import DemoConfig, DemoError, Session, make_demo_app
 
     lines: list[str] = []
     session = Session(DemoConfig(out_dir=tmp_path / "demo", headless=False), lines.append)

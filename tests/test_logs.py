@@ -171,7 +171,8 @@ def test_replay_into_the_gcs_pause_seek_speed_keys(tmp_path: Path) -> None:
 
     from textual import events
 
-    from quadlink.logs.replay import load_frames, make_replay_app
+    from gcs.replay import make_replay_app
+    from quadlink.logs.replay import load_frames
 
     log = tmp_path / "f.tlog"
     _flight_tlog(log, seconds=30.0, rate_hz=10.0)

@@ -1,8 +1,8 @@
 """``zenoh:`` client links: MAVLink through a bridge's raw keys, as if over UDP.
 
-``open_connection("zenoh:mavlink?connect=tcp/HOST:7447")`` returns a ``ZenohConnection``:
-the same ``recv``/``send``/``mav``/``wait_vehicle``/``close`` as a UDP ``MavConnection``,
-so the GCS and the offboard controller run unchanged. Frames the bridge heard arrive on
+``quadlink.links.open_connection("zenoh:mavlink?connect=tcp/HOST:7447")`` returns a
+``ZenohConnection``: the same ``recv``/``send``/``mav``/``wait_vehicle``/``close`` as a UDP
+``MavConnection``, so the GCS and the offboard controller run unchanged. Frames the bridge heard arrive on
 ``<prefix>/raw/out``; what we send goes to ``<prefix>/raw/in`` byte for byte (our own
 system id, sequence numbers and signing, exactly as on a UDP link).
 """

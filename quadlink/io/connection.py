@@ -25,7 +25,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from quadlink.mavlink.codec import decode_single_frame  # noqa: E402
-from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
+from quadlink.mavlink.endpoints import Endpoint  # noqa: E402
 from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed  # noqa: E402
 from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
 
@@ -227,38 +227,3 @@ class MavConnection:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def open_connection(
-    text: str,
-    *,
-    source_system: int = 245,
-    source_component: int = 191,
-    signing_key: SigningKey | None = None,
-) -> MavConnection:
-    """Open any connection string, ``zenoh:`` included; the one entry point for clients.
-
-    ``zenoh:`` links come from the Zenoh bridge package (same interface as
-    ``MavConnection``: ``recv``, ``send``, ``mav``, ``wait_vehicle``, ``close``).
-    With ``signing_key`` the link signs and verifies from the first frame.
-    """
-    conn = _open(text, source_system, source_component)
-    if signing_key is not None:
-        conn.enable_signing(signing_key)
-    return conn
-
-
-def _open(text: str, source_system: int, source_component: int) -> MavConnection:
-    try:
-        endpoint = parse_endpoint(text)
-    except ValueError as exc:
-        raise LinkError(str(exc)) from None
-    if endpoint.kind == "zenoh":
-        try:
-            from quadlink.bridge.link import ZenohConnection
-        except ImportError:
-            raise LinkError("zenoh: links need the Zenoh bridge, which is not installed") from None
-        return ZenohConnection(
-            endpoint, source_system=source_system, source_component=source_component
-        )
-    return MavConnection(endpoint, source_system=source_system, source_component=source_component)

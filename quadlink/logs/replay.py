@@ -1,9 +1,8 @@
-"""``quadlink replay FILE.tlog``: send a log's frames out again with their recorded timing.
+"""A log's frames sent out again with their recorded timing: the pacing of ``quadlink replay``.
 
-Onto a UDP port (``--udp HOST:PORT``, default where a GCS listens, 14550) or into the
-terminal GCS (``--gcs``, keys: space pause, left/right seek 10 s, +/- speed). Timing
-keeps each frame's record stamp relative to the first, divided by ``--speed``; a seek
-or a pause moves the log position, never the order of frames.
+Timing keeps each frame's record stamp relative to the first, divided by the speed; a
+seek or a pause moves the log position, never the order of frames. The command itself
+(``quadlink.apps.replay``) sends onto UDP or into the GCS's replay app (``gcs.replay``).
 """
 
 from __future__ import annotations
@@ -11,7 +10,6 @@ from __future__ import annotations
 import bisect
 import math
 import socket
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -19,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from quadlink.cliutil import OneLineArgumentParser
 from quadlink.logs.tlogfile import TlogError, read_tlog
 
 #: Speeds the GCS's +/- keys step through.
@@ -139,7 +136,7 @@ def load_frames(path: Path) -> list[tuple[float, bytes]]:
     return [(rec.stamp_s - t0, rec.frame) for rec in records]
 
 
-def _udp_sender(host: str, port: int) -> tuple[socket.socket, Callable[[bytes], None]]:
+def udp_sender(host: str, port: int) -> tuple[socket.socket, Callable[[bytes], None]]:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     target = (host, port)
 
@@ -150,167 +147,3 @@ def _udp_sender(host: str, port: int) -> tuple[socket.socket, Callable[[bytes], 
             pass  # nobody listening yet (ICMP unreachable): a replay goes on regardless
 
     return sock, send
-
-
-def _host_port(text: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"--udp expects HOST:PORT, got {text!r}")
-    return host, int(port)
-
-
-def make_replay_app(replayer: Replayer, port: int) -> Any:
-    """The GCS listening on ``port`` (where ``replayer`` sends), plus the replay keys; the
-    replay starts when the app mounts; a status line shows where it is."""
-    from textual.app import ComposeResult
-    from textual.binding import Binding
-    from textual.css.query import NoMatches
-    from textual.widgets import Footer, Static
-
-    import gcs.app
-    from gcs.app import GcsApp, GcsConfig, MainScreen
-    from quadlink.io.connection import open_connection
-
-    class ReplayScreen(MainScreen):
-        """The GCS's screen with one more line above the footer: where the replay is."""
-
-        def compose(self) -> ComposeResult:
-            for widget in super().compose():
-                if isinstance(widget, Footer):
-                    bar = Static(id="replay-bar")
-                    bar.styles.height = 1
-                    bar.styles.background = "darkblue"
-                    yield bar
-                yield widget
-
-    class ReplayApp(GcsApp):
-        def __init__(self, config: GcsConfig, connection: Any) -> None:
-            super().__init__(config, connection)
-            self.main = ReplayScreen()
-
-        CSS_PATH = str(Path(gcs.app.__file__).with_name(GcsApp.CSS_PATH))  # beside gcs.app
-        BINDINGS = [
-            *GcsApp.BINDINGS,
-            Binding("space", "replay_pause", "Pause", priority=True),
-            Binding("left", "replay_seek(-1)", "-10 s", priority=True),
-            Binding("right", "replay_seek(1)", "+10 s", priority=True),
-            Binding("plus,equals_sign", "replay_speed(1)", "Faster", priority=True),
-            Binding("minus", "replay_speed(-1)", "Slower", priority=True),
-        ]
-
-        # Textual runs every class's on_mount/on_unmount in the MRO: no super() calls.
-        def on_mount(self) -> None:
-            replayer.start()
-            self.set_interval(0.25, self.show_position)
-
-        def on_unmount(self) -> None:
-            replayer.stop()
-
-        def show_position(self) -> None:
-            state = "paused" if replayer.paused else f"{replayer.speed:g}x"
-            self.sub_title = (f"replay {replayer.position_s():.1f} / "
-                              f"{replayer.duration_s:.1f} s, {state}")  # fmt: skip
-            try:
-                self.main.query_one("#replay-bar", Static).update(
-                    f" {self.sub_title}   (space pause, \u2190/\u2192 seek 10 s, +/- speed)"
-                )
-            except NoMatches:
-                pass  # not mounted yet, or torn down
-
-        def action_replay_pause(self) -> None:
-            replayer.toggle_pause()
-            self.show_position()
-
-        def action_replay_seek(self, direction: int) -> None:
-            replayer.seek(direction * SEEK_STEP_S)
-            self.show_position()
-
-        def action_replay_speed(self, step: int) -> None:
-            i = min(range(len(SPEEDS)), key=lambda k: abs(SPEEDS[k] - replayer.speed))
-            replayer.set_speed(SPEEDS[min(max(i + step, 0), len(SPEEDS) - 1)])
-            self.show_position()
-
-    config = GcsConfig(url=f"udpin:127.0.0.1:{port}")
-    conn = open_connection(config.url, source_system=config.own_system_id,
-                           source_component=config.own_component_id)  # fmt: skip
-    app = ReplayApp(config, conn)
-    app.title = "quadlink replay"
-    return app
-
-
-def _run_gcs(replayer: Replayer, sock: socket.socket, port: int) -> int:
-    from quadlink.io.connection import LinkError
-
-    try:
-        app = make_replay_app(replayer, port)
-    except LinkError as exc:
-        print(f"quadlink replay: {exc}", file=sys.stderr)
-        return 1
-    try:
-        app.run()
-    finally:
-        replayer.stop()
-        sock.close()
-    return 1 if app.return_code else 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    p = OneLineArgumentParser(prog="quadlink replay", description=(
-        "Send a .tlog's frames onto a UDP port with their recorded timing (any GCS "
-        "listening there sees the flight again), or open the terminal GCS on it (--gcs; "
-        "space pause, left/right seek 10 s, +/- speed)."))  # fmt: skip
-    p.add_argument("tlog", type=Path, metavar="FILE.tlog")
-    p.add_argument(
-        "--speed",
-        type=float,
-        default=1.0,
-        metavar="X",
-        help="log seconds per wall second (default 1)",
-    )
-    p.add_argument(
-        "--start", type=float, default=0.0, metavar="S", help="begin S seconds into the log"
-    )
-    p.add_argument(
-        "--udp",
-        default="127.0.0.1:14550",
-        metavar="HOST:PORT",
-        help="where to send (default 127.0.0.1:14550, a GCS's port)",
-    )
-    p.add_argument("--gcs", action="store_true", help="show the replay in the terminal GCS")
-    p.add_argument("--loop", action="store_true", help="start again at the end")
-    args = p.parse_args(argv)
-    if not (math.isfinite(args.speed) and 0.01 <= args.speed <= 1000):
-        p.error("--speed must be between 0.01 and 1000")
-    if not (math.isfinite(args.start) and args.start >= 0):
-        p.error("--start must be >= 0 seconds")
-    try:
-        host, port = _host_port(args.udp)
-    except ValueError as exc:
-        p.error(str(exc))
-    try:
-        frames = load_frames(args.tlog)
-    except TlogError as exc:
-        print(f"quadlink replay: {exc}", file=sys.stderr)
-        return 2
-    config = ReplayConfig(speed=args.speed, start_s=args.start, loop=args.loop)
-    if args.gcs:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            port = probe.getsockname()[1]
-        sock, send = _udp_sender("127.0.0.1", port)
-        return _run_gcs(Replayer(frames, send, config), sock, port)
-    sock, send = _udp_sender(host, port)
-    replayer = Replayer(frames, send, config)
-    print(f"replaying {len(frames)} frames, {replayer.duration_s:.1f} s of log from "
-          f"{config.start_s:g} s at {config.speed:g}x to {host}:{port}", flush=True)  # fmt: skip
-    replayer.start()
-    try:
-        while not replayer.finished.wait(timeout=1.0):
-            pass
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        replayer.stop()
-        sock.close()
-    print(f"sent {replayer.sent} frames")
-    return 0

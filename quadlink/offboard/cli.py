@@ -20,7 +20,7 @@ from quadlink.cliutil import (
     add_signing_arguments,
     signing_key_from_args,
 )
-from quadlink.io.connection import LinkError, open_connection
+from quadlink.links import LinkError, open_connection
 from quadlink.offboard import scenarios
 from quadlink.offboard.controller import VehicleModel
 from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig

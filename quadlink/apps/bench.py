@@ -2,8 +2,8 @@
 
 Ratios (value / baseline) are what to compare across machines and runs: both sides are
 measured in the same process minutes apart, so a busy or slow machine moves both. Each
-figure is the median of ``repeats`` timings. This module is a composition root like
-``quadlink.cli``: it imports the programs it measures lazily.
+figure is the median of ``repeats`` timings. A composition root (``quadlink.apps``): it
+imports the programs it measures, the SITL's and the GCS's included, lazily.
 """
 
 from __future__ import annotations
@@ -25,14 +25,9 @@ from typing import Any
 
 from quadlink.cliutil import OneLineArgumentParser
 from quadlink.io.process import free_udp_port
+from quadlink.measure import Figure, figure
 
-Figure = dict[str, Any]
-REPO = Path(__file__).resolve().parent.parent
-
-
-def figure(value: float, unit: str, baseline: float, note: str) -> Figure:
-    ratio = value / baseline if baseline and math.isfinite(baseline) else math.nan
-    return {"value": value, "unit": unit, "baseline": baseline, "ratio": ratio, "note": note}
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _median_time(fn: Callable[[], object], repeats: int) -> float:
@@ -354,7 +349,7 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         port_file = os.path.join(tmp, "port")
         child = subprocess.Popen([sys.executable, "-c",
-                                  f"from quadlink.bench import _pingpong_server; "
+                                  f"from quadlink.apps.bench import _pingpong_server; "
                                   f"_pingpong_server({port_file!r})"], cwd=REPO)  # fmt: skip
         try:
             deadline = time.monotonic() + 30

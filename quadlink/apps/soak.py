@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from quadlink.cliutil import OneLineArgumentParser
-from quadlink.demo import DemoError
+from quadlink.apps.demo import DemoError
 from quadlink.io.process import Child, ChildError, counts, free_udp_port
 
 #: Wall seconds between memory samples.
