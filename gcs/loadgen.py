@@ -11,15 +11,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from collections.abc import Sequence
 
-os.environ["MAVLINK20"] = "1"
-
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from quadlink.mavlink.dialect import mavlink2, mavutil
 
 #: Pacing granularity: messages due in each slice go out together (a 1 ms burst at 10 kHz
 #: is 10 datagrams, well inside a default socket buffer).

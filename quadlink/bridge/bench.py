@@ -14,19 +14,16 @@ the figures are pessimistic.
 from __future__ import annotations
 
 import json
-import os
 import socket
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"
-
-from quadlink.bridge.config import ZenohOptions  # noqa: E402
-from quadlink.bridge.keys import KeySpace, mavlink2  # noqa: E402
-from quadlink.bridge.transport import Bridge, BridgeConfig, open_session  # noqa: E402
-from quadlink.mavlink.codec import MavlinkCodec  # noqa: E402
+from quadlink.bridge.config import ZenohOptions
+from quadlink.bridge.keys import KeySpace, mavlink2
+from quadlink.bridge.transport import Bridge, BridgeConfig, open_session
+from quadlink.mavlink.codec import MavlinkCodec
 
 #: The issue's budget for the bridge's added latency (p50, loopback).
 TARGET_ADDED_P50_MS = 1.0

@@ -23,19 +23,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere: MAVLink 2 framing
-
-from collections.abc import Mapping  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from typing import Any  # noqa: E402
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.mavlink.signing import SigningSession  # noqa: E402
-
-MavlinkMessage = mavlink2.MAVLink_message
+from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
+from quadlink.mavlink.signing import SigningSession
 
 #: Characters Zenoh reserves in key expressions (wildcards, selectors, verbatim chunks).
 _KEY_RESERVED = frozenset("*$?#")

@@ -10,19 +10,15 @@ system id, sequence numbers and signing, exactly as on a UDP link).
 from __future__ import annotations
 
 import collections
-import os
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.bridge.config import options_from_query  # noqa: E402
-from quadlink.bridge.keys import KeySpace  # noqa: E402
-from quadlink.bridge.transport import BridgeError, DropOldestQueue, open_session  # noqa: E402
-from quadlink.io.connection import LinkError, MavConnection  # noqa: E402
-from quadlink.mavlink.endpoints import Endpoint  # noqa: E402
-from quadlink.mavlink.signing import SigningKey  # noqa: E402
+from quadlink.bridge.config import options_from_query
+from quadlink.bridge.keys import KeySpace
+from quadlink.bridge.transport import BridgeError, DropOldestQueue, open_session
+from quadlink.io.connection import LinkError, MavConnection
+from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.endpoints import Endpoint
+from quadlink.mavlink.signing import SigningKey
 
 #: Raw samples waiting for ``recv``: about 4 s of a 1000 msg/s vehicle; oldest dropped.
 _QUEUE_SIZE = 4096

@@ -15,7 +15,6 @@ the UDP peer list forgets its oldest peer, the publisher cache is capped.
 from __future__ import annotations
 
 import collections
-import os
 import re
 import socket
 import sys
@@ -26,12 +25,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
-os.environ["MAVLINK20"] = "1"
+import zenoh
 
-import zenoh  # noqa: E402
-
-from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, zenoh_settings  # noqa: E402
-from quadlink.bridge.keys import (  # noqa: E402
+from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, zenoh_settings
+from quadlink.bridge.keys import (
     JsonMapper,
     KeySpace,
     MavlinkMessage,
@@ -39,11 +36,11 @@ from quadlink.bridge.keys import (  # noqa: E402
     encode_frame,
     mavlink2,
 )
-from quadlink.bridge.vehicles import VehicleTracker  # noqa: E402
-from quadlink.mavlink.codec import MavlinkCodec  # noqa: E402
-from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
-from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing_key  # noqa: E402
-from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
+from quadlink.bridge.vehicles import VehicleTracker
+from quadlink.mavlink.codec import MavlinkCodec
+from quadlink.mavlink.endpoints import Endpoint, parse_endpoint
+from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing_key
+from quadlink.mavlink.tlog import TlogWriter
 
 T = TypeVar("T")
 Address = tuple[str, int]
@@ -206,7 +203,7 @@ class StreamLink:
     """
 
     def __init__(self, endpoint: Endpoint) -> None:
-        from pymavlink import mavutil
+        from quadlink.mavlink.dialect import mavutil
 
         self.endpoint = endpoint
         try:

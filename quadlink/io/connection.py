@@ -8,26 +8,21 @@ client starts with. Blocking calls take a timeout; nothing here sleeps.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import select
+import socket
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere: MAVLink 2 framing
-
-import contextlib  # noqa: E402
-import select  # noqa: E402
-import socket  # noqa: E402
-import time  # noqa: E402
-from collections import deque  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
-
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.mavlink.codec import decode_single_frame  # noqa: E402
-from quadlink.mavlink.endpoints import Endpoint  # noqa: E402
-from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed  # noqa: E402
-from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
+from quadlink.mavlink.codec import decode_single_frame
+from quadlink.mavlink.dialect import mavlink2, mavutil
+from quadlink.mavlink.endpoints import Endpoint
+from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed
+from quadlink.mavlink.tlog import TlogWriter
 
 #: MAV_TYPEs that are not vehicles (a heartbeat from one of these is not "the vehicle").
 _NOT_VEHICLES = frozenset({

@@ -12,21 +12,16 @@ Stamps come from one of two clocks:
 
 from __future__ import annotations
 
-import os
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
 
-os.environ["MAVLINK20"] = "1"
-
-import socket  # noqa: E402
-import threading  # noqa: E402
-import time  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Literal  # noqa: E402
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.logs.tlogfile import vehicle_time_s  # noqa: E402
-from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
+from quadlink.logs.tlogfile import vehicle_time_s
+from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.tlog import TlogWriter
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,15 +6,11 @@ each with its record stamp and its raw frame, or one line saying why there are n
 
 from __future__ import annotations
 
-import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
-
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
-
-from pymavlink import mavutil  # noqa: E402
+from quadlink.mavlink.dialect import mavutil
 
 
 class TlogError(Exception):

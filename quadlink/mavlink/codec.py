@@ -8,21 +8,12 @@ noisy link can be inspected but never stops the owner. No sockets, no clocks.
 
 from __future__ import annotations
 
-import os
+import re
+from dataclasses import dataclass, field
 
-# pymavlink's mavutil picks the wire version from this at import time; set it before any
-# pymavlink import anywhere in the process so every module agrees on MAVLink 2.
-os.environ["MAVLINK20"] = "1"
-
-import re  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.mavlink.fastpack import FramePacker  # noqa: E402
-from quadlink.mavlink.signing import SigningSession  # noqa: E402
-
-MavlinkMessage = mavlink2.MAVLink_message
+from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
+from quadlink.mavlink.fastpack import FramePacker
+from quadlink.mavlink.signing import SigningSession
 
 #: Distinct drop reasons kept in ``CodecCounters.reasons`` (the rest count as "other").
 MAX_REASONS = 16

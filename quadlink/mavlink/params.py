@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import struct
 
-from pymavlink.dialects.v20 import common as mavlink2
+from quadlink.mavlink.dialect import mavlink2
 
 _REALS = (mavlink2.MAV_PARAM_TYPE_REAL32, mavlink2.MAV_PARAM_TYPE_REAL64)
 _INT_FORMATS = {

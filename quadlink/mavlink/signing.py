@@ -23,14 +23,11 @@ from __future__ import annotations
 import functools
 import hashlib
 import hmac
-import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from quadlink.mavlink.dialect import mavlink2
 
 #: Signing timestamps count from 2015-01-01 00:00 UTC (devguide message_signing.md).
 SIGNING_EPOCH_UNIX_S = 1_420_070_400
