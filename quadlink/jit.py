@@ -42,7 +42,7 @@ def _cache_dir() -> Path:
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     # Set before any @kernel runs: numba reads CACHE_DIR when a function is decorated.
-    numba.config.CACHE_DIR = str(_cache_dir())
+    numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]  # set at runtime
 
 
 #: numba options of every kernel. ``error_model="numpy"``: a division by zero gives

@@ -55,11 +55,11 @@ class LinkView(Vertical):
                 table.sort("type")
         inspector = self.query_one("#inspector", Static)
         if table.row_count:
-            kind = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
-            stats = vehicle.types.get(kind or "")
-            if stats is not None:
-                inspector.border_title = f"{kind} (sys {vehicle.system_id})"
-                inspector.update(_fields(stats.last))
+            selected = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
+            selected_stats = vehicle.types.get(selected or "")
+            if selected_stats is not None:
+                inspector.border_title = f"{selected} (sys {vehicle.system_id})"
+                inspector.update(_fields(selected_stats.last))
 
 
 def _fields(msg: object) -> Text:

@@ -96,7 +96,7 @@ def pure_python_closed_loop(n_steps: int) -> float:
 
 
 def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
-    from sitl.paper import VARIANTS, run_variant
+    from sitl.paper import VARIANTS, PaperVariant, run_variant
 
     steps = 20_000 if quick else 150_000
     baseline_steps = 5_000 if quick else 30_000
@@ -107,7 +107,11 @@ def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
         base = VARIANTS["literal"]
         variant = replace(base, options=replace(base.options, integrator=integrator))
         run_variant(variant, duration_s=0.01)  # compile
-        wall = _median_time(lambda v=variant: run_variant(v, duration_s=steps / 1000.0), repeats)
+
+        def run(v: PaperVariant = variant) -> None:
+            run_variant(v, duration_s=steps / 1000.0)
+
+        wall = _median_time(run, repeats)
         rate = steps / wall
         out[f"closed_loop_{integrator}_steps_per_s"] = figure(
             rate, "steps/s", py_rate, "plant + HOSMC at 1 kHz vs a pure-Python loop (Euler)"
@@ -281,7 +285,8 @@ def _free_run(sim_s: float, fly: bool) -> tuple[float, float, int | None]:
     last: deque[bytes] = deque(maxlen=200)
     stopped_line = ""
     while proc.poll() is None:
-        ready_fds, _, _ = select.select([sink, proc.stdout], [], [], 0.05)
+        watched: list[Any] = [sink, proc.stdout]
+        ready_fds, _, _ = select.select(watched, [], [], 0.05)
         try:
             while True:
                 last.append(sink.recv(4096))

@@ -130,8 +130,8 @@ class JsonMapper:
 
     def __init__(self, dialect: Any = mavlink2) -> None:
         self._dialect = dialect
-        self._fields: dict[type, tuple[_Field, ...]] = {}
-        self._by_name: dict[str, type] = {}
+        self._fields: dict[type[Any], tuple[_Field, ...]] = {}
+        self._by_name: dict[str, type[Any]] = {}
         for cls in dialect.mavlink_map.values():
             self._by_name[cls.msgname] = cls
             lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
@@ -155,7 +155,7 @@ class JsonMapper:
             for value, entry in entries.items():
                 self._enum_values.setdefault(entry.name, value)
 
-    def message_class(self, name: str) -> type | None:
+    def message_class(self, name: str) -> type[Any] | None:
         return self._by_name.get(name.upper())
 
     @property

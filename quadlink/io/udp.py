@@ -117,7 +117,8 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         transport = self._transport
         if transport is None or transport.is_closing():
             return
-        if transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:
+        # asyncio's datagram transports have it (typeshed's DatagramTransport omits it).
+        if transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:  # type: ignore[attr-defined]
             self.send_errors += 1  # the kernel is not taking more: drop, as a radio would
             return
         for addr in self.destinations():

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from typing import Any
 
-from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
+from quadlink.mavlink.dialect import MavlinkMessage as MavlinkMessage  # re-exported
+from quadlink.mavlink.dialect import mavlink2 as mavlink2  # re-exported
 from quadlink.mavlink.fastpack import FramePacker
 from quadlink.mavlink.signing import SigningSession
 
@@ -113,14 +115,14 @@ class MavlinkCodec:
 
     @property
     def system_id(self) -> int:
-        return self._mav.srcSystem
+        return int(self._mav.srcSystem)
 
     @property
     def component_id(self) -> int:
-        return self._mav.srcComponent
+        return int(self._mav.srcComponent)
 
     @property
-    def dialect(self):  # noqa: ANN201 - the generated module
+    def dialect(self) -> Any:  # the generated module, untyped
         """The pymavlink dialect module (constants, message classes)."""
         return mavlink2
 

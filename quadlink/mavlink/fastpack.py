@@ -26,7 +26,7 @@ _CRC = struct.Struct("<H")
 Values = Callable[[Any], tuple[Any, ...]]
 
 
-def _values_function(cls: type) -> Values:
+def _values_function(cls: type[Any]) -> Values:
     """``lambda m: (m.a, m.b[0], m.b[1], m._c_raw, ...)``: the fields of ``cls`` in wire
     order as its generated ``pack`` passes them (numeric arrays element by element, char
     arrays as their raw bytes)."""
@@ -40,10 +40,12 @@ def _values_function(cls: type) -> Values:
         else:
             terms.append(f"m.{name}")
     source = f"lambda m: ({', '.join(terms)},)"
-    return eval(compile(source, f"<fastpack {cls.__name__}>", "eval"))  # noqa: S307 - our own text
+    code = compile(source, f"<fastpack {cls.__name__}>", "eval")
+    values: Values = eval(code)  # noqa: S307 - our own text
+    return values
 
 
-def _ordered_types(cls: type) -> list[str]:
+def _ordered_types(cls: type[Any]) -> list[str]:
     """``fieldtypes`` (in ``fieldnames`` order) rearranged into wire order."""
     by_name = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
     return [by_name[name] for name in cls.ordered_fieldnames]
@@ -66,7 +68,7 @@ class FramePacker:
             return None
         if plan is _UNCHECKED:
             return self._first(msg, mav)
-        return self._pack(plan, msg, mav)  # type: ignore[arg-type]
+        return self._pack(plan, msg, mav)
 
     def _pack(self, plan: _Plan, msg: Any, mav: Any) -> bytes:
         values, packer, crc_extra, msg_id = plan
@@ -96,7 +98,7 @@ class FramePacker:
         except Exception:  # noqa: BLE001 - struct.error and friends
             ours = None
         try:
-            reference = msg.pack(mav)  # also leaves msg as pymavlink leaves it
+            reference: bytes = msg.pack(mav)  # also leaves msg as pymavlink leaves it
         except Exception:  # noqa: BLE001 - a value pymavlink refuses: let the caller's pack raise
             return None
         self._plans[cls] = plan if ours == reference else None

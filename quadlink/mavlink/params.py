@@ -25,7 +25,8 @@ def encode_param_value(value: float, param_type: int) -> float:
     if param_type in _REALS:
         return float(value)
     fmt = "<I" if param_type == mavlink2.MAV_PARAM_TYPE_UINT32 else "<i"
-    return struct.unpack("<f", struct.pack(fmt, int(value)))[0]
+    (wire,) = struct.unpack("<f", struct.pack(fmt, int(value)))
+    return float(wire)
 
 
 def decode_param_value(wire: float, param_type: int) -> float:

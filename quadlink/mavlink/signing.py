@@ -151,7 +151,7 @@ class SigningSession:
     def attach(self, mav: mavlink2.MAVLink) -> None:
         """Sign everything ``mav`` sends from now on and verify everything it receives."""
         mav.signing = self.state
-        mav.check_signature = functools.partial(self._check, mav)  # type: ignore[method-assign]
+        mav.check_signature = functools.partial(self._check, mav)
 
     @staticmethod
     def detach(mav: mavlink2.MAVLink) -> None:
