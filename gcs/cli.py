@@ -7,12 +7,19 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from quadlink.cliutil import UsageError, add_signing_arguments, signing_key_from_args
+from quadlink.cliutil import (
+    ArgumentParser,
+    InputError,
+    UsageError,
+    add_signing_arguments,
+    run_main,
+    signing_key_from_args,
+)
 from quadlink.io.connection import LinkError
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="quadlink gcs",
         description="Terminal ground station: telemetry, plots, link health, commands, "
         "parameters. Keys: a arm, d disarm, t takeoff, l land, h hold, m mode, r rate, "
@@ -42,35 +49,29 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # A link that cannot be opened is bad input here (the --url), exit 2.
+    return run_main("quadlink gcs", lambda: _main(argv), exit_statuses={LinkError: 2})
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = _parser().parse_args(argv)
     if args.sysid is not None and not 1 <= args.sysid <= 255:
-        print(f"quadlink gcs: --sysid must be 1..255, got {args.sysid}", file=sys.stderr)
-        return 2
+        raise UsageError(f"--sysid must be 1..255, got {args.sysid}")
     if not 0.5 <= args.refresh_hz <= 60:
-        print("quadlink gcs: --refresh-hz must be between 0.5 and 60", file=sys.stderr)
-        return 2
+        raise UsageError("--refresh-hz must be between 0.5 and 60")
     if args.tlog is not None:
         try:
             args.tlog.open("ab").close()
         except OSError as exc:
-            print(f"quadlink gcs: cannot write {args.tlog}: {exc.strerror}", file=sys.stderr)
-            return 2
-    try:
-        signing_key = signing_key_from_args(args)
-    except UsageError as exc:
-        print(f"quadlink gcs: {exc}", file=sys.stderr)
-        return 2
+            raise InputError(f"cannot write {args.tlog}: {exc.strerror}") from None
+    signing_key = signing_key_from_args(args)
     from gcs.app import GcsConfig, make_app  # textual only for those who run the GCS
 
     config = GcsConfig(
         url=args.url, system_id=args.sysid, tlog_path=args.tlog, refresh_hz=args.refresh_hz,
         signing_key=signing_key,
     )
-    try:
-        app = make_app(config)
-    except LinkError as exc:
-        print(f"quadlink gcs: {exc}", file=sys.stderr)
-        return 2
+    app = make_app(config)
     app.run()
     if app.reader.error:
         print(f"quadlink gcs: {app.reader.error}", file=sys.stderr)

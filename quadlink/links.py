@@ -8,11 +8,11 @@ to dispatch.
 
 from __future__ import annotations
 
-from quadlink.io.connection import LinkError, MavConnection
+from quadlink.io.connection import ConnectionStringError, LinkError, MavConnection
 from quadlink.mavlink.endpoints import parse_endpoint
 from quadlink.mavlink.signing import SigningKey
 
-__all__ = ["LinkError", "MavConnection", "open_connection"]
+__all__ = ["ConnectionStringError", "LinkError", "MavConnection", "open_connection"]
 
 
 def open_connection(
@@ -38,7 +38,7 @@ def _open(text: str, source_system: int, source_component: int) -> MavConnection
     try:
         endpoint = parse_endpoint(text)
     except ValueError as exc:
-        raise LinkError(str(exc)) from None
+        raise ConnectionStringError(str(exc)) from None
     if endpoint.kind == "zenoh":
         try:
             from quadlink.bridge.link import ZenohConnection

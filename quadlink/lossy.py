@@ -17,13 +17,13 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from quadlink.cliutil import RaisingArgumentParser, UsageError
+from quadlink.cliutil import ArgumentParser, CliError, UsageError, run_main
 from quadlink.io.faults import LinkFaults
 from quadlink.io.udp import Address, parse_host_port
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = RaisingArgumentParser(prog="quadlink lossy", description=(
+    p = ArgumentParser(prog="quadlink lossy", description=(
         "Lossy UDP proxy between two MAVLink components: drop, duplicate, reorder, delay, "
         "jitter and outages, seeded. See docs/sitl.md 'Link faults'."))  # fmt: skip
     p.add_argument("--listen", required=True, metavar="HOST:PORT",
@@ -100,9 +100,7 @@ async def _serve(listen: Address, to: Address, forward: LinkFaults, back: LinkFa
     try:
         await proxy.open()
     except OSError as exc:
-        print(f"quadlink lossy: cannot bind {listen[0]}:{listen[1]}: {exc.strerror or exc}",
-              file=sys.stderr)  # fmt: skip
-        return 1
+        raise CliError(f"cannot bind {listen[0]}:{listen[1]}: {exc.strerror or exc}") from None
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -141,17 +139,9 @@ async def _serve(listen: Address, to: Address, forward: LinkFaults, back: LinkFa
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    try:
-        config = parse_args(sys.argv[1:] if argv is None else argv)
-    except UsageError as exc:
-        print(f"quadlink lossy: error: {exc}", file=sys.stderr)
-        return 2
-    except SystemExit as exc:  # --help
-        return int(exc.code or 0)
-    try:
-        return asyncio.run(_serve(*config))
-    except KeyboardInterrupt:
-        return 0
+    args = sys.argv[1:] if argv is None else argv
+    # Ctrl-C is how a proxy is meant to stop: exit 0, like SIGTERM.
+    return run_main("quadlink lossy", lambda: _serve(*parse_args(args)), interrupted=0)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from quadlink.cliutil import (
     RaisingArgumentParser,
     UsageError,
     add_signing_arguments,
+    run_main,
     signing_key_from_args,
 )
 from quadlink.io.udp import UdpEndpointSpec, parse_host_port
@@ -302,17 +303,8 @@ async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    try:
-        config = parse_args(sys.argv[1:] if argv is None else argv)
-    except UsageError as exc:
-        print(f"quadlink sitl: error: {exc}", file=sys.stderr)
-        return 2
-    except SystemExit as exc:  # --help
-        return int(exc.code or 0)
-    try:
-        return asyncio.run(_serve(*config))
-    except KeyboardInterrupt:
-        return 0
+    args = sys.argv[1:] if argv is None else argv
+    return run_main("quadlink sitl", lambda: _serve(*parse_args(args)), interrupted=0)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from quadlink.analysis import settling_time, settling_time_relative, total_variation_rate
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import OneLineArgumentParser, run_main
 from quadlink.control.hosmc import (
     CHANNEL_NAMES,
     CHANNEL_STATE_INDEX,
@@ -254,6 +254,10 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return run_main("quadlink paper", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = _parse_args(argv)
     names = args.variant or list(VARIANTS)
     # Compile once before timing, so wall_s measures the simulation, not numba.

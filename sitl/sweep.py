@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import OneLineArgumentParser, run_main
 from quadlink.control.hosmc import CHANNEL_NAMES, GAIN_ALPHA, GAIN_LAM
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
 from sitl.batch import BatchResult, simulate_batch
@@ -184,6 +184,10 @@ def write_plot(draws: Draws, result: BatchResult, path: Path) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return run_main("quadlink sweep", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     p = OneLineArgumentParser(prog="quadlink sweep", description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=10_000)
     p.add_argument("--variant", choices=sorted(VARIANTS), default="realizable")

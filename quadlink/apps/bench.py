@@ -23,7 +23,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.io.process import free_udp_port
 from quadlink.measure import Figure, figure
 
@@ -457,8 +457,12 @@ def _fmt(value: float) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return run_main("quadlink bench", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     _optional_gcs()
-    p = OneLineArgumentParser(prog="quadlink bench", description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="quadlink bench", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="shorter runs (a minute or so)")
     p.add_argument("--json", action="store_true", help='print {"figures": {...}} as JSON')
     p.add_argument("--only", action="append", choices=sorted(SECTIONS),

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import ArgumentParser, InputError, run_main
 from quadlink.io.process import Child, ChildError, free_udp_port
 
 #: The paper's altitude settling time (2 %) over MAVLink in lockstep (docs/offboard.md),
@@ -268,7 +268,11 @@ def make_demo_app(session: Session, director: threading.Thread) -> Any:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = OneLineArgumentParser(prog="quadlink demo", description=(
+    return run_main("quadlink demo", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = ArgumentParser(prog="quadlink demo", description=(
         "Start the SITL, fly the paper scenario and a waypoint/hover sequence with the "
         "offboard HOSMC, record a .tlog, plot it and check the flight met its targets "
         "(exit 0 only then). With the terminal GCS attached unless --headless."))  # fmt: skip
@@ -287,8 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        print(f"quadlink demo: cannot create {out}: {exc.strerror}", file=sys.stderr)
-        return 2
+        raise InputError(f"cannot create {out}: {exc.strerror}") from None
     config = DemoConfig(out_dir=out, headless=args.headless)
     wall0 = time.monotonic()
     progress: list[str] = []

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.logs.replay import ReplayConfig, Replayer, load_frames, udp_sender
 from quadlink.logs.tlogfile import TlogError
 
@@ -43,7 +43,11 @@ def _run_gcs(replayer: Replayer, sock: socket.socket, port: int) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = OneLineArgumentParser(prog="quadlink replay", description=(
+    return run_main("quadlink replay", lambda: _main(argv), exit_statuses={TlogError: 2})
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = ArgumentParser(prog="quadlink replay", description=(
         "Send a .tlog's frames onto a UDP port with their recorded timing (any GCS "
         "listening there sees the flight again), or open the terminal GCS on it (--gcs; "
         "space pause, left/right seek 10 s, +/- speed)."))  # fmt: skip
@@ -75,11 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         host, port = _host_port(args.udp)
     except ValueError as exc:
         p.error(str(exc))
-    try:
-        frames = load_frames(args.tlog)
-    except TlogError as exc:
-        print(f"quadlink replay: {exc}", file=sys.stderr)
-        return 2
+    frames = load_frames(args.tlog)
     config = ReplayConfig(speed=args.speed, start_s=args.start, loop=args.loop)
     if args.gcs:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
@@ -95,8 +95,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         while not replayer.finished.wait(timeout=1.0):
             pass
-    except KeyboardInterrupt:
-        return 130
     finally:
         replayer.stop()
         sock.close()

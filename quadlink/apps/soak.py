@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.apps.demo import DemoError
 from quadlink.io.process import Child, ChildError, counts, free_udp_port
 
@@ -172,7 +172,12 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = OneLineArgumentParser(prog="quadlink soak", description=(
+    return run_main("quadlink soak", lambda: _main(argv),
+                    exit_statuses={DemoError: 1, ChildError: 1})  # fmt: skip
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = ArgumentParser(prog="quadlink soak", description=(
         "Fly the offboard hover through a lossy link for many simulated minutes at full "
         "telemetry rates and report memory, queues and bands as JSON."))  # fmt: skip
     p.add_argument("--sim-minutes", type=float, default=10.0, metavar="MIN",
@@ -202,12 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         duplicate=args.duplicate, reorder=args.reorder,
                         reorder_ms=args.reorder_ms, jitter_ms=args.jitter_ms,
                         seed=args.seed)  # fmt: skip
-    try:
-        report = run(config)
-    except (DemoError, ChildError) as exc:
-        print(f"quadlink soak: {exc}", file=sys.stderr)
-        return 1
-    print(json.dumps(report, indent=2))
+    print(json.dumps(run(config), indent=2))
     return 0
 
 

@@ -20,9 +20,10 @@ from typing import TYPE_CHECKING
 from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, check_locator
 from quadlink.bridge.keys import check_prefix
 from quadlink.cliutil import (
-    RaisingArgumentParser,
+    ArgumentParser,
     UsageError,
     add_signing_arguments,
+    run_main,
     signing_key_from_args,
 )
 from quadlink.mavlink.endpoints import parse_endpoint
@@ -32,7 +33,7 @@ if TYPE_CHECKING:  # zenoh is imported only by the user who runs the bridge
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = RaisingArgumentParser(prog="quadlink bridge", description=(
+    p = ArgumentParser(prog="quadlink bridge", description=(
         "Bridge a MAVLink link to Eclipse Zenoh: decoded JSON on PREFIX/out and "
         "PREFIX/<sysid>/<compid>/<NAME>, JSON in on PREFIX/in, raw frames on PREFIX/raw/out "
         "and PREFIX/raw/in, a liveliness token PREFIX/<sysid>/alive per vehicle. "
@@ -172,12 +173,8 @@ def run(config: BridgeConfig) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    try:
-        config = parse_args(sys.argv[1:] if argv is None else argv)
-    except UsageError as exc:
-        print(f"quadlink bridge: {exc}", file=sys.stderr)
-        return 2
-    return run(config)
+    args = sys.argv[1:] if argv is None else argv
+    return run_main("quadlink bridge", lambda: run(parse_args(args)))
 
 
 if __name__ == "__main__":

@@ -39,6 +39,11 @@ class LinkError(Exception):
     """A link that cannot be opened or a peer that never answered; str() is one line."""
 
 
+class ConnectionStringError(LinkError):
+    """A connection string that does not parse: the user's input, not the link, is wrong
+    (programs exit 2 for it, 1 for other link errors)."""
+
+
 class MavConnection:
     """One MAVLink link from this program's (system, component) to whatever is on the far side."""
 

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from quadlink.analysis import decimate_min_max
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import ArgumentParser, InputError, run_main
 from quadlink.logs.tlogfile import Record, TlogError, read_tlog, vehicle_time_s
 
 
@@ -174,7 +174,11 @@ def write_csv(records: Sequence[Record], path: Path) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = OneLineArgumentParser(prog="quadlink plot", description=(
+    return run_main("quadlink plot", lambda: _main(argv), exit_statuses={TlogError: 2})
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = ArgumentParser(prog="quadlink plot", description=(
         "Plot a .tlog (altitude, position, attitude with setpoints, rotor outputs and "
         "thrust setpoint) as PNG files, and optionally export every message to CSV."))  # fmt: skip
     p.add_argument("tlog", type=Path, metavar="FILE.tlog")
@@ -194,28 +198,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--no-png", action="store_true", help="only the CSV")
     args = p.parse_args(argv)
-    try:
-        records = read_tlog(args.tlog)
-    except TlogError as exc:
-        print(f"quadlink plot: {exc}", file=sys.stderr)
-        return 2
+    records = read_tlog(args.tlog)
     if args.csv is not None:
         try:
             rows = write_csv(records, args.csv)
         except OSError as exc:
-            print(f"quadlink plot: cannot write {args.csv}: {exc.strerror}", file=sys.stderr)
-            return 2
+            raise InputError(f"cannot write {args.csv}: {exc.strerror}") from None
         print(f"{args.csv}: {rows} messages")
     if not args.no_png:
         out = args.out if args.out is not None else args.tlog.with_suffix("")
         try:
             paths = write_plots(records, out)
         except OSError as exc:
-            print(f"quadlink plot: cannot write to {out}: {exc.strerror}", file=sys.stderr)
-            return 2
+            raise InputError(f"cannot write to {out}: {exc.strerror}") from None
         if not paths:
-            print(f"quadlink plot: {args.tlog}: no vehicle telemetry to plot", file=sys.stderr)
-            return 2
+            raise InputError(f"{args.tlog}: no vehicle telemetry to plot")
         for path in paths:
             print(path)
     return 0

@@ -18,9 +18,10 @@ from quadlink.cliutil import (
     OneLineArgumentParser,
     UsageError,
     add_signing_arguments,
+    run_main,
     signing_key_from_args,
 )
-from quadlink.links import LinkError, open_connection
+from quadlink.links import ConnectionStringError, LinkError, open_connection
 from quadlink.offboard import scenarios
 from quadlink.offboard.controller import VehicleModel
 from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig
@@ -85,6 +86,10 @@ def _scenario(args: argparse.Namespace, parser: argparse.ArgumentParser) -> scen
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return run_main("quadlink offboard", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
@@ -124,7 +129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         conn = open_connection(args.url, signing_key=signing_key)
     except LinkError as exc:
         print(f"quadlink offboard: {exc}", file=sys.stderr)
-        return 2 if "connection string" in str(exc) else 1
+        return 2 if isinstance(exc, ConnectionStringError) else 1
     if args.tlog is not None:
         try:
             conn.record(args.tlog)
