@@ -99,12 +99,14 @@ class LossyProxy:
     @property
     def listen_port(self) -> int:
         assert self._listen is not None and self._listen.transport is not None
-        return self._listen.transport.get_extra_info("sockname")[1]
+        port: int = self._listen.transport.get_extra_info("sockname")[1]
+        return port
 
     @property
     def upstream_port(self) -> int:
         assert self._upstream is not None and self._upstream.transport is not None
-        return self._upstream.transport.get_extra_info("sockname")[1]
+        port: int = self._upstream.transport.get_extra_info("sockname")[1]
+        return port
 
     def now_s(self) -> float:
         """Seconds since ``open`` on the event loop's monotonic clock (outage schedules)."""

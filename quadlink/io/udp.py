@@ -108,7 +108,8 @@ class UdpEndpoint(asyncio.DatagramProtocol):
     @property
     def local_port(self) -> int:
         assert self._transport is not None
-        return self._transport.get_extra_info("sockname")[1]
+        port: int = self._transport.get_extra_info("sockname")[1]
+        return port
 
     def destinations(self) -> list[Address]:
         return ([self.spec.remote] if self.spec.remote else []) + self.peers
