@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.app import GcsConfig, make_app
-from quadlink.measure import Figure, figure
 from quadlink.io.process import free_udp_port
+from quadlink.measure import Figure, figure
 
 REPO = Path(__file__).resolve().parent.parent
 #: Offered rates, msg/s (half of them ATTITUDE, see gcs.loadgen); the ladder stops at the

@@ -19,7 +19,7 @@ from typing import Protocol
 from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
-from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, R, X, Y, Z, QuadParams
+from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, QuadParams, R, X, Y, Z
 from sitl.autopilot import Autopilot
 from sitl.plant import Quadrotor
 
@@ -54,6 +54,7 @@ FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 #: NAMED_VALUE_FLOAT names of the HOSMC sliding variables, channel order z, phi, theta,
 #: psi (10 characters at most: the field is char[10]).
 SLIDING_VARIABLE_NAMES = (b"S_Z", b"S_PHI", b"S_THE", b"S_PSI")
+
 
 class VehicleConfigView(Protocol):
     """The parts of ``sitl.vehicle.VehicleConfig`` the messages show."""

@@ -21,8 +21,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.apps.demo import DemoError
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.io.process import Child, ChildError, counts, free_udp_port
 
 #: Wall seconds between memory samples.

@@ -2,9 +2,10 @@
 
 ``quadlink.links.open_connection("zenoh:mavlink?connect=tcp/HOST:7447")`` returns a
 ``ZenohConnection``: the same ``recv``/``send``/``mav``/``wait_vehicle``/``close`` as a UDP
-``MavConnection``, so the GCS and the offboard controller run unchanged. Frames the bridge heard arrive on
-``<prefix>/raw/out``; what we send goes to ``<prefix>/raw/in`` byte for byte (our own
-system id, sequence numbers and signing, exactly as on a UDP link).
+``MavConnection``, so the GCS and the offboard controller run unchanged. Frames the
+bridge heard arrive on ``<prefix>/raw/out``; what we send goes to ``<prefix>/raw/in``
+byte for byte (our own system id, sequence numbers and signing, exactly as on a UDP
+link).
 """
 
 from __future__ import annotations

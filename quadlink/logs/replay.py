@@ -15,9 +15,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-from quadlink.logs.tlogfile import TlogError, read_tlog
+from quadlink.logs.tlogfile import read_tlog
 
 #: Speeds the GCS's +/- keys step through.
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)

@@ -20,10 +20,11 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 MavlinkMessage = mavlink2.MAVLink_message
 
-__all__ = ["MavlinkMessage", "mavlink2", "mavutil"]
+__all__ = ["MavlinkMessage", "mavlink2"]
 
 
 def __getattr__(name: str) -> ModuleType:
+    """``mavutil``, imported on first use (after MAVLINK20 is set, above)."""
     if name == "mavutil":
         return importlib.import_module("pymavlink.mavutil")
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
