@@ -16,10 +16,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from pymavlink.dialects.v20 import common as mavlink2
-
 from quadlink.io.connection import LinkError, MavConnection
 from quadlink.mavlink import px4_modes
+from quadlink.mavlink.dialect import mavlink2
 from quadlink.offboard.controller import Estimate, OffboardController, Setpoint, VehicleModel
 from quadlink.offboard.metrics import FlightLog
 from quadlink.offboard.scenarios import Scenario
