@@ -1095,9 +1095,10 @@ class Vehicle:
         if not self._targets_us(msg.target_system):
             return
         # PX4 turns SET_MODE into a DO_SET_MODE command and ACKs it as one (contract §4).
-        cmd = _Command(M.MAV_CMD_DO_SET_MODE, (float(msg.base_mode),
-                       *map(float, modes.decode_custom_mode(msg.custom_mode)), 0.0, 0.0, 0.0,
-                       0.0), (msg.get_srcSystem(), msg.get_srcComponent()), link)  # fmt: skip
+        main, sub = modes.decode_custom_mode(msg.custom_mode)
+        params = (float(msg.base_mode), float(main), float(sub), 0.0, 0.0, 0.0, 0.0)
+        source = (msg.get_srcSystem(), msg.get_srcComponent())
+        cmd = _Command(M.MAV_CMD_DO_SET_MODE, params, source, link)
         self._command(cmd)
 
     # --- parameters, mission, ftp ---
