@@ -23,19 +23,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere: MAVLink 2 framing
-
-from collections.abc import Mapping  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from typing import Any  # noqa: E402
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.mavlink.signing import SigningSession  # noqa: E402
-
-MavlinkMessage = mavlink2.MAVLink_message
+from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
+from quadlink.mavlink.signing import SigningSession
 
 #: Characters Zenoh reserves in key expressions (wildcards, selectors, verbatim chunks).
 _KEY_RESERVED = frozenset("*$?#")
@@ -137,8 +130,8 @@ class JsonMapper:
 
     def __init__(self, dialect: Any = mavlink2) -> None:
         self._dialect = dialect
-        self._fields: dict[type, tuple[_Field, ...]] = {}
-        self._by_name: dict[str, type] = {}
+        self._fields: dict[type[Any], tuple[_Field, ...]] = {}
+        self._by_name: dict[str, type[Any]] = {}
         for cls in dialect.mavlink_map.values():
             self._by_name[cls.msgname] = cls
             lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
@@ -162,7 +155,7 @@ class JsonMapper:
             for value, entry in entries.items():
                 self._enum_values.setdefault(entry.name, value)
 
-    def message_class(self, name: str) -> type | None:
+    def message_class(self, name: str) -> type[Any] | None:
         return self._by_name.get(name.upper())
 
     @property

@@ -1,28 +1,25 @@
 """``zenoh:`` client links: MAVLink through a bridge's raw keys, as if over UDP.
 
-``open_connection("zenoh:mavlink?connect=tcp/HOST:7447")`` returns a ``ZenohConnection``:
-the same ``recv``/``send``/``mav``/``wait_vehicle``/``close`` as a UDP ``MavConnection``,
-so the GCS and the offboard controller run unchanged. Frames the bridge heard arrive on
-``<prefix>/raw/out``; what we send goes to ``<prefix>/raw/in`` byte for byte (our own
-system id, sequence numbers and signing, exactly as on a UDP link).
+``quadlink.links.open_connection("zenoh:mavlink?connect=tcp/HOST:7447")`` returns a
+``ZenohConnection``: the same ``recv``/``send``/``mav``/``wait_vehicle``/``close`` as a UDP
+``MavConnection``, so the GCS and the offboard controller run unchanged. Frames the
+bridge heard arrive on ``<prefix>/raw/out``; what we send goes to ``<prefix>/raw/in``
+byte for byte (our own system id, sequence numbers and signing, exactly as on a UDP
+link).
 """
 
 from __future__ import annotations
 
 import collections
-import os
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.bridge.config import options_from_query  # noqa: E402
-from quadlink.bridge.keys import KeySpace  # noqa: E402
-from quadlink.bridge.transport import BridgeError, DropOldestQueue, open_session  # noqa: E402
-from quadlink.io.connection import LinkError, MavConnection  # noqa: E402
-from quadlink.mavlink.endpoints import Endpoint  # noqa: E402
-from quadlink.mavlink.signing import SigningKey  # noqa: E402
+from quadlink.bridge.config import options_from_query
+from quadlink.bridge.keys import KeySpace
+from quadlink.bridge.transport import BridgeError, DropOldestQueue, open_session
+from quadlink.io.connection import LinkError, MavConnection
+from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.endpoints import Endpoint
+from quadlink.mavlink.signing import SigningKey
 
 #: Raw samples waiting for ``recv``: about 4 s of a 1000 msg/s vehicle; oldest dropped.
 _QUEUE_SIZE = 4096

@@ -8,26 +8,21 @@ client starts with. Blocking calls take a timeout; nothing here sleeps.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import select
+import socket
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere: MAVLink 2 framing
-
-import contextlib  # noqa: E402
-import select  # noqa: E402
-import socket  # noqa: E402
-import time  # noqa: E402
-from collections import deque  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
-
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.mavlink.codec import decode_single_frame  # noqa: E402
-from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
-from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed  # noqa: E402
-from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
+from quadlink.mavlink.codec import decode_single_frame
+from quadlink.mavlink.dialect import mavlink2, mavutil
+from quadlink.mavlink.endpoints import Endpoint
+from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed
+from quadlink.mavlink.tlog import TlogWriter
 
 #: MAV_TYPEs that are not vehicles (a heartbeat from one of these is not "the vehicle").
 _NOT_VEHICLES = frozenset({
@@ -42,6 +37,11 @@ UDP_RCVBUF_BYTES = 4 << 20
 
 class LinkError(Exception):
     """A link that cannot be opened or a peer that never answered; str() is one line."""
+
+
+class ConnectionStringError(LinkError):
+    """A connection string that does not parse: the user's input, not the link, is wrong
+    (programs exit 2 for it, 1 for other link errors)."""
 
 
 class MavConnection:
@@ -227,38 +227,3 @@ class MavConnection:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def open_connection(
-    text: str,
-    *,
-    source_system: int = 245,
-    source_component: int = 191,
-    signing_key: SigningKey | None = None,
-) -> MavConnection:
-    """Open any connection string, ``zenoh:`` included; the one entry point for clients.
-
-    ``zenoh:`` links come from the Zenoh bridge package (same interface as
-    ``MavConnection``: ``recv``, ``send``, ``mav``, ``wait_vehicle``, ``close``).
-    With ``signing_key`` the link signs and verifies from the first frame.
-    """
-    conn = _open(text, source_system, source_component)
-    if signing_key is not None:
-        conn.enable_signing(signing_key)
-    return conn
-
-
-def _open(text: str, source_system: int, source_component: int) -> MavConnection:
-    try:
-        endpoint = parse_endpoint(text)
-    except ValueError as exc:
-        raise LinkError(str(exc)) from None
-    if endpoint.kind == "zenoh":
-        try:
-            from quadlink.bridge.link import ZenohConnection
-        except ImportError:
-            raise LinkError("zenoh: links need the Zenoh bridge, which is not installed") from None
-        return ZenohConnection(
-            endpoint, source_system=source_system, source_component=source_component
-        )
-    return MavConnection(endpoint, source_system=source_system, source_component=source_component)

@@ -108,7 +108,8 @@ class UdpEndpoint(asyncio.DatagramProtocol):
     @property
     def local_port(self) -> int:
         assert self._transport is not None
-        return self._transport.get_extra_info("sockname")[1]
+        port: int = self._transport.get_extra_info("sockname")[1]
+        return port
 
     def destinations(self) -> list[Address]:
         return ([self.spec.remote] if self.spec.remote else []) + self.peers
@@ -117,7 +118,8 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         transport = self._transport
         if transport is None or transport.is_closing():
             return
-        if transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:
+        # asyncio's datagram transports have it (typeshed's DatagramTransport omits it).
+        if transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:  # type: ignore[attr-defined]
             self.send_errors += 1  # the kernel is not taking more: drop, as a radio would
             return
         for addr in self.destinations():

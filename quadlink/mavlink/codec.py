@@ -8,21 +8,14 @@ noisy link can be inspected but never stops the owner. No sockets, no clocks.
 
 from __future__ import annotations
 
-import os
+import re
+from dataclasses import dataclass, field
+from typing import Any
 
-# pymavlink's mavutil picks the wire version from this at import time; set it before any
-# pymavlink import anywhere in the process so every module agrees on MAVLink 2.
-os.environ["MAVLINK20"] = "1"
-
-import re  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.mavlink.fastpack import FramePacker  # noqa: E402
-from quadlink.mavlink.signing import SigningSession  # noqa: E402
-
-MavlinkMessage = mavlink2.MAVLink_message
+from quadlink.mavlink.dialect import MavlinkMessage as MavlinkMessage  # re-exported
+from quadlink.mavlink.dialect import mavlink2 as mavlink2  # re-exported
+from quadlink.mavlink.fastpack import FramePacker
+from quadlink.mavlink.signing import SigningSession
 
 #: Distinct drop reasons kept in ``CodecCounters.reasons`` (the rest count as "other").
 MAX_REASONS = 16
@@ -122,14 +115,14 @@ class MavlinkCodec:
 
     @property
     def system_id(self) -> int:
-        return self._mav.srcSystem
+        return int(self._mav.srcSystem)
 
     @property
     def component_id(self) -> int:
-        return self._mav.srcComponent
+        return int(self._mav.srcComponent)
 
     @property
-    def dialect(self):  # noqa: ANN201 - the generated module
+    def dialect(self) -> Any:  # the generated module, untyped
         """The pymavlink dialect module (constants, message classes)."""
         return mavlink2
 

@@ -2,8 +2,8 @@
 
 Ratios (value / baseline) are what to compare across machines and runs: both sides are
 measured in the same process minutes apart, so a busy or slow machine moves both. Each
-figure is the median of ``repeats`` timings. This module is a composition root like
-``quadlink.cli``: it imports the programs it measures lazily.
+figure is the median of ``repeats`` timings. A composition root (``quadlink.apps``): it
+imports the programs it measures, the SITL's and the GCS's included, lazily.
 """
 
 from __future__ import annotations
@@ -23,16 +23,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from quadlink.cliutil import OneLineArgumentParser
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.io.process import free_udp_port
+from quadlink.measure import Figure, figure
 
-Figure = dict[str, Any]
-REPO = Path(__file__).resolve().parent.parent
-
-
-def figure(value: float, unit: str, baseline: float, note: str) -> Figure:
-    ratio = value / baseline if baseline and math.isfinite(baseline) else math.nan
-    return {"value": value, "unit": unit, "baseline": baseline, "ratio": ratio, "note": note}
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _median_time(fn: Callable[[], object], repeats: int) -> float:
@@ -101,7 +96,7 @@ def pure_python_closed_loop(n_steps: int) -> float:
 
 
 def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
-    from sitl.paper import VARIANTS, run_variant
+    from sitl.paper import VARIANTS, PaperVariant, run_variant
 
     steps = 20_000 if quick else 150_000
     baseline_steps = 5_000 if quick else 30_000
@@ -112,7 +107,11 @@ def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
         base = VARIANTS["literal"]
         variant = replace(base, options=replace(base.options, integrator=integrator))
         run_variant(variant, duration_s=0.01)  # compile
-        wall = _median_time(lambda v=variant: run_variant(v, duration_s=steps / 1000.0), repeats)
+
+        def run(v: PaperVariant = variant) -> None:
+            run_variant(v, duration_s=steps / 1000.0)
+
+        wall = _median_time(run, repeats)
         rate = steps / wall
         out[f"closed_loop_{integrator}_steps_per_s"] = figure(
             rate, "steps/s", py_rate, "plant + HOSMC at 1 kHz vs a pure-Python loop (Euler)"
@@ -286,7 +285,8 @@ def _free_run(sim_s: float, fly: bool) -> tuple[float, float, int | None]:
     last: deque[bytes] = deque(maxlen=200)
     stopped_line = ""
     while proc.poll() is None:
-        ready_fds, _, _ = select.select([sink, proc.stdout], [], [], 0.05)
+        watched: list[Any] = [sink, proc.stdout]
+        ready_fds, _, _ = select.select(watched, [], [], 0.05)
         try:
             while True:
                 last.append(sink.recv(4096))
@@ -354,7 +354,7 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         port_file = os.path.join(tmp, "port")
         child = subprocess.Popen([sys.executable, "-c",
-                                  f"from quadlink.bench import _pingpong_server; "
+                                  f"from quadlink.apps.bench import _pingpong_server; "
                                   f"_pingpong_server({port_file!r})"], cwd=REPO)  # fmt: skip
         try:
             deadline = time.monotonic() + 30
@@ -457,8 +457,12 @@ def _fmt(value: float) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return run_main("quadlink bench", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     _optional_gcs()
-    p = OneLineArgumentParser(prog="quadlink bench", description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="quadlink bench", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="shorter runs (a minute or so)")
     p.add_argument("--json", action="store_true", help='print {"figures": {...}} as JSON')
     p.add_argument("--only", action="append", choices=sorted(SECTIONS),
