@@ -410,13 +410,14 @@ def z_chain(
     if dt_s > 0.0 and not (saturated * error > 0.0 or (saturated != 0.0 and error == 0.0)):
         integral = pid_state[S_Z_INT] + gains[G_ZV_I] * error * dt_s
         pid_state[S_Z_INT] = _clamp(integral, -g, g)
+    pid_state[S_INITIALISED] = 1.0
     return _clamp(thrust, gains[G_THR_MIN], gains[G_THR_MAX])
 
 
 @kernel
 def _rate_axis(
     axis: int, rate_sp: float, rate: float, pid_state: np.ndarray, gains: np.ndarray,
-    int_limit: float, dt_s: float,
+    int_limit: float, dt_s: float, first: bool,
 ) -> float:  # fmt: skip
     """One axis of PX4's rate PID (RateControl::update): normalised torque, clamped to
     [-1, 1]; then the integrator step with saturation awareness and the i_f factor."""
@@ -428,7 +429,7 @@ def _rate_axis(
               + gains[base + 3] * rate_sp)  # fmt: skip
     if axis == 2:
         lp = _lowpass_alpha(gains[G_YAW_TQ_CUTOFF], dt_s) if dt_s > 0.0 else 0.0
-        if pid_state[S_INITIALISED] == 0.0:
+        if first:
             lp = 1.0
         pid_state[S_YAW_TORQUE] += lp * (torque - pid_state[S_YAW_TORQUE])
         torque = pid_state[S_YAW_TORQUE]
@@ -472,6 +473,7 @@ def pid_step(
     only errors that move the output away from that limit.
     """
     phi_sp, theta_sp, psi_sp = reference[PHI], reference[THETA], reference[PSI]
+    first = pid_state[S_INITIALISED] == 0.0
     # z: hover thrust from the caller's feed-forward if given, else MPC_THR_HOVER.
     unit = gains_arr[G_THRUST_UNIT]
     hover = thrust_ff_n / unit if thrust_ff_n > 0.0 else gains_arr[G_THR_HOVER]
@@ -483,7 +485,6 @@ def pid_step(
         state[PHI], state[THETA], state[PSI], phi_sp, theta_sp, psi_sp, reference[PSI + 1],
         gains_arr,
     )  # fmt: skip
-    first = pid_state[S_INITIALISED] == 0.0
     if first or dt_s <= 0.0:
         if first:
             for axis in range(3):
@@ -497,12 +498,11 @@ def pid_step(
             pid_state[S_RATE_DOT + axis] += lp * (raw - pid_state[S_RATE_DOT + axis])
             pid_state[S_RATE_PREV + axis] = rate
     roll = _rate_axis(0, p_sp, state[PHI + 1], pid_state, gains_arr, gains_arr[G_RR_INT_LIM],
-                      dt_s)  # fmt: skip
+                      dt_s, first)  # fmt: skip
     pitch = _rate_axis(1, q_sp, state[THETA + 1], pid_state, gains_arr,
-                       gains_arr[G_PR_INT_LIM], dt_s)  # fmt: skip
+                       gains_arr[G_PR_INT_LIM], dt_s, first)  # fmt: skip
     yaw = _rate_axis(2, r_sp, state[PSI + 1], pid_state, gains_arr, gains_arr[G_YR_INT_LIM],
-                     dt_s)  # fmt: skip
-    pid_state[S_INITIALISED] = 1.0
+                     dt_s, first)  # fmt: skip
     controls_out[0] = thrust * unit
     controls_out[1] = roll * gains_arr[G_ROLL_PITCH_UNIT]
     controls_out[2] = pitch * gains_arr[G_ROLL_PITCH_UNIT]

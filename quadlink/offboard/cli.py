@@ -1,4 +1,5 @@
-"""``quadlink offboard``: fly a vehicle with the paper's HOSMC by streaming setpoints.
+"""``quadlink offboard``: fly a vehicle with the paper's HOSMC (or PX4's PID altitude loop,
+``--controller pid``) by streaming setpoints.
 
 Exit status: 0 flown and handed back; 1 the vehicle never showed up, refused, or the
 link stayed lost past ``--recover`` (one line on stderr); 2 bad command line; 130 Ctrl-C
@@ -21,6 +22,7 @@ from quadlink.cliutil import (
     signing_key_from_args,
 )
 from quadlink.io.connection import LinkError, open_connection
+from quadlink.control.select import CONTROLLER_NAMES
 from quadlink.offboard import scenarios
 from quadlink.offboard.controller import VehicleModel
 from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig
@@ -41,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", choices=SCENARIOS, default="hover")
     p.add_argument("--waypoints", type=Path, metavar="FILE",
                    help="JSON list of waypoints for --scenario waypoints")  # fmt: skip
+    p.add_argument("--controller", choices=tuple(CONTROLLER_NAMES), default="hosmc",
+                   help="altitude loop: the paper's super-twisting 'hosmc' (default) or PX4's "
+                        "vertical cascade 'pid' (docs/pid.md)")  # fmt: skip
     p.add_argument("--altitude", type=float, default=2.5, help="hover altitude, m (default 2.5)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="scenario seconds to fly (default: the scenario's own)")  # fmt: skip
@@ -116,6 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         heartbeat_timeout_s=args.timeout,
         vehicle=vehicle,
         z_start="bumpless" if args.scenario == "paper" else "feedforward",
+        controller=args.controller,
         target_system=args.sysid,
         link_timeout_s=args.link_timeout,
         recover_s=args.recover,

@@ -1,11 +1,15 @@
-"""The offboard control law: super-twisting altitude loop plus a cascaded x/y loop.
+"""The offboard control law: an altitude loop (super-twisting or PX4's PID) plus an x/y cascade.
 
 It sees what a companion computer sees over MAVLink (LOCAL_POSITION_NED, ATTITUDE) and
 produces what PX4 accepts in OFFBOARD (SET_ATTITUDE_TARGET: attitude quaternion and
 normalised collective thrust). The vehicle's own inner loop tracks the attitude.
 
-- z: the paper's super-twisting loop (eq. 3.3, 3.6) on altitude, giving thrust in N,
-  normalised by the vehicle's maximum thrust (``VehicleModel.max_thrust_n``).
+- z, ``controller="hosmc"`` (default): the paper's super-twisting loop (eq. 3.3, 3.6) on
+  altitude, giving thrust in N, normalised by the vehicle's maximum thrust
+  (``VehicleModel.max_thrust_n``).
+- z, ``controller="pid"``: PX4's vertical cascade (``quadlink.control.pid.z_chain``:
+  altitude P -> velocity PID in m/s^2 -> thrust normalised by the hover thrust
+  m g / max_thrust), the same thrust output in 0..1; the baseline of issue 13.
 - x/y: PX4's cascade (position P -> velocity P -> acceleration -> tilt through the
   thrust line of eq. 2.26), because the paper regulates attitude only and a companion
   program must also hold and move to a position.
@@ -19,12 +23,15 @@ from typing import Literal
 
 from quadlink.control.cascade import tilt_for_acceleration_kernel
 from quadlink.control.hosmc import PAPER_GAINS
+from quadlink.control.pid import PAPER_PID_GAINS, PidGains, new_pid_state, z_chain
+from quadlink.control.select import CONTROLLER_NAMES
 from quadlink.control.supertwisting import SaturationOn, SuperTwisting, SuperTwistingGains
 from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.model import PAPER_PARAMS
 from quadlink.offboard.scenarios import Target
 
 ZStart = Literal["feedforward", "bumpless"]
+ControllerName = Literal["hosmc", "pid"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,7 +98,8 @@ class Setpoint:
     thrust_norm: float
     """thrust_n / max_thrust_n, clamped to the 0..1 the vehicle accepts."""
     sigma_z: float
-    """Altitude sliding variable (eq. 3.6), for logs and plots."""
+    """Altitude sliding variable (eq. 3.6), for logs and plots; with the PID, the
+    altitude error (altitude - target, m), which plays the same part."""
 
     @property
     def quaternion(self) -> tuple[float, float, float, float]:
@@ -121,8 +129,19 @@ def practical_z_gains(
     return gains
 
 
+def pid_gains_for_vehicle(vehicle: VehicleModel, gains: PidGains = PAPER_PID_GAINS) -> PidGains:
+    """PX4's vertical gains on what the offboard program knows of a vehicle: normalised
+    thrust 1 is ``max_thrust_n`` and MPC_THR_HOVER = m g / max_thrust_n."""
+    return replace(
+        gains,
+        max_thrust_n=vehicle.max_thrust_n,
+        mpc_thr_hover=vehicle.hover_thrust_n / vehicle.max_thrust_n,
+        gravity_m_s2=vehicle.gravity_m_s2,
+    )
+
+
 class OffboardController:
-    """Altitude super-twisting + x/y cascade, with the integral term as explicit state."""
+    """Altitude loop + x/y cascade, with the altitude loop's memory as explicit state."""
 
     def __init__(
         self,
@@ -131,24 +150,40 @@ class OffboardController:
         position_gains: PositionGains = PositionGains(),
         z_start: ZStart = "feedforward",
         sample_period_s: float = 0.01,
+        controller: ControllerName = "hosmc",
+        pid_gains: PidGains | None = None,
     ) -> None:
+        if controller not in CONTROLLER_NAMES:
+            raise ValueError(f"controller must be one of {', '.join(CONTROLLER_NAMES)}, "
+                             f"got {controller!r}")  # fmt: skip
         self.vehicle = vehicle
         self.position_gains = position_gains
+        self.controller = controller
+        """'hosmc': the super-twisting z loop; 'pid': PX4's vertical cascade."""
         self.z_start = z_start
         """'feedforward': hover thrust fed forward, integral from 0 (normal flight).
         'bumpless': no feed-forward, integral set so the first thrust is the hover
-        thrust: the paper's reading that gives its 140 s (docs/paper.md)."""
+        thrust: the paper's reading that gives its 140 s (docs/paper.md). The PID
+        normalises by the hover thrust from its first step and ignores this."""
         if z_start == "feedforward":
             z_gains = practical_z_gains(z_gains, vehicle, sample_period_s)
         self.z_loop = SuperTwisting(z_gains)
+        self.pid_gains = pid_gains_for_vehicle(vehicle) if pid_gains is None else pid_gains
+        """The PID's gains (``controller='pid'``); thrust normalised by the vehicle's."""
+        self._pid_gain_array = self.pid_gains.as_array()
+        self.pid_state = new_pid_state()
+        """The PID's integrator and filters (``quadlink.control.pid`` S_* slots)."""
         self._started = False
 
     def reset(self) -> None:
         self.z_loop.reset()
+        self.pid_state[:] = 0.0
         self._started = False
 
     def update(self, estimate: Estimate, target: Target, dt_s: float) -> Setpoint:
         """The setpoint for this estimate and target, advancing the z loop by ``dt_s``."""
+        if self.controller == "pid":
+            return self._update_pid(estimate, target, dt_s)
         altitude = -estimate.down_m
         climb = -estimate.v_down_m_s
         sigma = self.z_loop.surface(altitude - target.altitude_m, climb)
@@ -173,6 +208,27 @@ class OffboardController:
             thrust_n=thrust,
             thrust_norm=min(1.0, max(0.0, thrust / self.vehicle.max_thrust_n)),
             sigma_z=sigma,
+        )
+
+    def _update_pid(self, estimate: Estimate, target: Target, dt_s: float) -> Setpoint:
+        """PX4's order: the tilt first, then the collective thrust projected on it."""
+        if target.hold_position and not target.land:
+            roll, pitch = self._tilt_for_position(estimate, target)
+        else:
+            roll, pitch = 0.0, 0.0
+        altitude = -estimate.down_m
+        thrust_norm = z_chain(
+            altitude, -estimate.v_down_m_s, target.altitude_m, 0.0,
+            math.cos(roll) * math.cos(pitch), self.pid_gains.mpc_thr_hover, self.pid_state,
+            self._pid_gain_array, dt_s,
+        )  # fmt: skip
+        return Setpoint(
+            roll_rad=roll,
+            pitch_rad=pitch,
+            yaw_rad=wrap_angle(target.yaw_rad),
+            thrust_n=thrust_norm * self.pid_gains.max_thrust_n,
+            thrust_norm=min(1.0, max(0.0, thrust_norm)),
+            sigma_z=altitude - target.altitude_m,
         )
 
     def _tilt_for_position(self, est: Estimate, target: Target) -> tuple[float, float]:

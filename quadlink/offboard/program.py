@@ -79,6 +79,8 @@ class ProgramConfig:
     vehicle: VehicleModel | None = None
     """None: ask the vehicle (QL_THR_MAX_N, QL_MASS_KG) and fall back to quadlink's SITL."""
     z_start: Literal["feedforward", "bumpless"] = "feedforward"
+    controller: Literal["hosmc", "pid"] = "hosmc"
+    """The altitude loop: the paper's super-twisting 'hosmc' or PX4's vertical 'pid'."""
     target_system: int | None = None
     link_timeout_s: float = 0.5
     """Wall seconds without telemetry after which the link counts as lost and is reported:
@@ -315,6 +317,7 @@ class OffboardProgram:
             self._vehicle_model(),
             z_start=self.config.z_start,
             sample_period_s=1.0 / self.config.rate_hz,
+            controller=self.config.controller,
         )
 
     def _vehicle_model(self) -> VehicleModel:
