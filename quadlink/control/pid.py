@@ -270,10 +270,11 @@ def new_pid_state() -> np.ndarray:
 
 @inline_kernel
 def _lowpass_alpha(cutoff_hz: float, dt_s: float) -> float:
-    """Weight of the new sample in a first-order low-pass (exact for a held input); 1 = off."""
+    """Weight of the new sample in PX4's first-order low-pass (AlphaFilter:
+    alpha = dt / (dt + 1 / (2 pi f_c))); 1 = off."""
     if cutoff_hz <= 0.0:
         return 1.0
-    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
+    return dt_s / (dt_s + 1.0 / (2.0 * math.pi * cutoff_hz))
 
 
 @inline_kernel
@@ -330,7 +331,7 @@ def _canonical(w: float, x: float, y: float, z: float) -> tuple[float, float, fl
     return w, x, y, z
 
 
-@kernel
+@inline_kernel
 def attitude_rate_setpoint(
     phi: float, theta: float, psi: float, phi_sp: float, theta_sp: float, psi_sp: float,
     yaw_rate_sp: float, gains: np.ndarray,
@@ -372,7 +373,7 @@ def attitude_rate_setpoint(
     )
 
 
-@kernel
+@inline_kernel
 def z_chain(
     z_m: float, vz_m_s: float, z_sp_m: float, vz_ff_m_s: float, cos_tilt_sp: float,
     hover_norm: float, pid_state: np.ndarray, gains: np.ndarray, dt_s: float,
@@ -414,7 +415,7 @@ def z_chain(
     return _clamp(thrust, gains[G_THR_MIN], gains[G_THR_MAX])
 
 
-@kernel
+@inline_kernel
 def _rate_axis(
     axis: int, rate_sp: float, rate: float, pid_state: np.ndarray, gains: np.ndarray,
     int_limit: float, dt_s: float, first: bool,

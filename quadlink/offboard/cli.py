@@ -21,8 +21,8 @@ from quadlink.cliutil import (
     add_signing_arguments,
     signing_key_from_args,
 )
-from quadlink.io.connection import LinkError, open_connection
 from quadlink.control.select import CONTROLLER_NAMES
+from quadlink.io.connection import LinkError, open_connection
 from quadlink.offboard import scenarios
 from quadlink.offboard.controller import VehicleModel
 from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig
