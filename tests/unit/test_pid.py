@@ -8,7 +8,7 @@ evaluated by hand in the test, never from the module's own outputs.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numba
 import numpy as np
@@ -16,12 +16,17 @@ import pytest
 
 from quadlink.control.hosmc import PAPER_GAINS, actuator_limited_gains, hosmc_step
 from quadlink.control.pid import (
+    G_RR_K,
+    G_THR_HOVER,
+    G_YAW_WEIGHT,
     PAPER_PID_GAINS,
+    PID_GAINS_SIZE,
     PID_STATE_SIZE,
     S_RATE_INT,
     S_SAT,
     S_Z_INT,
     Pid,
+    attitude_rate_setpoint,
     inner_step,
     new_pid_state,
     pid_gains_for,
@@ -327,3 +332,30 @@ def test_gains_validate_and_override() -> None:
     with pytest.raises(ValueError):
         replace(G, mpc_z_p=-1.0)
     assert pid_gains_for(P, mc_roll_p=6.5).mc_roll_p == 6.5
+
+
+def test_packed_gains_follow_the_field_order() -> None:
+    packed = G.as_array()
+    assert packed.shape == (PID_GAINS_SIZE,) == (len(fields(G)),)
+    assert packed[G_RR_K] == G.mc_rollrate_k
+    assert packed[G_THR_HOVER] == G.mpc_thr_hover
+    assert packed[G_YAW_WEIGHT] == G.mc_yaw_weight
+
+
+def test_yaw_weight_and_yaw_rate_feed_forward_follow_px4() -> None:
+    gains = G.as_array()
+    # Level, 0.5 rad of yaw to go: q_mix is that yaw, only w of it is kept, and the yaw
+    # gain is MC_YAW_P / w: r_sp = (2.8 / 0.4) 2 sin(0.4 x 0.25).
+    p_sp, q_sp, r_sp = attitude_rate_setpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, gains)
+    assert (p_sp, q_sp) == (0.0, 0.0)
+    assert r_sp == pytest.approx(2.8 / 0.4 * 2.0 * math.sin(0.4 * 0.25), rel=1e-12)
+    # At the setpoint with a yaw rate demand: world z in the body frame is the third row of
+    # R, (-s theta, c theta s phi, c theta c phi), times psi'_sp.
+    phi = 0.3
+    p_sp, q_sp, r_sp = attitude_rate_setpoint(phi, 0.0, 0.0, phi, 0.0, 0.0, 0.4, gains)
+    assert p_sp == pytest.approx(0.0, abs=1e-12)
+    assert q_sp == pytest.approx(0.4 * math.sin(phi), rel=1e-12)
+    assert r_sp == pytest.approx(0.4 * math.cos(phi), rel=1e-12)
+    # Rate limits: a 3 rad roll error asks for more than MC_ROLLRATE_MAX (220 deg/s).
+    p_sp, _, _ = attitude_rate_setpoint(0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0, gains)
+    assert p_sp == pytest.approx(math.radians(220.0), rel=1e-12)
