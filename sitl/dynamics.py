@@ -10,7 +10,8 @@ Two readings of the equations are kept (``literal``):
 - as printed (True): the y force row of eq. 2.29 with s(theta) c(psi), and -k phi'^2,
   which speeds a negative rate up instead of slowing it.
 Everything else is the same in both: body gyroscopic moments (eq. 2.15), propeller
-gyroscopic moments with Omega_r (eq. 2.16-2.17) and translational drag (eq. 2.26).
+gyroscopic moments with Omega_r (eq. 2.16-2.17) and translational drag (eq. 2.26), on
+the airspeed xi' - w when a world supplies a wind (``rates_in_air``, ``step_in_air``).
 
 The ground is a plane at z = 0 that the vehicle rests on: it cannot pass below it, and
 while pressed onto it, sticking friction holds it in place horizontally. Attitude is
@@ -52,11 +53,17 @@ INTEGRATORS = {"euler": EULER, "rk4": RK4}
 
 
 @inline_kernel
-def rates(
+def rates_in_air(
     x: np.ndarray, u1: float, u2: float, u3: float, u4: float, omega_r: float, p: np.ndarray,
-    literal: bool,
+    literal: bool, wind_x: float, wind_y: float, wind_z: float, accel_z: float,
 ) -> tuple[float, ...]:  # fmt: skip
-    """X' = f(X, U) of eq. 2.37 for virtual controls U1..U4 and residual speed Omega_r.
+    """X' = f(X, U) of eq. 2.37 for virtual controls U1..U4 and residual speed Omega_r,
+    with the translational drag of eq. 2.26 on the airspeed xi' - w.
+
+    ``wind_*`` is the air velocity w (paper frame NWU, m/s; ``quadlink.frames`` maps it
+    from NED) and ``accel_z`` an extra matched acceleration on z (m/s^2, the world's
+    probe disturbance). With all four 0.0 this is the calm model bit for bit: v - 0.0 is
+    v and g - 0.0 is g in IEEE arithmetic.
 
     Returned as a tuple, not written to an array: every array view a kernel makes costs
     an atomic reference-count increment and decrement, and the integrator steps of a
@@ -78,12 +85,12 @@ def rates(
         friction_psi = psi_rate * abs(psi_rate)
     return (
         x[VX],
-        ux * thrust_per_mass - p[PARAM_K1] / m * x[VX],  # eq. 2.28
+        ux * thrust_per_mass - p[PARAM_K1] / m * (x[VX] - wind_x),  # eq. 2.28
         x[VY],
-        uy * thrust_per_mass - p[PARAM_K2] / m * x[VY],  # eq. 2.29
+        uy * thrust_per_mass - p[PARAM_K2] / m * (x[VY] - wind_y),  # eq. 2.29
         x[VZ],
-        uz * thrust_per_mass - p[PARAM_K3] / m * x[VZ] - p[PARAM_G],  # eq. 2.30
-        phi_rate,
+        uz * thrust_per_mass - p[PARAM_K3] / m * (x[VZ] - wind_z) - (p[PARAM_G] - accel_z),
+        phi_rate,  # (the line above: eq. 2.30)
         (u2 - jr * omega_r * theta_rate - (izz - iyy) * theta_rate * psi_rate
          - p[PARAM_K4] * friction_phi) / ixx,  # eq. 2.31
         theta_rate,
@@ -92,6 +99,15 @@ def rates(
         psi_rate,
         (u4 - (iyy - ixx) * theta_rate * phi_rate - p[PARAM_K6] * friction_psi) / izz,  # eq. 2.33
     )  # fmt: skip
+
+
+@inline_kernel
+def rates(
+    x: np.ndarray, u1: float, u2: float, u3: float, u4: float, omega_r: float, p: np.ndarray,
+    literal: bool,
+) -> tuple[float, ...]:  # fmt: skip
+    """``rates_in_air`` in still air with no extra force: the calm plant."""
+    return rates_in_air(x, u1, u2, u3, u4, omega_r, p, literal, 0.0, 0.0, 0.0, 0.0)
 
 
 @kernel
@@ -138,6 +154,40 @@ def new_work() -> np.ndarray:
     return np.empty((WORK_ROWS, 12))
 
 
+@inline_kernel
+def advance(
+    x: np.ndarray, u1: float, u2: float, u3: float, u4: float, omega_r: float, p: np.ndarray,
+    dt_s: float, integrator: int, literal: bool, ground: bool, work: np.ndarray,
+    wind_x: float, wind_y: float, wind_z: float, accel_z: float,
+) -> bool:  # fmt: skip
+    """One integrator step of ``rates_in_air`` with U, the air velocity and the extra z
+    acceleration held over the step; returns 'on the ground'. The single integrator body
+    of ``step`` (calm) and ``step_in_air`` (the world's plant step)."""
+    k1 = rates_in_air(x, u1, u2, u3, u4, omega_r, p, literal, wind_x, wind_y, wind_z, accel_z)
+    if integrator == EULER:
+        for i in range(12):
+            x[i] += dt_s * k1[i]
+    else:
+        tmp = work[4]
+        for i in range(12):
+            tmp[i] = x[i] + 0.5 * dt_s * k1[i]
+        k2 = rates_in_air(tmp, u1, u2, u3, u4, omega_r, p, literal, wind_x, wind_y, wind_z,
+                          accel_z)  # fmt: skip
+        for i in range(12):
+            tmp[i] = x[i] + 0.5 * dt_s * k2[i]
+        k3 = rates_in_air(tmp, u1, u2, u3, u4, omega_r, p, literal, wind_x, wind_y, wind_z,
+                          accel_z)  # fmt: skip
+        for i in range(12):
+            tmp[i] = x[i] + dt_s * k3[i]
+        k4 = rates_in_air(tmp, u1, u2, u3, u4, omega_r, p, literal, wind_x, wind_y, wind_z,
+                          accel_z)  # fmt: skip
+        for i in range(12):
+            x[i] += dt_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    if ground:
+        return apply_ground(x)
+    return False
+
+
 @kernel
 def step(
     x: np.ndarray, speeds: np.ndarray, p: np.ndarray, dt_s: float, integrator: int,
@@ -149,23 +199,18 @@ def step(
     ``new_work()`` scratch space (RK4's intermediate state; Euler needs none).
     """
     u1, u2, u3, u4, omega_r = rotor_controls(speeds, p)
-    k1 = rates(x, u1, u2, u3, u4, omega_r, p, literal)
-    if integrator == EULER:
-        for i in range(12):
-            x[i] += dt_s * k1[i]
-    else:
-        tmp = work[4]
-        for i in range(12):
-            tmp[i] = x[i] + 0.5 * dt_s * k1[i]
-        k2 = rates(tmp, u1, u2, u3, u4, omega_r, p, literal)
-        for i in range(12):
-            tmp[i] = x[i] + 0.5 * dt_s * k2[i]
-        k3 = rates(tmp, u1, u2, u3, u4, omega_r, p, literal)
-        for i in range(12):
-            tmp[i] = x[i] + dt_s * k3[i]
-        k4 = rates(tmp, u1, u2, u3, u4, omega_r, p, literal)
-        for i in range(12):
-            x[i] += dt_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    if ground:
-        return apply_ground(x)
-    return False
+    return advance(x, u1, u2, u3, u4, omega_r, p, dt_s, integrator, literal, ground, work,
+                   0.0, 0.0, 0.0, 0.0)  # fmt: skip
+
+
+@kernel
+def step_in_air(
+    x: np.ndarray, u1: float, u2: float, u3: float, u4: float, omega_r: float, p: np.ndarray,
+    dt_s: float, integrator: int, literal: bool, ground: bool, work: np.ndarray,
+    wind_x: float, wind_y: float, wind_z: float, accel_z: float,
+) -> bool:  # fmt: skip
+    """``step`` from the virtual controls the rotors give (eq. 2.21-2.24, possibly with
+    weakened rotors), in air moving at ``wind_*`` (NWU, m/s) and with an extra matched z
+    acceleration ``accel_z`` (m/s^2). Used by ``sitl.world``."""
+    return advance(x, u1, u2, u3, u4, omega_r, p, dt_s, integrator, literal, ground, work,
+                   wind_x, wind_y, wind_z, accel_z)  # fmt: skip

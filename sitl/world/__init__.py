@@ -1,0 +1,55 @@
+"""The simulated world around the vehicle: wind, sensors, actuators, plant/model
+mismatch, latency and a probe disturbance. Pure and seeded: no I/O, no clocks, and a
+run is a function of (world, seed) alone.
+
+Public API (stable; see docs/world.md):
+- descriptions: ``World``, ``Wind``, ``Gust``, ``Sensors``, ``Actuators``, ``Mismatch``,
+  ``Latency``, ``Probe``, ``WorldError``;
+- the suite and its forms: ``WORLD_NAMES``, ``named_world``, ``load_world``,
+  ``world_from_arg``, ``with_constant_wind``, ``parse_wind``;
+- arrays: ``pack_world(world)`` (== the kernels' ``w``), ``new_world_state(world, seed,
+  dt_s=0.001)`` (``ws``), ``true_params(world, nominal)`` (the plant's QuadParams);
+- kernels: ``world_plant_step(x, rotor_cmd, p_true, w, ws, t_s, dt_s, integrator,
+  literal, ground, work) -> bool``, ``world_measure(x, w, ws, t_s, dt_s, estimate_out)``;
+  after a step the motors' speeds are ``ws[WS_ROTOR:WS_ROTOR+4]`` and the air velocity
+  (NED) ``ws[WS_WIND:WS_WIND+3]``;
+- the in-process robust loop: ``sitl.world.loop.simulate_world_runs`` (imported lazily:
+  it pulls in the controllers).
+"""
+
+from sitl.world.model import (
+    Actuators,
+    Gust,
+    Latency,
+    Mismatch,
+    Probe,
+    Sensors,
+    Wind,
+    World,
+    WorldError,
+)
+from sitl.world.named import (
+    WORLD_NAMES,
+    load_world,
+    named_world,
+    parse_wind,
+    with_constant_wind,
+    world_from_arg,
+)
+from sitl.world.pack import (
+    W_SIZE,
+    WS_ROTOR,
+    WS_WIND,
+    new_world_state,
+    pack_world,
+    true_params,
+)
+from sitl.world.plant import world_plant_step
+from sitl.world.sensors import world_measure
+
+__all__ = [
+    "WORLD_NAMES", "WS_ROTOR", "WS_WIND", "W_SIZE", "Actuators", "Gust", "Latency", "Mismatch",
+    "Probe", "Sensors", "Wind", "World", "WorldError", "load_world", "named_world",
+    "new_world_state", "pack_world", "parse_wind", "true_params", "with_constant_wind",
+    "world_from_arg", "world_measure", "world_plant_step",
+]  # fmt: skip
