@@ -34,10 +34,10 @@ from quadlink.model import (
     PSI,
     THETA,
     VZ,
+    QuadParams,
     X,
     Y,
     Z,
-    QuadParams,
 )
 from sitl.autopilot import (
     OUTER_MAX_SPEED,
@@ -262,7 +262,7 @@ def mc_sample(world: World, nominal: QuadParams, seed: int) -> tuple[QuadParams,
                                   for i, k in enumerate(base.rot_friction_n_m_s2)),
     )  # fmt: skip
     w = pack_world(world)
-    w[W_ROTOR_SCALE:W_ROTOR_SCALE + 4] = 1.0 + MC_K_ETA * (2.0 * u[10:14] - 1.0)
+    w[W_ROTOR_SCALE : W_ROTOR_SCALE + 4] = 1.0 + MC_K_ETA * (2.0 * u[10:14] - 1.0)
     tau_scale = MC_TAU[0] + (MC_TAU[1] - MC_TAU[0]) * u[14]
     w[W_TAU_UP] *= tau_scale
     w[W_TAU_DOWN] *= tau_scale
@@ -316,13 +316,25 @@ def simulate_world_runs(
         p_true = true_params(world, nominal).as_array()[np.newaxis]
         w_rows = pack_world(world)[np.newaxis]
     outer_gains = OuterLoopGains()
-    outer = np.array([outer_gains.pos_p_per_s, outer_gains.vel_p_per_s,
-                      outer_gains.max_speed_xy_m_s, outer_gains.max_tilt_rad,
-                      nominal.trans_drag_n_s_m[0] / nominal.mass_kg,
-                      nominal.trans_drag_n_s_m[1] / nominal.mass_kg,
-                      nominal.gravity_m_s2])  # fmt: skip  (Autopilot.outer_array's layout)
-    limits = np.array([nominal.max_thrust_n, nominal.max_roll_pitch_torque_n_m,
-                       nominal.max_roll_pitch_torque_n_m, nominal.max_yaw_torque_at_hover_n_m])
+    outer = np.array(
+        [
+            outer_gains.pos_p_per_s,
+            outer_gains.vel_p_per_s,
+            outer_gains.max_speed_xy_m_s,
+            outer_gains.max_tilt_rad,
+            nominal.trans_drag_n_s_m[0] / nominal.mass_kg,
+            nominal.trans_drag_n_s_m[1] / nominal.mass_kg,
+            nominal.gravity_m_s2,
+        ]
+    )  # fmt: skip  (Autopilot.outer_array's layout)
+    limits = np.array(
+        [
+            nominal.max_thrust_n,
+            nominal.max_roll_pitch_torque_n_m,
+            nominal.max_roll_pitch_torque_n_m,
+            nominal.max_yaw_torque_at_hover_n_m,
+        ]
+    )
     rec_n = n_steps if record_run is not None else 1
     rec = [np.zeros((rec_n, c)) for c in (12, 12, 4, 4, 4, 4, 3)]
     out = np.full((n, 8), np.nan)

@@ -40,7 +40,9 @@ def _finite(value: float) -> bool:
 
 def _check_nonneg(owner: str, **values: float) -> None:
     for name, value in values.items():
-        _check(_finite(value) and value >= 0.0, f"{owner}.{name} must be a number >= 0, got {value!r}")
+        _check(
+            _finite(value) and value >= 0.0, f"{owner}.{name} must be a number >= 0, got {value!r}"
+        )
 
 
 def _check_vector(owner: str, name: str, value: tuple[float, ...]) -> None:
@@ -96,13 +98,17 @@ class Wind:
         _check(self.turbulence in TURBULENCE_NAMES,
                f"wind.turbulence must be one of {', '.join(TURBULENCE_NAMES)}, "
                f"got {self.turbulence!r}")  # fmt: skip
-        _check(_finite(self.altitude_m) and 0.0 < self.altitude_m < 304.8,
-               f"wind.altitude_m must be in (0, 304.8) (MIL low altitude), got {self.altitude_m!r}")
+        _check(
+            _finite(self.altitude_m) and 0.0 < self.altitude_m < 304.8,
+            f"wind.altitude_m must be in (0, 304.8) (MIL low altitude), got {self.altitude_m!r}",
+        )
         for name in ("turbulence_rate_hz", "min_airspeed_m_s"):
             value = getattr(self, name)
             _check(_finite(value) and value > 0.0, f"wind.{name} must be > 0, got {value!r}")
 
-    def dryden_sigmas_lengths(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    def dryden_sigmas_lengths(
+        self,
+    ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """((sigma_u, sigma_v, sigma_w) m/s, (L_u, L_v, L_w) m) at ``altitude_m``:
         MIL-F-8785C low altitude, L_w = h, L_u = L_v = h/(0.177 + 0.000823 h)^1.2,
         sigma_w = 0.1 W20, sigma_u = sigma_v = sigma_w/(0.177 + 0.000823 h)^0.4 (h in ft)."""
@@ -169,8 +175,10 @@ class Sensors:
                       accel_bias_sigma_m_s2=self.accel_bias_sigma_m_s2,
                       attitude_noise_rad=self.attitude_noise_rad, baro_noise_m=self.baro_noise_m,
                       gps_noise_m=self.gps_noise_m)  # fmt: skip
-        _check(_finite(self.gps_correlation) and 0.0 <= self.gps_correlation < 1.0,
-               f"sensors.gps_correlation must be in [0, 1), got {self.gps_correlation!r}")
+        _check(
+            _finite(self.gps_correlation) and 0.0 <= self.gps_correlation < 1.0,
+            f"sensors.gps_correlation must be in [0, 1), got {self.gps_correlation!r}",
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,10 +200,14 @@ class Actuators:
     def __post_init__(self) -> None:
         _check_nonneg("actuators", tau_up_s=self.tau_up_s, tau_down_s=self.tau_down_s,
                       fault_start_s=self.fault_start_s)  # fmt: skip
-        _check(isinstance(self.fault_rotor, int) and 0 <= self.fault_rotor <= 4,
-               f"actuators.fault_rotor must be 0 (none) or 1..4, got {self.fault_rotor!r}")
-        _check(_finite(self.fault_scale) and 0.0 <= self.fault_scale <= 1.0,
-               f"actuators.fault_scale must be in [0, 1], got {self.fault_scale!r}")
+        _check(
+            isinstance(self.fault_rotor, int) and 0 <= self.fault_rotor <= 4,
+            f"actuators.fault_rotor must be 0 (none) or 1..4, got {self.fault_rotor!r}",
+        )
+        _check(
+            _finite(self.fault_scale) and 0.0 <= self.fault_scale <= 1.0,
+            f"actuators.fault_scale must be in [0, 1], got {self.fault_scale!r}",
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,13 +224,20 @@ class Mismatch:
     """Extra point mass at the centre of gravity (inertia unchanged)."""
 
     def __post_init__(self) -> None:
-        _check(_finite(self.mass_scale) and self.mass_scale > 0.0,
-               f"mismatch.mass_scale must be > 0, got {self.mass_scale!r}")
-        _check(isinstance(self.inertia_scale, tuple) and len(self.inertia_scale) == 3
-               and all(_finite(v) and v > 0.0 for v in self.inertia_scale),
-               f"mismatch.inertia_scale must be three numbers > 0, got {self.inertia_scale!r}")
-        _check(_finite(self.thrust_coeff_scale) and self.thrust_coeff_scale > 0.0,
-               f"mismatch.thrust_coeff_scale must be > 0, got {self.thrust_coeff_scale!r}")
+        _check(
+            _finite(self.mass_scale) and self.mass_scale > 0.0,
+            f"mismatch.mass_scale must be > 0, got {self.mass_scale!r}",
+        )
+        _check(
+            isinstance(self.inertia_scale, tuple)
+            and len(self.inertia_scale) == 3
+            and all(_finite(v) and v > 0.0 for v in self.inertia_scale),
+            f"mismatch.inertia_scale must be three numbers > 0, got {self.inertia_scale!r}",
+        )
+        _check(
+            _finite(self.thrust_coeff_scale) and self.thrust_coeff_scale > 0.0,
+            f"mismatch.thrust_coeff_scale must be > 0, got {self.thrust_coeff_scale!r}",
+        )
         _check_nonneg("mismatch", payload_kg=self.payload_kg)
 
 
@@ -234,7 +253,9 @@ class Latency:
 
     def __post_init__(self) -> None:
         _check_nonneg("latency", setpoint_s=self.setpoint_s, telemetry_s=self.telemetry_s)
-        _check(self.setpoint_s <= 2.0 and self.telemetry_s <= 2.0, "latency above 2 s is not a world")
+        _check(
+            self.setpoint_s <= 2.0 and self.telemetry_s <= 2.0, "latency above 2 s is not a world"
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,8 +271,10 @@ class Probe:
 
     def __post_init__(self) -> None:
         _check_nonneg("probe", amplitude_m_s2=self.amplitude_m_s2)
-        _check(_finite(self.omega_rad_s) and self.omega_rad_s > 0.0,
-               f"probe.omega_rad_s must be > 0, got {self.omega_rad_s!r}")
+        _check(
+            _finite(self.omega_rad_s) and self.omega_rad_s > 0.0,
+            f"probe.omega_rad_s must be > 0, got {self.omega_rad_s!r}",
+        )
 
     @property
     def lipschitz_m_s3(self) -> float:
@@ -272,9 +295,17 @@ class World:
     probe: Probe = field(default_factory=Probe)
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.name, str) and bool(self.name), "world.name must be a non-empty string")
-        for part, kind in (("wind", Wind), ("sensors", Sensors), ("actuators", Actuators),
-                           ("mismatch", Mismatch), ("latency", Latency), ("probe", Probe)):
+        _check(
+            isinstance(self.name, str) and bool(self.name), "world.name must be a non-empty string"
+        )
+        for part, kind in (
+            ("wind", Wind),
+            ("sensors", Sensors),
+            ("actuators", Actuators),
+            ("mismatch", Mismatch),
+            ("latency", Latency),
+            ("probe", Probe),
+        ):
             _check(isinstance(getattr(self, part), kind), f"world.{part} must be a {part} table")
 
     def as_array(self) -> np.ndarray:

@@ -64,16 +64,16 @@ def pack_world(world: World) -> np.ndarray:
     """The world's parameters as the float64 vector the kernels take (``W_*`` columns)."""
     w = np.zeros(W_SIZE)
     wind = world.wind
-    w[W_MEAN_N:W_MEAN_D + 1] = wind.mean_ned_m_s
+    w[W_MEAN_N : W_MEAN_D + 1] = wind.mean_ned_m_s
     if wind.gust is not None:
-        w[W_GUST_N:W_GUST_D + 1] = wind.gust.amplitude_ned_m_s
+        w[W_GUST_N : W_GUST_D + 1] = wind.gust.amplitude_ned_m_s
         w[W_GUST_START] = wind.gust.start_s
         w[W_GUST_TG] = wind.gust.build_up_s
         w[W_GUST_SHAPE] = GUST_PULSE if wind.gust.shape == "pulse" else GUST_RAMP
     sigmas, lengths = wind.dryden_sigmas_lengths()
     w[W_TURB_ON] = float(wind.turbulence != "none")
-    w[W_SIGMA_U:W_SIGMA_W + 1] = sigmas
-    w[W_LENGTH_U:W_LENGTH_W + 1] = lengths
+    w[W_SIGMA_U : W_SIGMA_W + 1] = sigmas
+    w[W_LENGTH_U : W_LENGTH_W + 1] = lengths
     w[W_TURB_RATE] = wind.turbulence_rate_hz
     w[W_V_MIN] = wind.min_airspeed_m_s
     # Turbulence axes: u along the mean wind's horizontal direction (north in still air).
@@ -89,7 +89,7 @@ def pack_world(world: World) -> np.ndarray:
     w[W_FAULT_ROTOR] = act.fault_rotor
     w[W_FAULT_SCALE] = act.fault_scale
     w[W_FAULT_START] = act.fault_start_s
-    w[W_ROTOR_SCALE:W_ROTOR_SCALE + 4] = 1.0
+    w[W_ROTOR_SCALE : W_ROTOR_SCALE + 4] = 1.0
     refresh_rotor_model(w)
     w[W_SETPOINT_DELAY] = world.latency.setpoint_s
     w[W_TELEMETRY_DELAY] = world.latency.telemetry_s
@@ -117,7 +117,7 @@ def pack_world(world: World) -> np.ndarray:
 def refresh_rotor_model(w: np.ndarray) -> None:
     """Set ``W_ROTOR_MODEL``: 1 when a rotor's thrust differs from the nominal law (a
     fault or a per-rotor scale), so the calm path keeps the plant's exact mixer sums."""
-    scaled = np.any(w[W_ROTOR_SCALE:W_ROTOR_SCALE + 4] != 1.0)
+    scaled = np.any(w[W_ROTOR_SCALE : W_ROTOR_SCALE + 4] != 1.0)
     w[W_ROTOR_MODEL] = float(bool(scaled) or (w[W_FAULT_ROTOR] > 0 and w[W_FAULT_SCALE] != 1.0))
 
 
@@ -145,8 +145,8 @@ def new_world_state(world: World, seed: int, dt_s: float = 0.001) -> np.ndarray:
     ws[WS_DELAY_STEPS] = n_delay
     ws[WS_LAG_DT] = -1.0  # no lag coefficients cached yet
     draws = normals(seed, STREAM_BIAS, 6)
-    ws[WS_GYRO_BIAS:WS_GYRO_BIAS + 3] = world.sensors.gyro_bias_sigma_rad_s * draws[:3]
-    ws[WS_ACCEL_BIAS:WS_ACCEL_BIAS + 3] = world.sensors.accel_bias_sigma_m_s2 * draws[3:]
+    ws[WS_GYRO_BIAS : WS_GYRO_BIAS + 3] = world.sensors.gyro_bias_sigma_rad_s * draws[:3]
+    ws[WS_ACCEL_BIAS : WS_ACCEL_BIAS + 3] = world.sensors.accel_bias_sigma_m_s2 * draws[3:]
     return ws
 
 

@@ -137,7 +137,7 @@ def world_plant_step(
     ``ws[WS_WIND:+3]``. In the calm world this is ``sitl.dynamics.step`` bit for bit.
     """
     actuate(rotor_cmd, w, ws, dt_s)
-    speeds = ws[WS_ROTOR:WS_ROTOR + 4]
+    speeds = ws[WS_ROTOR : WS_ROTOR + 4]
     u1, u2, u3, u4, omega_r = world_rotor_controls(speeds, p_true, w, t_s)
     k = int(ws[WS_K_PLANT])
     vel_ned = (x[VX], -x[VY], -x[VZ])  # quadlink.frames.vector_nwu_to_ned

@@ -97,13 +97,15 @@ def dryden_update(w: np.ndarray, ws: np.ndarray, vel_ned: tuple[float, float, fl
     t_v = w[W_LENGTH_V] / v
     a = math.exp(-h_s / t_v)
     ws[WS_DRYDEN_V1], ws[WS_DRYDEN_V2] = _second_order(
-        ws[WS_DRYDEN_V1], ws[WS_DRYDEN_V2], a, math.sqrt(math.pi / (2.0 * t_v) * (1.0 - a * a)) * n2)
+        ws[WS_DRYDEN_V1], ws[WS_DRYDEN_V2], a, math.sqrt(math.pi / (2.0 * t_v) * (1.0 - a * a)) * n2
+    )
     gain = w[W_SIGMA_V] * math.sqrt(w[W_LENGTH_V] / (math.pi * v))
     turb_v = gain * (SQRT3 * ws[WS_DRYDEN_V1] + (1.0 - SQRT3) * ws[WS_DRYDEN_V2])
     t_w = w[W_LENGTH_W] / v
     a = math.exp(-h_s / t_w)
     ws[WS_DRYDEN_W1], ws[WS_DRYDEN_W2] = _second_order(
-        ws[WS_DRYDEN_W1], ws[WS_DRYDEN_W2], a, math.sqrt(math.pi / (2.0 * t_w) * (1.0 - a * a)) * n3)
+        ws[WS_DRYDEN_W1], ws[WS_DRYDEN_W2], a, math.sqrt(math.pi / (2.0 * t_w) * (1.0 - a * a)) * n3
+    )
     gain = w[W_SIGMA_W] * math.sqrt(w[W_LENGTH_W] / (math.pi * v))
     turb_w = gain * (SQRT3 * ws[WS_DRYDEN_W1] + (1.0 - SQRT3) * ws[WS_DRYDEN_W2])
     # Axes: u along the mean wind (horizontal), v to its right, w down.

@@ -55,7 +55,7 @@ def test_toml_world_starts_from_a_base(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ('[wind]\nspeed = 3\n', "unknown key 'speed' in [wind]"),
+        ("[wind]\nspeed = 3\n", "unknown key 'speed' in [wind]"),
         ('[wind]\nturbulence = "hurricane"\n', "wind.turbulence must be one of"),
         ("[actuators]\ntau_up_s = -1\n", "actuators.tau_up_s must be a number >= 0"),
         ("[actuators]\nfault_rotor = 5\n", "fault_rotor must be 0 (none) or 1..4"),

@@ -57,7 +57,7 @@ def _rotor_response(world: World, commands: list[np.ndarray], steps: list[int]) 
         for _ in range(n):
             world_plant_step(x, command, PAPER_PARAMS.as_array(), w, ws, k * DT, DT, 0, False,
                              False, work)  # fmt: skip
-            speeds.append(ws[WS_ROTOR:WS_ROTOR + 4].copy())
+            speeds.append(ws[WS_ROTOR : WS_ROTOR + 4].copy())
             k += 1
     return np.array(speeds)
 
@@ -115,8 +115,19 @@ def test_payload_world_is_heavier_by_30_percent_and_keeps_its_inertia() -> None:
     assert plant.ixx_kg_m2 == PAPER_PARAMS.ixx_kg_m2
     # Hover speeds of the nominal vehicle no longer hold it: it sinks at g (1 - 1/1.3).
     x = initial_state((0, 0, 0, 0, 6.0, 0, 0, 0, 0, 0, 0, 0))
-    world_plant_step(x, np.full(4, HOVER_SPEED), plant.as_array(), world.as_array(),
-                     new_world_state(world, 0), 0.0, DT, 0, False, True, dynamics.new_work())
+    world_plant_step(
+        x,
+        np.full(4, HOVER_SPEED),
+        plant.as_array(),
+        world.as_array(),
+        new_world_state(world, 0),
+        0.0,
+        DT,
+        0,
+        False,
+        True,
+        dynamics.new_work(),
+    )
     assert x[VZ] / DT == pytest.approx(-9.81 * (1.0 - 1.0 / 1.3), rel=1e-9)
 
 
@@ -126,6 +137,17 @@ def test_probe_adds_d_sin_omega_t_to_z_acceleration() -> None:
     assert d * omega == pytest.approx(0.9 * 1.0 * (1.0 / 0.5))  # 0.9 alpha_z K_m (Table I, m)
     t = 0.5 * math.pi / omega  # sin = 1
     x = initial_state((0, 0, 0, 0, 6.0, 0, 0, 0, 0, 0, 0, 0))
-    world_plant_step(x, np.full(4, HOVER_SPEED), PAPER_PARAMS.as_array(), world.as_array(),
-                     new_world_state(world, 0), t, DT, 0, False, True, dynamics.new_work())
+    world_plant_step(
+        x,
+        np.full(4, HOVER_SPEED),
+        PAPER_PARAMS.as_array(),
+        world.as_array(),
+        new_world_state(world, 0),
+        t,
+        DT,
+        0,
+        False,
+        True,
+        dynamics.new_work(),
+    )
     assert x[VZ] / DT == pytest.approx(d, rel=1e-9)

@@ -35,8 +35,8 @@ def _samples(seed: int, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     for k in range(n_steps):
         world_measure(x, w, ws, k * DT, DT, out)
         if k % 4 == 0:
-            gyro.append(ws[WS_GYRO_SAMPLE:WS_GYRO_SAMPLE + 3].copy())
-            accel.append(ws[WS_ACCEL_SAMPLE:WS_ACCEL_SAMPLE + 3].copy())
+            gyro.append(ws[WS_GYRO_SAMPLE : WS_GYRO_SAMPLE + 3].copy())
+            accel.append(ws[WS_ACCEL_SAMPLE : WS_ACCEL_SAMPLE + 3].copy())
         if k % 50 == 0:
             baro.append(ws[WS_POS_MEAS + 2])
     return np.array(gyro), np.array(accel), np.array(baro)
