@@ -13,10 +13,13 @@ Public API (stable; see docs/world.md):
   literal, ground, work) -> bool``, ``world_measure(x, w, ws, t_s, dt_s, estimate_out)``;
   after a step the motors' speeds are ``ws[WS_ROTOR:WS_ROTOR+4]`` and the air velocity
   (NED) ``ws[WS_WIND:WS_WIND+3]``;
+- ``DelayLine(delay_s)``: the telemetry delay (``world.latency.telemetry_s``) for the
+  SITL's transport layer (push(now_s, item), pop_due(now_s));
 - the in-process robust loop: ``sitl.world.loop.simulate_world_runs`` (imported lazily:
   it pulls in the controllers).
 """
 
+from sitl.world.latency import DelayLine
 from sitl.world.model import (
     Actuators,
     Gust,
@@ -48,8 +51,8 @@ from sitl.world.plant import world_plant_step
 from sitl.world.sensors import world_measure
 
 __all__ = [
-    "WORLD_NAMES", "WS_ROTOR", "WS_WIND", "W_SIZE", "Actuators", "Gust", "Latency", "Mismatch",
-    "Probe", "Sensors", "Wind", "World", "WorldError", "load_world", "named_world",
+    "WORLD_NAMES", "WS_ROTOR", "WS_WIND", "W_SIZE", "Actuators", "DelayLine", "Gust", "Latency",
+    "Mismatch", "Probe", "Sensors", "Wind", "World", "WorldError", "load_world", "named_world",
     "new_world_state", "pack_world", "parse_wind", "true_params", "with_constant_wind",
     "world_from_arg", "world_measure", "world_plant_step",
 ]  # fmt: skip

@@ -348,9 +348,11 @@ def simulate_world_runs(
     trajectory = None
     if record_run is not None:
         trajectory = WorldTrajectory(dt_s * np.arange(1, n_steps + 1), *rec)
-    return WorldRunResult(world.name, controller, seeds.copy(), duration_s, dt_s,
-                          *(out[:, i].copy() for i in range(8)), flags[:, 0].copy(),
-                          flags[:, 1].copy(), trajectory)  # fmt: skip
+    metrics = {name: out[:, i].copy() for i, name in enumerate(METRICS)}  # kernel's columns
+    return WorldRunResult(world=world.name, controller=controller, seeds=seeds.copy(),
+                          duration_s=duration_s, dt_s=dt_s, ground_contact=flags[:, 0].copy(),
+                          finite=flags[:, 1].copy(), trajectory=trajectory,
+                          **metrics)  # fmt: skip
 
 
 __all__ = ["METRICS", "WorldRunResult", "WorldTrajectory", "mc_sample", "simulate_world_runs"]

@@ -160,7 +160,8 @@ def world_from_arg(text: str) -> World:
 
 def with_constant_wind(world: World, ned_m_s: tuple[float, float, float]) -> World:
     """``world`` with its mean air velocity replaced (``--wind N,E,D``, NED m/s)."""
-    return replace(world, wind=replace(world.wind, mean_ned_m_s=tuple(float(v) for v in ned_m_s)))
+    n, e, d = (float(v) for v in ned_m_s)
+    return replace(world, wind=replace(world.wind, mean_ned_m_s=(n, e, d)))
 
 
 def parse_wind(text: str) -> tuple[float, float, float]:

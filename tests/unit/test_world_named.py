@@ -86,3 +86,14 @@ def test_constant_wind_shorthand() -> None:
     assert world.wind.mean_ned_m_s == (1.0, -2.0, 0.5) and world.sensors.enabled
     with pytest.raises(WorldError, match="three numbers"):
         parse_wind("1,2")
+
+
+def test_telemetry_delay_line_releases_in_order_after_the_delay() -> None:
+    from sitl.world import DelayLine
+
+    line: DelayLine[str] = DelayLine(named_world("latency_50ms").latency.setpoint_s)
+    line.push(0.0, "a")
+    line.push(0.01, "b")
+    assert line.pop_due(0.049) == []
+    assert line.pop_due(0.05) == ["a"]
+    assert line.pop_due(1.0) == ["b"] and len(line) == 0
