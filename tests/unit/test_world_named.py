@@ -97,3 +97,15 @@ def test_telemetry_delay_line_releases_in_order_after_the_delay() -> None:
     assert line.pop_due(0.049) == []
     assert line.pop_due(0.05) == ["a"]
     assert line.pop_due(1.0) == ["b"] and len(line) == 0
+
+
+def test_the_toml_example_in_docs_loads(tmp_path: Path) -> None:
+    import re
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "world.md").read_text()
+    example = re.search(r"```toml\n(.*?)```", doc, re.S)
+    assert example is not None
+    path = tmp_path / "example.toml"
+    path.write_text(example.group(1))
+    world = load_world(path)
+    assert world.probe.lipschitz_m_s3 == pytest.approx(1.1 * 2.0, rel=1e-3)  # 1.1 alpha K_m
