@@ -5,7 +5,8 @@ run is a function of (world, seed) alone.
 Public API (stable; see docs/world.md):
 - descriptions: ``World``, ``Wind``, ``Gust``, ``Sensors``, ``Actuators``, ``Mismatch``,
   ``Latency``, ``Probe``, ``WorldError``;
-- the suite and its forms: ``WORLD_NAMES``, ``named_world``, ``load_world``,
+- the suite and its forms: ``WORLD_NAMES``, ``named_world``, ``full_world()`` (every
+  part on at once, for the cost bench), ``load_world``,
   ``world_from_arg``, ``with_constant_wind``, ``parse_wind``;
 - arrays: ``pack_world(world)`` (== the kernels' ``w``), ``new_world_state(world, seed,
   dt_s=0.001)`` (``ws``), ``true_params(world, nominal)`` (the plant's QuadParams);
@@ -33,6 +34,7 @@ from sitl.world.model import (
 )
 from sitl.world.named import (
     WORLD_NAMES,
+    full_world,
     load_world,
     named_world,
     parse_wind,
@@ -52,7 +54,7 @@ from sitl.world.sensors import world_measure
 
 __all__ = [
     "WORLD_NAMES", "WS_ROTOR", "WS_WIND", "W_SIZE", "Actuators", "DelayLine", "Gust", "Latency",
-    "Mismatch", "Probe", "Sensors", "Wind", "World", "WorldError", "load_world", "named_world",
-    "new_world_state", "pack_world", "parse_wind", "true_params", "with_constant_wind",
-    "world_from_arg", "world_measure", "world_plant_step",
+    "Mismatch", "Probe", "Sensors", "Wind", "World", "WorldError", "full_world", "load_world",
+    "named_world", "new_world_state", "pack_world", "parse_wind", "true_params",
+    "with_constant_wind", "world_from_arg", "world_measure", "world_plant_step",
 ]  # fmt: skip

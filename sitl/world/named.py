@@ -75,6 +75,23 @@ _SUITE = _suite()
 WORLD_NAMES: tuple[str, ...] = tuple(_SUITE)
 
 
+def full_world() -> World:
+    """Every part of the world on at once (not in the suite): moderate Dryden + mean wind +
+    gust, noisy sensors, rotor lag, a motor fault, payload, 50 ms latency and the probe.
+    The worst case for cost, for ``quadlink bench`` against ``calm``."""
+    s = _SUITE
+    return replace(
+        s["mod_turb_gust"],
+        name="full",
+        sensors=s["noisy_sensors"].sensors,
+        actuators=replace(s["actuator_lag"].actuators, fault_rotor=2, fault_scale=0.8,
+                          fault_start_s=5.0),
+        mismatch=s["payload_30"].mismatch,
+        latency=s["latency_50ms"].latency,
+        probe=s["lipschitz_probe"].probe,
+    )  # fmt: skip
+
+
 def named_world(name: str) -> World:
     """One of ``WORLD_NAMES``."""
     try:

@@ -129,7 +129,7 @@ def test_converges_from_the_paper_initial_state_to_hover() -> None:
     settle_s = 8.0
     assert math.exp(_linear_z_slowest_pole() * settle_s) * 1.0 < 0.02
     states, _ = fly(12.0, start=PAPER_INITIAL_STATE)
-    after = states[int(settle_s / DT):]
+    after = states[int(settle_s / DT) :]
     assert np.max(np.abs(after[:, Z] - HOVER)) < 0.02
     assert np.max(np.abs(after[:, [PHI, THETA, PSI]])) < math.radians(0.5)
     assert np.all(np.isfinite(states))

@@ -151,3 +151,30 @@ def test_probe_adds_d_sin_omega_t_to_z_acceleration() -> None:
         dynamics.new_work(),
     )
     assert x[VZ] / DT == pytest.approx(d, rel=1e-9)
+
+
+@pytest.mark.parametrize("wind_ned", [(4.0, 0.0, 0.0), (0.0, 4.0, 0.0), (0.0, 0.0, 3.0)])
+def test_wind_pushes_the_vehicle_the_way_the_air_goes(wind_ned: tuple[float, float, float]) -> None:
+    """At rest in hover, the first step's acceleration is the drag k w / m along the air's
+    velocity, in NED once the NWU state is turned by quadlink.frames."""
+    from quadlink.frames import vector_nwu_to_ned
+    from sitl.world import with_constant_wind
+
+    world = with_constant_wind(named_world("calm"), wind_ned)
+    x = initial_state((0, 0, 0, 0, 6.0, 0, 0, 0, 0, 0, 0, 0))
+    world_plant_step(
+        x,
+        np.full(4, HOVER_SPEED),
+        PAPER_PARAMS.as_array(),
+        world.as_array(),
+        new_world_state(world, 0),
+        0.0,
+        DT,
+        0,
+        False,
+        True,
+        dynamics.new_work(),
+    )
+    accel_ned = np.array(vector_nwu_to_ned(x[1], x[3], x[5])) / DT
+    k, m = PAPER_PARAMS.trans_drag_n_s_m[0], PAPER_PARAMS.mass_kg
+    assert accel_ned == pytest.approx(k / m * np.array(wind_ned), abs=1e-9)
