@@ -94,3 +94,10 @@ def test_bad_arguments_are_world_errors() -> None:
         simulate_world_runs(calm, "pid", np.array([1.5]))
     with pytest.raises(WorldError, match="record_run"):
         simulate_world_runs(calm, "pid", np.array([1]), record_run=3)
+
+
+def test_the_loop_is_importable_from_the_package_on_first_use() -> None:
+    import sitl.world
+    from sitl.world import simulate_world_runs as lazy
+
+    assert lazy is simulate_world_runs and "simulate_world_runs" in dir(sitl.world.loop)
