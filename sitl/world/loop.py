@@ -167,7 +167,8 @@ def _runs_kernel(
         work = np.empty((WORK_ROWS, 12))
         z_ref = HOLD_Z_M
         last_out = -1
-        sum_z2 = sum_att2 = peak = tv = max_tilt = 0.0
+        sum_z2 = sum_att2 = peak = tv = 0.0
+        min_cos_tilt = 1.0
         saturated = 0
         touched = False
         done = 0
@@ -193,7 +194,9 @@ def _runs_kernel(
             if abs(e_z) > SETTLE_BAND_M:
                 last_out = k
             sum_z2 += e_z * e_z
-            e_psi = (x[PSI] + math.pi) % (2.0 * math.pi) - math.pi
+            e_psi = x[PSI]
+            if not -math.pi <= e_psi < math.pi:
+                e_psi = (e_psi + math.pi) % (2.0 * math.pi) - math.pi
             sum_att2 += (x[PHI] - phi_sp) ** 2 + (x[THETA] - theta_sp) ** 2 + e_psi * e_psi
             if controls[0] > peak:
                 peak = controls[0]
@@ -206,9 +209,9 @@ def _runs_kernel(
                 if speeds[i] <= 0.0 or speeds[i] >= w_max * (1.0 - 1e-12):
                     saturated += 1
                     break
-            tilt = math.acos(min(1.0, max(-1.0, math.cos(x[PHI]) * math.cos(x[THETA]))))
-            if tilt > max_tilt:
-                max_tilt = tilt
+            cos_tilt = math.cos(x[PHI]) * math.cos(x[THETA])
+            if cos_tilt < min_cos_tilt:
+                min_cos_tilt = cos_tilt
             touched = touched or on_ground
             if v == record_row:
                 for i in range(12):
@@ -221,11 +224,10 @@ def _runs_kernel(
                     rec_int[k, i] = integrals[i]
                 for i in range(3):
                     rec_wind[k, i] = ws[WS_WIND + i]
-            finite = True
+            total = 0.0
             for i in range(12):
-                if not math.isfinite(x[i]):
-                    finite = False
-            if not finite:
+                total += x[i]
+            if not math.isfinite(total):  # any NaN or inf makes the sum non-finite
                 break
         duration = done * dt_s
         if last_out == done - 1:
@@ -237,7 +239,7 @@ def _runs_kernel(
         out[v, 3] = peak
         out[v, 4] = tv / duration
         out[v, 5] = saturated / done
-        out[v, 6] = max_tilt
+        out[v, 6] = math.acos(min(1.0, max(-1.0, min_cos_tilt)))
         out[v, 7] = math.sqrt(x[X] ** 2 + x[Y] ** 2 + (x[Z] - HOLD_Z_M) ** 2)
         flags[v, 0] = touched
         flags[v, 1] = done == n_steps and math.isfinite(out[v, 7])

@@ -1,6 +1,12 @@
 """The world's plant step: setpoint latency, rotor lag, motor fault, wind and the probe
 around the paper's equations (``sitl.dynamics.step_in_air``). One definition, called by
-the SITL and by the in-process robust loop."""
+the SITL and by the in-process robust loop.
+
+The per-step kernels are inlined into their compiled callers (``inline_kernel``): a call
+between kernels passes every array with a reference-count increment and decrement, and
+those atomics cost the loop more than the world's arithmetic. They stay callable from
+Python as they are.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +14,9 @@ import math
 
 import numpy as np
 
-from quadlink.jit import inline_kernel, kernel
+from quadlink.jit import inline_kernel
 from quadlink.model import PARAM_ARM, PARAM_B, PARAM_D, VX, VY, VZ
-from sitl.dynamics import step_in_air
+from sitl.dynamics import advance
 from sitl.mixer import rotor_controls
 from sitl.world.pack import (
     W_FAULT_ROTOR,
@@ -56,7 +62,7 @@ def delayed_command(rotor_cmd: np.ndarray, ws: np.ndarray, i: int) -> float:
     return out
 
 
-@kernel
+@inline_kernel
 def actuate(rotor_cmd: np.ndarray, w: np.ndarray, ws: np.ndarray, dt_s: float) -> None:
     """Move the motors' speeds ``ws[WS_ROTOR:+4]`` one step toward the commands: the
     setpoint FIFO, then w' = (w_cmd - w)/tau with tau_up or tau_down (exact step).
@@ -98,7 +104,7 @@ def rotor_scale(w: np.ndarray, i: int, t_s: float) -> float:
     return scale
 
 
-@kernel
+@inline_kernel
 def world_rotor_controls(speeds: np.ndarray, p: np.ndarray, w: np.ndarray, t_s: float
                          ) -> tuple[float, float, float, float, float]:  # fmt: skip
     """U1..U4 and Omega_r that the motors give (eq. 2.21-2.24, 2.17) with each rotor's
@@ -120,7 +126,7 @@ def world_rotor_controls(speeds: np.ndarray, p: np.ndarray, w: np.ndarray, t_s: 
     )
 
 
-@kernel
+@inline_kernel
 def world_plant_step(
     x: np.ndarray, rotor_cmd: np.ndarray, p_true: np.ndarray, w: np.ndarray, ws: np.ndarray,
     t_s: float, dt_s: float, integrator: int, literal: bool, ground: bool, work: np.ndarray,
@@ -151,5 +157,21 @@ def world_plant_step(
     ws[WS_K_PLANT] = k + 1
     # NED -> NWU (quadlink.frames.vector_nwu_to_ned is its own inverse): (n, -e, -d),
     # written 0.0 - e so still air is +0.0, as in the calm plant, not -0.0.
-    return step_in_air(x, u1, u2, u3, u4, omega_r, p_true, dt_s, integrator, literal, ground,
-                       work, wn, 0.0 - we, 0.0 - wd, probe)  # fmt: skip
+    return advance(
+        x,
+        u1,
+        u2,
+        u3,
+        u4,
+        omega_r,
+        p_true,
+        dt_s,
+        integrator,
+        literal,
+        ground,
+        work,
+        wn,
+        0.0 - we,
+        0.0 - wd,
+        probe,
+    )  # fmt: skip (dynamics.step_in_air, inlined)

@@ -131,7 +131,7 @@ def _imu_update(x: np.ndarray, w: np.ndarray, ws: np.ndarray, k: int, h_s: float
         ws[WS_POS_EST + j] += h_s * (velocity + k1 * error)
 
 
-@kernel
+@inline_kernel
 def world_measure(x: np.ndarray, w: np.ndarray, ws: np.ndarray, t_s: float, dt_s: float,
                   estimate_out: np.ndarray) -> None:  # fmt: skip
     """The state the controllers and the telemetry see at ``t_s``, into ``estimate_out``.

@@ -77,7 +77,7 @@ def _second_order(x1: float, x2: float, a: float, drive: float) -> tuple[float, 
     return a * x1 + drive, a * x2 + (1.0 - a) * x1
 
 
-@inline_kernel
+@kernel
 def dryden_update(w: np.ndarray, ws: np.ndarray, vel_ned: tuple[float, float, float],
                   k: int, h_s: float) -> None:  # fmt: skip
     """Advance the Dryden filters by ``h_s`` (update number ``k``) and store the
