@@ -73,6 +73,10 @@ def _every(rate_hz: float, dt_s: float) -> int:
 
 @inline_kernel
 def _wrap(angle: float) -> float:
+    """``angle`` in [-pi, pi); inside already (nearly always) it is returned as it is,
+    saving the fmod."""
+    if -math.pi <= angle < math.pi:
+        return angle
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -147,13 +151,14 @@ def world_measure(x: np.ndarray, w: np.ndarray, ws: np.ndarray, t_s: float, dt_s
         _start(x, ws)
     k = int(ws[WS_K_MEAS])
     ws[WS_K_MEAS] = k + 1
-    key = seed_key(ws[WS_SEED_HI], ws[WS_SEED_LO])
     n_baro = _every(w[W_BARO_RATE], dt_s)
     if k % n_baro == 0:
+        key = seed_key(ws[WS_SEED_HI], ws[WS_SEED_LO])
         noise, _ = normal_pair(key, STREAM_BARO, k // n_baro)
         ws[WS_POS_MEAS + 2] = x[4] + w[W_BARO_NOISE] * noise
     n_gps = _every(w[W_GPS_RATE], dt_s)
     if k % n_gps == 0:
+        key = seed_key(ws[WS_SEED_HI], ws[WS_SEED_LO])
         nx, ny = normal_pair(key, STREAM_GPS, k // n_gps)
         rho = w[W_GPS_CORR]
         drive = w[W_GPS_NOISE] * math.sqrt(1.0 - rho * rho)
