@@ -101,3 +101,25 @@ def test_the_loop_is_importable_from_the_package_on_first_use() -> None:
     from sitl.world import simulate_world_runs as lazy
 
     assert lazy is simulate_world_runs and "simulate_world_runs" in dir(sitl.world.loop)
+
+
+def test_mc_params_spread_is_the_reference_ranges() -> None:
+    """robustness.md 5.1: mass +-20 %, I +-30 % per axis, drag x U(0.5, 1.5), k_eta +-10 %
+    per rotor, tau x U(0.5, 2); uniform, so 400 draws come near both ends of each range."""
+    from sitl.world.loop import mc_sample
+    from sitl.world.pack import W_ROTOR_SCALE, W_TAU_UP
+
+    world = named_world("actuator_lag")
+    draws = [mc_sample(world, PAPER_PARAMS, seed) for seed in range(400)]
+    mass = np.array([p.mass_kg for p, _ in draws]) / PAPER_PARAMS.mass_kg
+    ixx = np.array([p.ixx_kg_m2 for p, _ in draws]) / PAPER_PARAMS.ixx_kg_m2
+    drag = np.array([p.trans_drag_n_s_m[0] for p, _ in draws]) / PAPER_PARAMS.trans_drag_n_s_m[0]
+    k_eta = np.array([w[W_ROTOR_SCALE : W_ROTOR_SCALE + 4] for _, w in draws])
+    tau = np.array([w[W_TAU_UP] for _, w in draws]) / world.actuators.tau_up_s
+    for values, low, high in ((mass, 0.8, 1.2), (ixx, 0.7, 1.3), (drag, 0.5, 1.5),
+                              (k_eta, 0.9, 1.1), (tau, 0.5, 2.0)):  # fmt: skip
+        span = high - low
+        assert low <= values.min() < low + 0.02 * span
+        assert high - 0.02 * span < values.max() <= high
+        assert np.mean(values) == pytest.approx((low + high) / 2, abs=0.05 * span)
+    assert np.corrcoef(mass, ixx)[0, 1] == pytest.approx(0.0, abs=0.15)  # independent draws
