@@ -14,8 +14,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 #: MIL-F-8785C low-altitude severities: name -> W20, the wind at 20 ft, m/s
 #: (15 / 30 / 45 kt; robustness.md section 1.3).
 TURBULENCE_W20_M_S = {"light": 15.0 * 0.514444, "moderate": 30.0 * 0.514444,
@@ -308,8 +306,3 @@ class World:
         ):
             _check(isinstance(getattr(self, part), kind), f"world.{part} must be a {part} table")
 
-    def as_array(self) -> np.ndarray:
-        """The kernels' parameter vector ``w`` (``sitl.world.pack.pack_world``)."""
-        from sitl.world.pack import pack_world  # pack imports this module
-
-        return pack_world(self)

@@ -189,4 +189,4 @@ def parse_wind(text: str) -> tuple[float, float, float]:
         values = ()
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise WorldError(f"--wind takes N,E,D in m/s (three numbers), got {text!r}")
-    return values  # type: ignore[return-value]
+    return values[0], values[1], values[2]

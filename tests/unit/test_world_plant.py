@@ -22,6 +22,7 @@ from sitl.world import (
     World,
     named_world,
     new_world_state,
+    pack_world,
     true_params,
     world_plant_step,
 )
@@ -35,7 +36,7 @@ HOVER_SPEED = PAPER_PARAMS.hover_rotor_speed_rad_s
 def test_calm_world_is_the_old_plant_bit_for_bit(integrator: int, literal: bool) -> None:
     rng = np.random.default_rng(4)
     world = named_world("calm")
-    w, ws = world.as_array(), new_world_state(world, 9)
+    w, ws = pack_world(world), new_world_state(world, 9)
     p = PAPER_PARAMS.as_array()
     x_old = rng.normal(size=12)
     x_old[4] = 3.0
@@ -49,7 +50,7 @@ def test_calm_world_is_the_old_plant_bit_for_bit(integrator: int, literal: bool)
 
 
 def _rotor_response(world: World, commands: list[np.ndarray], steps: list[int]) -> np.ndarray:
-    w, ws = world.as_array(), new_world_state(world, 0, DT)
+    w, ws = pack_world(world), new_world_state(world, 0, DT)
     x = initial_state((0, 0, 0, 0, 50.0, 0, 0, 0, 0, 0, 0, 0))
     work = dynamics.new_work()
     speeds, k = [], 0
@@ -87,7 +88,7 @@ def test_motor2_at_80_percent_gives_the_reference_torques_and_thrust_loss() -> N
     thrust = m (vz change/dt + g), exactly (no friction or gyroscopic term at rest)."""
     world = named_world("motor2_80")  # rotor 2, eta 0.8, from t = 5 s
     p = PAPER_PARAMS
-    w = world.as_array()
+    w = pack_world(world)
     hover = np.full(4, HOVER_SPEED)
 
     def one_step(t_s: float) -> np.ndarray:
@@ -119,7 +120,7 @@ def test_payload_world_is_heavier_by_30_percent_and_keeps_its_inertia() -> None:
         x,
         np.full(4, HOVER_SPEED),
         plant.as_array(),
-        world.as_array(),
+        pack_world(world),
         new_world_state(world, 0),
         0.0,
         DT,
@@ -141,7 +142,7 @@ def test_probe_adds_d_sin_omega_t_to_z_acceleration() -> None:
         x,
         np.full(4, HOVER_SPEED),
         PAPER_PARAMS.as_array(),
-        world.as_array(),
+        pack_world(world),
         new_world_state(world, 0),
         t,
         DT,
@@ -166,7 +167,7 @@ def test_wind_pushes_the_vehicle_the_way_the_air_goes(wind_ned: tuple[float, flo
         x,
         np.full(4, HOVER_SPEED),
         PAPER_PARAMS.as_array(),
-        world.as_array(),
+        pack_world(world),
         new_world_state(world, 0),
         0.0,
         DT,

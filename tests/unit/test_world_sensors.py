@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quadlink.model import PAPER_INITIAL_STATE
-from sitl.world import World, named_world, new_world_state, world_measure
+from sitl.world import World, named_world, new_world_state, pack_world, world_measure
 from sitl.world.pack import WS_ACCEL_SAMPLE, WS_GYRO_SAMPLE, WS_POS_MEAS
 
 DT = 0.001
@@ -17,7 +17,7 @@ DT = 0.001
 
 def test_ideal_sensors_give_the_true_state_bit_for_bit() -> None:
     world = World()
-    w, ws = world.as_array(), new_world_state(world, 1)
+    w, ws = pack_world(world), new_world_state(world, 1)
     x = np.random.default_rng(0).normal(size=12)
     out = np.empty(12)
     world_measure(x, w, ws, 0.0, DT, out)
@@ -27,7 +27,7 @@ def test_ideal_sensors_give_the_true_state_bit_for_bit() -> None:
 def _samples(seed: int, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw gyro, accel (every IMU sample, 250 Hz) and baro (20 Hz) of a vehicle at rest."""
     world = named_world("noisy_sensors")
-    w, ws = world.as_array(), new_world_state(world, seed)
+    w, ws = pack_world(world), new_world_state(world, seed)
     x = np.zeros(12)
     x[4] = 6.0  # at rest, z = 6 m: true rates and acceleration 0
     out = np.empty(12)
@@ -67,7 +67,7 @@ def test_estimator_follows_a_moving_vehicle() -> None:
     """A vehicle climbing at a constant 1 m/s: the third-order filters lock on, the
     estimate is off by about the sensor noise, never the truth itself."""
     world = named_world("noisy_sensors")
-    w, ws = world.as_array(), new_world_state(world, 7)
+    w, ws = pack_world(world), new_world_state(world, 7)
     x = np.array(PAPER_INITIAL_STATE)
     x[[7, 9, 11]] = 0.0
     out = np.empty(12)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from sitl.world import Gust, Wind, World, new_world_state
+from sitl.world import Gust, Wind, World, new_world_state, pack_world
 from sitl.world.wind import wind_series
 
 #: robustness.md 1.3, h = 6 m: (sigma_u = sigma_v, sigma_w) m/s; L_u = L_v 43.2 m, L_w 6.0 m.
@@ -21,7 +21,7 @@ MIL_TABLE_6M = {"light": (1.49, 0.77), "moderate": (2.98, 1.54), "severe": (4.47
 def _series(world: World, seed: int, n: int, dt_s: float,
             vel_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:  # fmt: skip
     out = np.empty((n, 3))
-    wind_series(world.as_array(), new_world_state(world, seed, dt_s), np.array(vel_ned), dt_s, out)
+    wind_series(pack_world(world), new_world_state(world, seed, dt_s), np.array(vel_ned), dt_s, out)
     return out
 
 
