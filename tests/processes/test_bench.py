@@ -41,6 +41,14 @@ def test_sitl_section_measures_a_flying_vehicle() -> None:
     out = json.loads(proc.stdout)
     assert out["failed"] == {}
     figures = out["figures"]
-    for name in ("sitl_free_running_flying_real_time_factor", "sitl_free_running_real_time_factor"):
-        assert figures[name]["value"] > 1.0 and figures[name]["baseline"] == 100.0
-    assert figures["sitl_free_running_flying_messages_per_s"]["value"] > 0
+    # No speed is asserted here (targets live in the bench's own verdict); what is checked
+    # is that the two figures measure the same run: datagrams the GCS side counted per wall
+    # second, over simulated seconds per wall second, is the vehicle's telemetry per
+    # simulated second, which is PX4's default stream set on the GCS link (HEARTBEAT 1 Hz,
+    # ATTITUDE 100, ATTITUDE_QUATERNION 50, LOCAL_POSITION_NED 30, GLOBAL_POSITION_INT 50,
+    # HIGHRES_IMU 50, VFR_HUD 40, ...: 372 per second in all, docs/benchmarks.md).
+    for state in ("flying_", ""):
+        factor = figures[f"sitl_free_running_{state}real_time_factor"]
+        rate = figures[f"sitl_free_running_{state}messages_per_s"]["value"]
+        assert factor["baseline"] == 100.0 and factor["value"] > 0
+        assert rate / factor["value"] == pytest.approx(372.0, rel=0.05), (rate, factor)

@@ -94,8 +94,6 @@ def test_unknown_controller_is_refused() -> None:
 
 
 def test_cli_bad_controller_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        cli.main(["--controller", "lqr"])
-    assert exc.value.code == 2
+    assert cli.main(["--controller", "lqr"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--controller" in err and "pid" in err
