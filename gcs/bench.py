@@ -3,7 +3,7 @@
 The GCS runs headless (Textual's test driver, 200x50, the Plots tab: the costliest view
 to draw) in this process; ``gcs.loadgen``, a separate process, floods it at a ladder of
 rates, a few seconds each, stopping at the first rate it does not keep up with. Keeping
-up is what tests/test_gcs_load.py asserts at 1000 msg/s, applied at every rung: it
+up is what tests/processes/test_gcs_load.py asserts at 1000 msg/s, applied at every rung: it
 receives what is sent, loses (almost) nothing, the screen refreshes, and the newest
 sample on screen stays young and does not age over the window.
 """

@@ -5,7 +5,7 @@ A composition root like ``quadlink demo``: it starts ``quadlink lossy``, ``quadl
 ``quadlink offboard --scenario hover`` for the given simulated minutes, samples each
 child's resident memory (``VmRSS`` in ``/proc/PID/status``) once a wall second, and
 reports the flight's bands, the proxy's counts (its queue is bounded) and the memory
-figures as JSON. The verdict is the caller's (``tests/test_soak.py`` states the bounds).
+figures as JSON. The verdict is the caller's (``tests/processes/test_soak.py`` states the bounds).
 Children run in their own process groups and are stopped in a ``finally``.
 """
 

@@ -10,7 +10,7 @@ once. Unsigned frames only: the caller keeps pymavlink's ``pack`` for signing.
 
 Every message class is checked on first use against pymavlink's own frame; a class
 whose frame differs (a pymavlink release that packs it otherwise) stays on pymavlink's
-path. tests/test_codec_fastpack.py compares every message the SITL sends.
+path. tests/unit/test_codec_fastpack.py compares every message the SITL sends.
 """
 
 from __future__ import annotations
