@@ -16,6 +16,7 @@ from collections.abc import Sequence
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("sitl.paper", "reproduce the paper's Section IV regulation results"),
     "sweep": ("sitl.sweep", "Monte Carlo of the paper's task over initial states and gains"),
+    "robustness": ("studies.robustness.cli", "Monte Carlo over worlds x controllers (local or Dask)"),
     "sitl": ("sitl.cli", "run the simulated PX4-style vehicle over MAVLink/UDP"),
     "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),
     "offboard": ("quadlink.offboard.cli", "fly a vehicle with the HOSMC over MAVLink (OFFBOARD)"),
