@@ -1,0 +1,61 @@
+"""quadlink robustness as a process: bad input is one line and exit 2; seeds reproduce."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from sitl_harness import REPO
+
+#: The world model the study runs on (the world engineer's sitl.world).
+WORLD_ARGS = ["--world-module", "studies.robustness.standin", "--controllers", "hosmc"]
+SHORT = ["--runs", "3", "--duration", "11", "--worlds", "calm"]
+
+
+def _run(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.run([sys.executable, "-m", "quadlink.cli", "robustness", *args],
+                          capture_output=True, text=True, timeout=timeout_s, env=env, cwd=REPO)
+
+
+@pytest.mark.parametrize("args", [
+    ["--worlds", "no_such_world"],
+    ["--worlds", "/nonexistent/world.toml"],
+    ["--controllers", "lqr"],
+    ["--controllers", "hosmc,hosmc"],
+    ["--runs", "0"],
+    ["--runs", "many"],
+    ["--duration", "-1"],
+    ["--dt", "nan"],
+    ["--workers", "0"],
+    ["--cluster", "127.0.0.1:8786"],
+    ["--cluster", "tcp://127.0.0.1:1", "--workers", "2"],
+])  # fmt: skip
+def test_bad_input_one_line_exit_2(args):
+    result = _run(*WORLD_ARGS, *args, timeout_s=60.0)
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "Traceback" not in result.stderr and result.stdout == ""
+
+
+def test_unreachable_cluster_one_line_exit_2():
+    # Port 1 on loopback: nothing listens there (privileged, never a Dask scheduler).
+    result = _run(*WORLD_ARGS, *SHORT, "--cluster", "tcp://127.0.0.1:1", timeout_s=60.0)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [result.stderr.strip()]
+    assert "tcp://127.0.0.1:1" in result.stderr
+
+
+def test_same_seed_same_json_other_seed_differs():
+    a = _run(*WORLD_ARGS, *SHORT, "--seed", "11", "--json")
+    b = _run(*WORLD_ARGS, *SHORT, "--seed", "11", "--json", "--chunk-runs", "1")
+    c = _run(*WORLD_ARGS, *SHORT, "--seed", "12", "--json")
+    for r in (a, b, c):
+        assert r.returncode == 0, r.stderr
+    assert a.stdout == b.stdout
+    doc, other = json.loads(a.stdout), json.loads(c.stdout)
+    assert doc["engine"] == "local" and doc["runs"] == 3 and doc["seed"] == 11
+    assert doc["scenarios"] != other["scenarios"]
