@@ -23,7 +23,8 @@ from quadlink.cli import SUBCOMMANDS
 REPO = Path(__file__).resolve().parent.parent
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 #: Commands the docs may show that are not quadlink's: run (or not) elsewhere.
-KNOWN_TOOLS = {"mavproxy.py", "ip", ".", "source", "export", "cd", "pip", "python", "python3"}
+KNOWN_TOOLS = {"mavproxy.py", "ip", ".", "source", "export", "cd", "pip", "python", "python3",
+               "dask"}
 FENCE = re.compile(r"^```(sh|bash|shell)\n(.*?)^```", re.S | re.M)
 
 

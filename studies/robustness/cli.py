@@ -113,10 +113,8 @@ def _names(text: str, what: str) -> list[str]:
 
 
 def _controller_names() -> tuple[str, ...]:
-    try:  # TEMPORARY until the pid branch is merged
-        from quadlink.control.select import CONTROLLER_NAMES
-    except ImportError:
-        return ("hosmc",)
+    from quadlink.control.select import CONTROLLER_NAMES
+
     return tuple(CONTROLLER_NAMES)
 
 
