@@ -10,6 +10,7 @@ the summary is the same whichever runs them.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import json
 import math
 import sys
@@ -103,6 +104,11 @@ def argparse_suppress() -> str:
     return argparse.SUPPRESS
 
 
+def _loop_module(args: Any) -> str:
+    """``sitl.world.loop`` for ``sitl.world``; a stand-in module provides both itself."""
+    return engine.LOOP_MODULE if args.world_module == engine.WORLD_MODULE else args.world_module
+
+
 def _names(text: str, what: str) -> list[str]:
     names = [n.strip() for n in text.split(",")]
     if not names or any(not n for n in names):
@@ -136,7 +142,8 @@ def _resolve(args: Any) -> dict[str, Any]:
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must be between 1 and 256, got {args.workers}")
     try:
-        world_mod = engine.load_world_module(args.world_module)
+        world_mod = importlib.import_module(args.world_module)
+        importlib.import_module(_loop_module(args))
     except ImportError as exc:
         raise UsageError(f"the world model is not available ({exc})") from None
     names = _names(args.worlds, "worlds") if args.worlds else list(world_mod.WORLD_NAMES)
@@ -177,7 +184,7 @@ def run_study(args: Any, resolved: dict[str, Any], progress: Any) -> tuple[dict[
     chunks = engine.make_chunks(
         resolved["worlds"], resolved["controllers"], resolved["runs"], args.seed,
         chunk_runs=args.chunk_runs, duration_s=resolved["duration_s"], dt_s=args.dt,
-        mc_params=args.mc_params, record=args.out is not None, module=args.world_module,
+        mc_params=args.mc_params, record=args.out is not None, module=_loop_module(args),
     )  # fmt: skip
     with _engine(args) as (name, client):
         if client is None:

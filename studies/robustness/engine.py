@@ -18,9 +18,11 @@ import numpy as np
 
 from studies.robustness.seeds import run_seeds
 
-#: The module that provides the world and its loop (the world engineer's contract:
-#: ``WORLD_NAMES``, ``WorldError``, ``world_from_arg``, ``simulate_world_runs``).
+#: The module that names and parses worlds (the world engineer's contract:
+#: ``WORLD_NAMES``, ``WorldError``, ``world_from_arg``) and the one with their loop
+#: (``simulate_world_runs``; separate because it pulls in the controllers).
 WORLD_MODULE = "sitl.world"
+LOOP_MODULE = "sitl.world.loop"
 
 #: Per-run arrays the study reads from ``simulate_world_runs`` (contract §2).
 RUN_FIELDS = (
@@ -49,7 +51,8 @@ class Chunk:
     mc_params: bool
     record_run: int | None
     """Index into ``seeds`` whose trajectory to keep, or None."""
-    module: str = WORLD_MODULE
+    module: str = LOOP_MODULE
+    """The module whose ``simulate_world_runs`` runs this chunk."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,14 +65,10 @@ class ChunkOutcome:
     """The recorded trajectory of ``record_run`` (None when none was asked for)."""
 
 
-def load_world_module(module: str = WORLD_MODULE) -> Any:
-    return importlib.import_module(module)
-
-
 def run_chunk(chunk: Chunk) -> ChunkOutcome:
     """Simulate one chunk (this runs on a Dask worker or in-process alike)."""
-    world_mod = load_world_module(chunk.module)
-    result = world_mod.simulate_world_runs(
+    loop = importlib.import_module(chunk.module)
+    result = loop.simulate_world_runs(
         chunk.world, chunk.controller, chunk.seeds, duration_s=chunk.duration_s,
         dt_s=chunk.dt_s, mc_params=chunk.mc_params, record_run=chunk.record_run,
     )  # fmt: skip
@@ -81,7 +80,7 @@ def run_chunk(chunk: Chunk) -> ChunkOutcome:
 def make_chunks(
     worlds: Sequence[tuple[str, Any]], controllers: Sequence[str], runs: int, seed: int, *,
     chunk_runs: int, duration_s: float, dt_s: float, mc_params: bool, record: bool,
-    module: str = WORLD_MODULE,
+    module: str = LOOP_MODULE,
 ) -> list[Chunk]:  # fmt: skip
     """Every (world, controller) cut into chunks of at most ``chunk_runs`` runs.
 
