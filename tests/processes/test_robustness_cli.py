@@ -59,3 +59,13 @@ def test_same_seed_same_json_other_seed_differs():
     doc, other = json.loads(a.stdout), json.loads(c.stdout)
     assert doc["engine"] == "local" and doc["runs"] == 3 and doc["seed"] == 11
     assert doc["scenarios"] != other["scenarios"]
+
+
+def test_studies_never_import_the_ground_station():
+    code = ("import sys, studies.robustness.cli, studies.robustness.plots, "
+            "studies.robustness.chatter, studies.robustness.bench; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('gcs', 'textual')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
