@@ -88,7 +88,6 @@ def _parser() -> RaisingArgumentParser:
     p.add_argument("--chatter", action="store_true",
                    help="the chattering study instead: sign law vs boundary layer, lag off/on, "
                    "|sigma| against tau^2 and mu^2")
-    p.add_argument("--world-module", default=engine.WORLD_MODULE, help=argparse_suppress())
     return p
 
 
@@ -96,17 +95,6 @@ def argparse_bool() -> Any:
     import argparse
 
     return argparse.BooleanOptionalAction
-
-
-def argparse_suppress() -> str:
-    import argparse
-
-    return argparse.SUPPRESS
-
-
-def _loop_module(args: Any) -> str:
-    """``sitl.world.loop`` for ``sitl.world``; a stand-in module provides both itself."""
-    return engine.LOOP_MODULE if args.world_module == engine.WORLD_MODULE else args.world_module
 
 
 def _names(text: str, what: str) -> list[str]:
@@ -142,8 +130,8 @@ def _resolve(args: Any) -> dict[str, Any]:
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must be between 1 and 256, got {args.workers}")
     try:
-        world_mod = importlib.import_module(args.world_module)
-        importlib.import_module(_loop_module(args))
+        world_mod = importlib.import_module(engine.WORLD_MODULE)
+        importlib.import_module(engine.LOOP_MODULE)
     except ImportError as exc:
         raise UsageError(f"the world model is not available ({exc})") from None
     names = _names(args.worlds, "worlds") if args.worlds else list(world_mod.WORLD_NAMES)
@@ -184,7 +172,7 @@ def run_study(args: Any, resolved: dict[str, Any], progress: Any) -> tuple[dict[
     chunks = engine.make_chunks(
         resolved["worlds"], resolved["controllers"], resolved["runs"], args.seed,
         chunk_runs=args.chunk_runs, duration_s=resolved["duration_s"], dt_s=args.dt,
-        mc_params=args.mc_params, record=args.out is not None, module=_loop_module(args),
+        mc_params=args.mc_params, record=args.out is not None,
     )  # fmt: skip
     with _engine(args) as (name, client):
         if client is None:

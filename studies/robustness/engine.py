@@ -27,9 +27,11 @@ LOOP_MODULE = "sitl.world.loop"
 #: Per-run arrays the study reads from ``simulate_world_runs`` (contract §2).
 RUN_FIELDS = (
     "settle_z_s", "rms_z_m", "rms_attitude_rad", "peak_thrust_n", "chatter_tv_per_s",
-    "saturation_fraction", "max_tilt_rad", "final_pos_err_m", "max_abs_ez_after_10s_m",
-    "ground_contact", "finite",
+    "saturation_fraction", "max_tilt_rad", "final_pos_err_m", "ground_contact", "finite",
 )  # fmt: skip
+#: Read too when the loop provides it: max |z - z_ref| from t = 10 s on (the success
+#: rule's late window; see ``summary.success``).
+LATE_Z_FIELD = "max_abs_ez_after_10s_m"
 
 ProgressFn = Callable[[int, int], None]
 """Called with (runs done, runs in total) after each chunk."""
@@ -73,7 +75,9 @@ def run_chunk(chunk: Chunk) -> ChunkOutcome:
         dt_s=chunk.dt_s, mc_params=chunk.mc_params, record_run=chunk.record_run,
     )  # fmt: skip
     arrays = {name: np.asarray(getattr(result, name)).copy() for name in RUN_FIELDS}
-    record = getattr(result, "record", None) if chunk.record_run is not None else None
+    if hasattr(result, LATE_Z_FIELD):
+        arrays[LATE_Z_FIELD] = np.asarray(getattr(result, LATE_Z_FIELD)).copy()
+    record = result.trajectory if chunk.record_run is not None else None
     return ChunkOutcome(chunk.world_name, chunk.controller, chunk.start, arrays, record)
 
 

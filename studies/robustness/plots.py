@@ -54,7 +54,7 @@ def write_plots(outcomes: Sequence[ChunkOutcome], summary: dict[str, Any], out: 
         fig, axes = plt.subplots(4, 1, figsize=(10, 9), dpi=100, sharex=True)
         for c, rec in recorded:
             t = np.asarray(rec.time_s)
-            states = np.asarray(rec.states)
+            states = np.asarray(rec.state)
             n = min(t.size, states.shape[0])
             axes[0].plot(*decimate_min_max(t[:n], states[:n, Z]), lw=0.8, label=c)
             tilt = np.degrees(np.hypot(states[:n, PHI], states[:n, THETA]))
@@ -64,7 +64,7 @@ def write_plots(outcomes: Sequence[ChunkOutcome], summary: dict[str, Any], out: 
             aux = np.asarray(rec.aux)
             axes[3].plot(*decimate_min_max(t[: aux.shape[0]], aux[:, 0]), lw=0.6, label=c)
         for ax, label in zip(axes, ("true z [m]", "true tilt [deg]", "U1 [N]",
-                                    "z channel error / sigma_z"), strict=True):  # fmt: skip
+                                    "aux z: sigma_z (HOSMC) / e_z (PID)"), strict=True):  # fmt: skip
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         axes[0].legend(fontsize=8)

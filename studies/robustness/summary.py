@@ -2,8 +2,10 @@
 
 Definitions (docs/robustness.md says the same in prose):
 - a run *succeeds* when its true state stayed finite, never touched the ground, never
-  tilted 60 deg or more, and kept |z - z_ref| < 0.5 m from t = 10 s to the end
-  (shared/reference/robustness.md §5.2);
+  tilted 60 deg or more, and held z from t = 10 s to the end: |z - z_ref| < 0.5 m
+  (shared/reference/robustness.md §5.2) when the loop reports the late maximum
+  (``max_abs_ez_after_10s_m``); until it does, z settled into the loop's +-2 % band
+  (0.12 m) by t = 10 s (``settle_z_s`` <= 10 s), the same rule made stricter;
 - ``settle_z_s`` of a run that never settled is censored at the run's duration, so a
   P95 equal to the duration says at least 5 % never settled;
 - percentiles are numpy's default (linear) over the runs whose value is finite; a
@@ -18,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.robustness.engine import RUN_FIELDS, ChunkOutcome
+from studies.robustness.engine import LATE_Z_FIELD, RUN_FIELDS, ChunkOutcome
 
 #: Metrics reported per scenario, in table order.
 METRICS = (
@@ -41,18 +43,24 @@ def join_runs(outcomes: Sequence[ChunkOutcome]) -> dict[tuple[str, str], dict[st
     joined = {}
     for key, parts in grouped.items():
         parts.sort(key=lambda o: o.start)
-        joined[key] = {f: np.concatenate([p.arrays[f] for p in parts]) for f in RUN_FIELDS}
+        fields = [f for f in (*RUN_FIELDS, LATE_Z_FIELD) if all(f in p.arrays for p in parts)]
+        joined[key] = {f: np.concatenate([p.arrays[f] for p in parts]) for f in fields}
     return joined
 
 
 def success(runs: dict[str, np.ndarray]) -> np.ndarray:
     """Per-run success (see the module docstring)."""
-    late = runs["max_abs_ez_after_10s_m"]
+    if LATE_Z_FIELD in runs:
+        late = runs[LATE_Z_FIELD]
+        held = np.isfinite(late) & (late < MAX_LATE_Z_ERROR_M)
+    else:
+        settle = runs["settle_z_s"]
+        held = np.isfinite(settle) & (settle <= LATE_FROM_S)
     return (
         runs["finite"].astype(bool)
         & ~runs["ground_contact"].astype(bool)
         & (runs["max_tilt_rad"] < MAX_TILT_RAD)
-        & np.isfinite(late) & (late < MAX_LATE_Z_ERROR_M)
+        & held
     )  # fmt: skip
 
 

@@ -10,9 +10,7 @@ import sys
 import pytest
 from sitl_harness import REPO
 
-#: The world model the study runs on (the world engineer's sitl.world).
-WORLD_ARGS = ["--world-module", "studies.robustness.standin", "--controllers", "hosmc"]
-SHORT = ["--runs", "3", "--duration", "11", "--worlds", "calm"]
+SHORT = ["--runs", "3", "--duration", "11", "--worlds", "light_turb,noisy_sensors"]
 
 
 def _run(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
@@ -35,27 +33,37 @@ def _run(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[st
     ["--cluster", "tcp://127.0.0.1:1", "--workers", "2"],
 ])  # fmt: skip
 def test_bad_input_one_line_exit_2(args):
-    result = _run(*WORLD_ARGS, *args, timeout_s=60.0)
+    result = _run(*args, timeout_s=60.0)
     assert result.returncode == 2, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "Traceback" not in result.stderr and result.stdout == ""
 
 
+def test_bad_world_file_one_line_exit_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[wind]\nmean_ned_m_s = "fast"\n')
+    result = _run("--worlds", str(bad), timeout_s=60.0)
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+
+
 def test_unreachable_cluster_one_line_exit_2():
     # Port 1 on loopback: nothing listens there (privileged, never a Dask scheduler).
-    result = _run(*WORLD_ARGS, *SHORT, "--cluster", "tcp://127.0.0.1:1", timeout_s=60.0)
+    result = _run(*SHORT, "--cluster", "tcp://127.0.0.1:1", timeout_s=60.0)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [result.stderr.strip()]
     assert "tcp://127.0.0.1:1" in result.stderr
 
 
 def test_same_seed_same_json_other_seed_differs():
-    a = _run(*WORLD_ARGS, *SHORT, "--seed", "11", "--json")
-    b = _run(*WORLD_ARGS, *SHORT, "--seed", "11", "--json", "--chunk-runs", "1")
-    c = _run(*WORLD_ARGS, *SHORT, "--seed", "12", "--json")
-    for r in (a, b, c):
+    a = _run(*SHORT, "--seed", "11", "--json")
+    b = _run(*SHORT, "--seed", "11", "--json", "--chunk-runs", "1")
+    c = _run(*SHORT, "--seed", "12", "--json")
+    d = _run(*SHORT, "--seed", "11", "--json", "--controllers", "pid,hosmc")
+    for r in (a, b, c, d):
         assert r.returncode == 0, r.stderr
-    assert a.stdout == b.stdout
+    assert a.stdout == b.stdout  # chunking changes nothing
+    assert json.loads(d.stdout) == json.loads(a.stdout)  # nor the controllers' order
     doc, other = json.loads(a.stdout), json.loads(c.stdout)
     assert doc["engine"] == "local" and doc["runs"] == 3 and doc["seed"] == 11
     assert doc["scenarios"] != other["scenarios"]

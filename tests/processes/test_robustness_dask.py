@@ -19,9 +19,8 @@ from sitl_harness import REPO
 
 from quadlink.io.process import Child
 
-WORLD_ARGS = ["--world-module", "studies.robustness.standin", "--controllers", "hosmc",
-              "--worlds", "calm"]  # fmt: skip
-STUDY = ["--runs", "4", "--duration", "11", "--seed", "21", "--json", "--chunk-runs", "2"]
+STUDY = ["--worlds", "light_turb,noisy_sensors", "--controllers", "hosmc,pid", "--runs", "3",
+         "--duration", "11", "--seed", "21", "--json", "--chunk-runs", "2"]  # fmt: skip
 
 
 class LogWatch:
@@ -79,8 +78,8 @@ def test_dask_cluster_equals_local(cluster):
 
     with Client(cluster, timeout="10s") as client:
         client.wait_for_workers(1, timeout=60)
-    remote = _study(*WORLD_ARGS, *STUDY, "--cluster", cluster)
-    local = _study(*WORLD_ARGS, *STUDY, "--chunk-runs", "4")
+    remote = _study(*STUDY, "--cluster", cluster)
+    local = _study(*STUDY, "--chunk-runs", "3")
     assert remote["engine"] == "dask" and local["engine"] == "local"
     assert remote["scenarios"] == local["scenarios"]
-    assert {k: remote[k] for k in ("seed", "runs")} == {"seed": 21, "runs": 4}
+    assert {k: remote[k] for k in ("seed", "runs")} == {"seed": 21, "runs": 3}

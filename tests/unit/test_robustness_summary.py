@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from studies.robustness.engine import RUN_FIELDS, ChunkOutcome, make_chunks
+from studies.robustness.engine import LATE_Z_FIELD, RUN_FIELDS, ChunkOutcome, make_chunks
 from studies.robustness.seeds import run_seeds
 from studies.robustness.summary import METRICS, scenario_summary, success, summarise
 
 
 def _runs(n: int, **overrides: np.ndarray) -> dict[str, np.ndarray]:
     """n healthy runs (every field set to a harmless value), some fields overridden."""
-    runs = {f: np.zeros(n) for f in RUN_FIELDS}
+    runs = {f: np.zeros(n) for f in (*RUN_FIELDS, LATE_Z_FIELD)}
     runs["finite"] = np.ones(n, dtype=bool)
     runs["ground_contact"] = np.zeros(n, dtype=bool)
     runs.update(overrides)
@@ -56,6 +56,14 @@ def test_success_rule_each_failure_alone():
         finite=np.array([True, True, True, True, False, True]),
     )  # fmt: skip
     np.testing.assert_array_equal(success(runs), [True, False, False, False, False, True])
+
+
+def test_success_without_the_late_maximum_needs_z_settled_by_10_s():
+    # A loop that reports only the last exit from its 0.12 m band: held from 10 s on
+    # means settled by then (never settled, NaN, fails).
+    runs = _runs(4, settle_z_s=np.array([0.0, 10.0, 10.5, np.nan]))
+    del runs[LATE_Z_FIELD]
+    np.testing.assert_array_equal(success(runs), [True, True, False, False])
 
 
 def test_percentiles_censoring_and_nan_runs():
