@@ -119,8 +119,9 @@ def _resolve(args: Any) -> dict[str, Any]:
                 else QUICK_DURATION_S if args.quick else DEFAULT_DURATION_S)  # fmt: skip
     if not 1 <= runs <= 1_000_000:
         raise UsageError(f"--runs must be between 1 and 1000000, got {runs}")
-    if not (math.isfinite(duration) and 0.0 < duration <= 3600.0):
-        raise UsageError(f"--duration must be in (0, 3600] seconds, got {duration}")
+    if not (math.isfinite(duration) and engine.LATE_FROM_S < duration <= 3600.0):
+        raise UsageError(f"--duration must be in ({engine.LATE_FROM_S:g}, 3600] seconds (success "
+                         f"is judged from t = {engine.LATE_FROM_S:g} s on), got {duration}")
     if not (math.isfinite(args.dt) and 1e-5 <= args.dt <= 0.02):
         raise UsageError(f"--dt must be in [1e-5, 0.02] seconds, got {args.dt}")
     if round(duration / args.dt) < 1:

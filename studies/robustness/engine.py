@@ -9,13 +9,16 @@ are aggregated, so the outcome does not depend on the engine or the chunking.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from quadlink.model import Z
 from studies.robustness.seeds import run_seeds
 
 #: The module that names and parses worlds (the world engineer's contract:
@@ -29,9 +32,10 @@ RUN_FIELDS = (
     "settle_z_s", "rms_z_m", "rms_attitude_rad", "peak_thrust_n", "chatter_tv_per_s",
     "saturation_fraction", "max_tilt_rad", "final_pos_err_m", "ground_contact", "finite",
 )  # fmt: skip
-#: Read too when the loop provides it: max |z - z_ref| from t = 10 s on (the success
-#: rule's late window; see ``summary.success``).
+#: max |z - z_ref| from t = ``LATE_FROM_S`` on: the success rule's late window
+#: (``summary.success``); read from the loop when it reports it, else measured here.
 LATE_Z_FIELD = "max_abs_ez_after_10s_m"
+LATE_FROM_S = 10.0
 
 ProgressFn = Callable[[int, int], None]
 """Called with (runs done, runs in total) after each chunk."""
@@ -68,17 +72,45 @@ class ChunkOutcome:
 
 
 def run_chunk(chunk: Chunk) -> ChunkOutcome:
-    """Simulate one chunk (this runs on a Dask worker or in-process alike)."""
+    """Simulate one chunk (this runs on a Dask worker or in-process alike).
+
+    One ``simulate_world_runs`` call for the chunk's seeds when the loop reports the
+    success rule's late window (``LATE_Z_FIELD``). A loop that does not is called once
+    per seed with that run recorded, and the window is read off the true z: the same
+    per-run numbers (each run depends on its own seed only), at about twice the cost.
+    """
     loop = importlib.import_module(chunk.module)
-    result = loop.simulate_world_runs(
-        chunk.world, chunk.controller, chunk.seeds, duration_s=chunk.duration_s,
-        dt_s=chunk.dt_s, mc_params=chunk.mc_params, record_run=chunk.record_run,
-    )  # fmt: skip
-    arrays = {name: np.asarray(getattr(result, name)).copy() for name in RUN_FIELDS}
-    if hasattr(result, LATE_Z_FIELD):
-        arrays[LATE_Z_FIELD] = np.asarray(getattr(result, LATE_Z_FIELD)).copy()
-    record = result.trajectory if chunk.record_run is not None else None
+    kwargs = {"duration_s": chunk.duration_s, "dt_s": chunk.dt_s, "mc_params": chunk.mc_params}
+    if reports_late_window(loop):
+        result = loop.simulate_world_runs(chunk.world, chunk.controller, chunk.seeds,
+                                          record_run=chunk.record_run, **kwargs)  # fmt: skip
+        arrays = {f: np.asarray(getattr(result, f)).copy() for f in (*RUN_FIELDS, LATE_Z_FIELD)}
+        record = result.trajectory if chunk.record_run is not None else None
+        return ChunkOutcome(chunk.world_name, chunk.controller, chunk.start, arrays, record)
+    parts = [loop.simulate_world_runs(chunk.world, chunk.controller, chunk.seeds[i:i + 1],
+                                      record_run=0, **kwargs)
+             for i in range(len(chunk.seeds))]  # fmt: skip
+    arrays = {f: np.concatenate([np.asarray(getattr(r, f)) for r in parts]) for f in RUN_FIELDS}
+    arrays[LATE_Z_FIELD] = np.array([late_z_error(r.trajectory, loop.HOLD_Z_M) for r in parts])
+    record = parts[chunk.record_run].trajectory if chunk.record_run is not None else None
     return ChunkOutcome(chunk.world_name, chunk.controller, chunk.start, arrays, record)
+
+
+def reports_late_window(loop: Any) -> bool:
+    """Whether the loop module's ``WorldRunResult`` carries ``LATE_Z_FIELD``."""
+    result_type = getattr(loop, "WorldRunResult", None)
+    return result_type is not None and LATE_Z_FIELD in {
+        f.name for f in dataclasses.fields(result_type)}
+
+
+def late_z_error(trajectory: Any, hold_z_m: float, from_s: float = LATE_FROM_S) -> float:
+    """max |z - hold| over t >= ``from_s`` of a recorded run (NaN: no such sample, or the
+    run stopped on a non-finite state before the end)."""
+    late = np.asarray(trajectory.time_s) >= from_s
+    z = np.asarray(trajectory.state)[late, Z]
+    if z.size == 0 or not np.all(np.isfinite(z)):
+        return math.nan
+    return float(np.abs(z - hold_z_m).max())
 
 
 def make_chunks(

@@ -16,7 +16,7 @@ from studies.robustness.summary import METRICS, join_runs
 
 UNITS = {"settle_z_s": "s", "rms_z_m": "m", "rms_attitude_rad": "rad", "peak_thrust_n": "N",
          "chatter_tv_per_s": "1/s", "saturation_fraction": "", "max_tilt_rad": "rad",
-         "final_pos_err_m": "m"}  # fmt: skip
+         "final_pos_err_m": "m", "max_abs_ez_after_10s_m": "m"}  # fmt: skip
 
 
 def write_plots(outcomes: Sequence[ChunkOutcome], summary: dict[str, Any], out: Path) -> list[Path]:
@@ -31,7 +31,7 @@ def write_plots(outcomes: Sequence[ChunkOutcome], summary: dict[str, Any], out: 
     written = []
     for world, by_ctrl in summary["scenarios"].items():
         controllers = list(by_ctrl)
-        fig, axes = plt.subplots(2, (len(METRICS) + 1) // 2, figsize=(14, 6), dpi=100)
+        fig, axes = plt.subplots(3, 3, figsize=(14, 9), dpi=100)
         for ax, metric in zip(axes.flat, METRICS, strict=False):
             data = []
             for c in controllers:

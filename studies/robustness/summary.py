@@ -2,10 +2,8 @@
 
 Definitions (docs/robustness.md says the same in prose):
 - a run *succeeds* when its true state stayed finite, never touched the ground, never
-  tilted 60 deg or more, and held z from t = 10 s to the end: |z - z_ref| < 0.5 m
-  (shared/reference/robustness.md §5.2) when the loop reports the late maximum
-  (``max_abs_ez_after_10s_m``); until it does, z settled into the loop's +-2 % band
-  (0.12 m) by t = 10 s (``settle_z_s`` <= 10 s), the same rule made stricter;
+  tilted 60 deg or more, and kept |z - z_ref| < 0.5 m from t = 10 s to the end
+  (shared/reference/robustness.md §5.2);
 - ``settle_z_s`` of a run that never settled is censored at the run's duration, so a
   P95 equal to the duration says at least 5 % never settled;
 - percentiles are numpy's default (linear) over the runs whose value is finite; a
@@ -25,13 +23,12 @@ from studies.robustness.engine import LATE_Z_FIELD, RUN_FIELDS, ChunkOutcome
 #: Metrics reported per scenario, in table order.
 METRICS = (
     "settle_z_s", "rms_z_m", "rms_attitude_rad", "peak_thrust_n", "chatter_tv_per_s",
-    "saturation_fraction", "max_tilt_rad", "final_pos_err_m",
+    "saturation_fraction", "max_tilt_rad", "final_pos_err_m", LATE_Z_FIELD,
 )  # fmt: skip
 
 #: Success thresholds (reference §5.2, the project rule).
 MAX_TILT_RAD = math.radians(60.0)
 MAX_LATE_Z_ERROR_M = 0.5
-LATE_FROM_S = 10.0
 PERCENTILES = (50, 95)
 
 
@@ -43,19 +40,15 @@ def join_runs(outcomes: Sequence[ChunkOutcome]) -> dict[tuple[str, str], dict[st
     joined = {}
     for key, parts in grouped.items():
         parts.sort(key=lambda o: o.start)
-        fields = [f for f in (*RUN_FIELDS, LATE_Z_FIELD) if all(f in p.arrays for p in parts)]
-        joined[key] = {f: np.concatenate([p.arrays[f] for p in parts]) for f in fields}
+        joined[key] = {f: np.concatenate([p.arrays[f] for p in parts])
+                       for f in (*RUN_FIELDS, LATE_Z_FIELD)}  # fmt: skip
     return joined
 
 
 def success(runs: dict[str, np.ndarray]) -> np.ndarray:
     """Per-run success (see the module docstring)."""
-    if LATE_Z_FIELD in runs:
-        late = runs[LATE_Z_FIELD]
-        held = np.isfinite(late) & (late < MAX_LATE_Z_ERROR_M)
-    else:
-        settle = runs["settle_z_s"]
-        held = np.isfinite(settle) & (settle <= LATE_FROM_S)
+    late = runs[LATE_Z_FIELD]
+    held = np.isfinite(late) & (late < MAX_LATE_Z_ERROR_M)
     return (
         runs["finite"].astype(bool)
         & ~runs["ground_contact"].astype(bool)
@@ -104,7 +97,7 @@ def format_table(summary: dict[str, Any]) -> str:
     short = {"settle_z_s": "settle z s", "rms_z_m": "rms z m", "rms_attitude_rad": "rms att rad",
              "peak_thrust_n": "peak U1 N", "chatter_tv_per_s": "TV(U)/s",
              "saturation_fraction": "sat frac", "max_tilt_rad": "max tilt rad",
-             "final_pos_err_m": "final err m"}  # fmt: skip
+             "final_pos_err_m": "final err m", LATE_Z_FIELD: "max|ez| t>10"}  # fmt: skip
 
     def cell(q: dict[str, float | None]) -> str:
         return "/".join("-" if v is None else f"{v:.3g}" for v in q.values())

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from studies.robustness.engine import LATE_Z_FIELD, RUN_FIELDS, ChunkOutcome, make_chunks
+from studies.robustness.engine import (
+    LATE_Z_FIELD,
+    RUN_FIELDS,
+    ChunkOutcome,
+    late_z_error,
+    make_chunks,
+)
 from studies.robustness.seeds import run_seeds
 from studies.robustness.summary import METRICS, scenario_summary, success, summarise
 
@@ -58,12 +65,13 @@ def test_success_rule_each_failure_alone():
     np.testing.assert_array_equal(success(runs), [True, False, False, False, False, True])
 
 
-def test_success_without_the_late_maximum_needs_z_settled_by_10_s():
-    # A loop that reports only the last exit from its 0.12 m band: held from 10 s on
-    # means settled by then (never settled, NaN, fails).
-    runs = _runs(4, settle_z_s=np.array([0.0, 10.0, 10.5, np.nan]))
-    del runs[LATE_Z_FIELD]
-    np.testing.assert_array_equal(success(runs), [True, True, False, False])
+def test_late_z_error_reads_the_true_z_from_10_s_on():
+    t = np.arange(1, 2001) * 0.01  # 0.01 .. 20 s
+    state = np.zeros((t.size, 12))
+    state[:, 4] = 6.0 + np.where(t < 10.0, 3.0, 0.2 * np.sin(t))  # big error only before 10 s
+    assert late_z_error(SimpleNamespace(time_s=t, state=state), 6.0) == pytest.approx(0.2, rel=1e-3)
+    state[-1, 4] = np.nan  # a run that blew up has no late window
+    assert math.isnan(late_z_error(SimpleNamespace(time_s=t, state=state), 6.0))
 
 
 def test_percentiles_censoring_and_nan_runs():
@@ -87,7 +95,7 @@ def test_json_document_shape_and_order_independence():
     for world in ("calm", "light_turb"):
         for ctrl in ("hosmc", "pid"):
             for start in (0, 4):
-                arrays = {f: rng.uniform(0, 1, 4) for f in RUN_FIELDS}
+                arrays = {f: rng.uniform(0, 1, 4) for f in (*RUN_FIELDS, LATE_Z_FIELD)}
                 arrays["finite"] = np.ones(4, dtype=bool)
                 arrays["ground_contact"] = np.zeros(4, dtype=bool)
                 outcomes.append(ChunkOutcome(world, ctrl, start, arrays, None))
