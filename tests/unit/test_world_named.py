@@ -55,7 +55,7 @@ def test_toml_world_starts_from_a_base(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ('[wind]\nspeed = 3\n', "unknown key 'speed' in [wind]"),
+        ("[wind]\nspeed = 3\n", "unknown key 'speed' in [wind]"),
         ('[wind]\nturbulence = "hurricane"\n', "wind.turbulence must be one of"),
         ("[actuators]\ntau_up_s = -1\n", "actuators.tau_up_s must be a number >= 0"),
         ("[actuators]\nfault_rotor = 5\n", "fault_rotor must be 0 (none) or 1..4"),
@@ -86,3 +86,26 @@ def test_constant_wind_shorthand() -> None:
     assert world.wind.mean_ned_m_s == (1.0, -2.0, 0.5) and world.sensors.enabled
     with pytest.raises(WorldError, match="three numbers"):
         parse_wind("1,2")
+
+
+def test_telemetry_delay_line_releases_in_order_after_the_delay() -> None:
+    from sitl.world import DelayLine
+
+    line: DelayLine[str] = DelayLine(named_world("latency_50ms").latency.setpoint_s)
+    line.push(0.0, "a")
+    line.push(0.01, "b")
+    assert line.pop_due(0.049) == []
+    assert line.pop_due(0.05) == ["a"]
+    assert line.pop_due(1.0) == ["b"] and len(line) == 0
+
+
+def test_the_toml_example_in_docs_loads(tmp_path: Path) -> None:
+    import re
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "world.md").read_text()
+    example = re.search(r"```toml\n(.*?)```", doc, re.S)
+    assert example is not None
+    path = tmp_path / "example.toml"
+    path.write_text(example.group(1))
+    world = load_world(path)
+    assert world.probe.lipschitz_m_s3 == pytest.approx(1.1 * 2.0, rel=1e-3)  # 1.1 alpha K_m
