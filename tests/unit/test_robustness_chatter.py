@@ -28,3 +28,14 @@ def test_boundary_layer_removes_the_sign_law_chattering():
     # zone settles to a constant control: two orders of magnitude less at least.
     assert layer["chatter_tv_per_s"] < sign["chatter_tv_per_s"] / 100.0
     assert layer["max_abs_sigma"]["z"] < sign["max_abs_sigma"]["z"]
+
+
+def test_sigma_z_scales_with_the_square_of_the_rotor_lag():
+    # Levant 2010, Boiko & Fridman 2005: a first-order actuator of time constant mu in
+    # the loop gives self-sustained oscillations with |sigma| = O(mu^2): slope 2 on log-log.
+    import numpy as np
+
+    mus = (0.005, 0.01, 0.02)
+    sig = [measure(ChatterCase("sign", 0.0005, mu))["max_abs_sigma"]["z"] for mu in mus]
+    slope = np.polyfit(np.log(mus), np.log(sig), 1)[0]
+    assert 1.5 <= slope <= 2.5, (sig, slope)
