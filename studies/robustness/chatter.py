@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from quadlink.control.hosmc import CHANNEL_NAMES, PAPER_GAINS, HosmcGains
-from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, Z, QuadParams
+from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, QuadParams, Z
 
 HOLD_Z_M = 6.0
 DURATION_S = 16.0
@@ -163,7 +163,8 @@ def format_study(result: dict[str, Any]) -> str:
     lines.append("")
     lines.append("sign law, max|sigma|(1 ms) / max|sigma|(0.5 ms), expected 4 +- 1: "
                  + ", ".join(f"{k} {v:.2f}" for k, v in c["tau_ratio"].items()))
-    lines.append(f"sigma_z predicted at 1 ms, (tau lambda / 2m)^2: {c['sigma_z_predicted_at_1ms']:.3g}")
+    predicted = c["sigma_z_predicted_at_1ms"]
+    lines.append(f"sigma_z predicted at 1 ms, (tau lambda / 2m)^2: {predicted:.3g}")
     lines.append(f"sign law at {LAG_DT_S * 1e3:g} ms, slope of log max|sigma| on log mu "
                  f"({', '.join(f'{m * 1e3:g}' for m in LAGS_S)} ms), expected 2: "
                  + ", ".join(f"{k} {v:.2f}" for k, v in c["mu_exponent"].items()))

@@ -9,6 +9,7 @@ the summary is the same whichever runs them.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import importlib
 import json
@@ -60,7 +61,8 @@ class ProgressBar:
 
 def _parser() -> RaisingArgumentParser:
     p = RaisingArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, default=None, help=f"runs per world (default {DEFAULT_RUNS})")
+    p.add_argument("--runs", type=int, default=None,
+                   help=f"runs per world (default {DEFAULT_RUNS})")
     p.add_argument("--worlds", default=None, metavar="A,B,...",
                    help="world names or TOML files (default: the whole standard suite)")
     p.add_argument("--controllers", default="hosmc,pid", metavar="A,B",
@@ -83,18 +85,12 @@ def _parser() -> RaisingArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="write plots (distributions, one time series per world) and summary.json")
-    p.add_argument("--progress", action=argparse_bool(), default=None,
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: on when stderr is a terminal)")
     p.add_argument("--chatter", action="store_true",
                    help="the chattering study instead: sign law vs boundary layer, lag off/on, "
                    "|sigma| against tau^2 and mu^2")
     return p
-
-
-def argparse_bool() -> Any:
-    import argparse
-
-    return argparse.BooleanOptionalAction
 
 
 def _names(text: str, what: str) -> list[str]:
@@ -109,7 +105,7 @@ def _names(text: str, what: str) -> list[str]:
 def _controller_names() -> tuple[str, ...]:
     from quadlink.control.select import CONTROLLER_NAMES
 
-    return tuple(CONTROLLER_NAMES)
+    return tuple(CONTROLLER_NAMES)  # dict keys, in the owner's order
 
 
 def _resolve(args: Any) -> dict[str, Any]:

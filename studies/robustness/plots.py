@@ -63,8 +63,8 @@ def write_plots(outcomes: Sequence[ChunkOutcome], summary: dict[str, Any], out: 
             axes[2].plot(*decimate_min_max(t[: u.shape[0]], u[:, 0]), lw=0.6, label=c)
             aux = np.asarray(rec.aux)
             axes[3].plot(*decimate_min_max(t[: aux.shape[0]], aux[:, 0]), lw=0.6, label=c)
-        for ax, label in zip(axes, ("true z [m]", "true tilt [deg]", "U1 [N]",
-                                    "aux z: sigma_z (HOSMC) / e_z (PID)"), strict=True):  # fmt: skip
+        labels = ("true z [m]", "true tilt [deg]", "U1 [N]", "aux z: sigma_z (HOSMC) / e_z (PID)")
+        for ax, label in zip(axes, labels, strict=True):
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         axes[0].legend(fontsize=8)
