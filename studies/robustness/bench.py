@@ -49,7 +49,7 @@ def bench_robustness(quick: bool) -> dict[str, Figure]:
     from sitl.world import full_world, named_world, simulate_world_runs
     from studies.robustness.seeds import run_seeds
 
-    runs, duration_s, dt_s, repeats = (16, 3.0, 0.001, 3) if quick else (64, 10.0, 0.001, 5)
+    runs, duration_s, dt_s, repeats = (16, 3.0, 0.001, 3) if quick else (64, 10.0, 0.001, 7)
     n_steps = int(round(duration_s / dt_s))
     full, calm_world = full_world(), named_world("calm")
     seeds = run_seeds(1, full.name, 0, runs)
@@ -70,13 +70,20 @@ def bench_robustness(quick: bool) -> dict[str, Figure]:
     calm(10)  # compile (or load from the cache) before timing
     for world, controller in cases.values():
         world_loop(world, controller, 0.01)
-    calm_s = _median_time(calm, repeats)
+    # Interleaved: each repeat times the baseline and every case back to back, so a
+    # neighbour's burst of load hits both sides of a ratio alike.
+    times: dict[str, list[float]] = {"calm": [], **{key: [] for key in cases}}
+    jobs = {"calm": calm, **{key: (lambda w=w, c=c: world_loop(w, c))
+                             for key, (w, c) in cases.items()}}  # fmt: skip
+    for _ in range(repeats):
+        for key, job in jobs.items():
+            times[key].append(_median_time(job, 1))
+    seconds = {key: statistics.median(t) for key, t in times.items()}
+    calm_s = seconds["calm"]
     steps = runs * n_steps
     note = (f"{runs} runs x {duration_s:g} s at {dt_s * 1e3:g} ms; baseline: the calm batch "
             f"(sitl.batch, HOSMC) on as many vehicle-steps; target ratio >= "
             f"{1 / MAX_SLOWDOWN:.2f} (the world costs at most {MAX_SLOWDOWN:g}x)")
-    seconds = {key: _median_time(lambda w=world, c=controller: world_loop(w, c), repeats)
-               for key, (world, controller) in cases.items()}  # fmt: skip
     out: dict[str, Figure] = {}
     for key in ("robustness_full_world_hosmc", "robustness_full_world_pid"):
         out[f"{key}_runs_per_s"] = _figure(runs / seconds[key], "runs/s", runs / calm_s, note)
