@@ -83,3 +83,11 @@ def test_dask_cluster_equals_local(cluster):
     assert remote["engine"] == "dask" and local["engine"] == "local"
     assert remote["scenarios"] == local["scenarios"]
     assert {k: remote[k] for k in ("seed", "runs")} == {"seed": 21, "runs": 3}
+
+
+def test_local_dask_cluster_equals_local():
+    # --workers: a LocalCluster of worker processes started (and closed) by the command.
+    remote = _study(*STUDY, "--workers", "1")
+    local = _study(*STUDY)
+    assert remote["engine"] == "dask" and local["engine"] == "local"
+    assert remote["scenarios"] == local["scenarios"]
