@@ -60,14 +60,15 @@ class ProgressBar:
 
 
 def _parser() -> RaisingArgumentParser:
-    p = RaisingArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    p = RaisingArgumentParser(prog=PROG, description=__doc__.split("\n\n")[1].strip())
     p.add_argument("--runs", type=int, default=None,
                    help=f"runs per world (default {DEFAULT_RUNS})")
     p.add_argument("--worlds", default=None, metavar="A,B,...",
                    help="world names or TOML files (default: the whole standard suite)")
     p.add_argument("--controllers", default="hosmc,pid", metavar="A,B",
                    help="controllers to compare (default hosmc,pid)")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=1,
+                   help="the study's seed; each run's comes from it, the world and its index")
     p.add_argument("--quick", action="store_true",
                    help=f"{QUICK_RUNS} runs of {QUICK_DURATION_S:g} s unless --runs/--duration")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -122,6 +123,8 @@ def _resolve(args: Any) -> dict[str, Any]:
         raise UsageError(f"--dt must be in [1e-5, 0.02] seconds, got {args.dt}")
     if round(duration / args.dt) < 1:
         raise UsageError("--duration is shorter than one --dt step")
+    if not 0 <= args.seed < 2**128:
+        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if args.chunk_runs < 1:
         raise UsageError(f"--chunk-runs must be >= 1, got {args.chunk_runs}")
     if args.workers is not None and not 1 <= args.workers <= 256:

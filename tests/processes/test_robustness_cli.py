@@ -29,6 +29,8 @@ def _run(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[st
     ["--duration", "-1"],
     ["--dt", "nan"],
     ["--workers", "0"],
+    ["--seed", "-1"],
+    ["--duration", "5"],
     ["--cluster", "127.0.0.1:8786"],
     ["--cluster", "tcp://127.0.0.1:1", "--workers", "2"],
 ])  # fmt: skip
