@@ -123,6 +123,8 @@ def _resolve(args: Any) -> dict[str, Any]:
         raise UsageError(f"--dt must be in [1e-5, 0.02] seconds, got {args.dt}")
     if round(duration / args.dt) < 1:
         raise UsageError("--duration is shorter than one --dt step")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"--out {args.out} exists and is not a directory")
     if not 0 <= args.seed < 2**128:
         raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     if args.chunk_runs < 1:
@@ -134,7 +136,8 @@ def _resolve(args: Any) -> dict[str, Any]:
         importlib.import_module(engine.LOOP_MODULE)
     except ImportError as exc:
         raise UsageError(f"the world model is not available ({exc})") from None
-    names = _names(args.worlds, "worlds") if args.worlds else list(world_mod.WORLD_NAMES)
+    names = (_names(args.worlds, "worlds") if args.worlds is not None
+             else list(world_mod.WORLD_NAMES))  # fmt: skip
     worlds = []
     for text in names:
         try:

@@ -30,6 +30,9 @@ def _run(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[st
     ["--dt", "nan"],
     ["--workers", "0"],
     ["--seed", "-1"],
+    ["--worlds", ""],
+    ["--worlds", "calm,,const_wind"],
+    ["--out", "README.md"],  # a file (the command runs in the repository)
     ["--duration", "5"],
     ["--cluster", "127.0.0.1:8786"],
     ["--cluster", "tcp://127.0.0.1:1", "--workers", "2"],
