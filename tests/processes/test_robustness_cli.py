@@ -82,3 +82,12 @@ def test_studies_never_import_the_ground_station():
                          timeout=60, cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)))
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_chatter_mode_prints_the_study():
+    result = _run("--chatter", "--json")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(result.stdout)
+    laws = {(c["law"], c["lag_s"] > 0) for c in doc["cases"]}
+    assert laws == {("sign", False), ("sign", True), ("boundary", False), ("boundary", True)}
+    assert 3.0 <= doc["checks"]["tau_ratio"]["z"] <= 5.0  # reference §6.4: 4 +- 1
