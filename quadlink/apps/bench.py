@@ -433,7 +433,14 @@ SECTIONS: dict[str, Callable[[bool, int], dict[str, Figure]]] = {
     "sitl": lambda quick, _repeats: bench_sitl_free_running(quick),
     "lockstep": lambda quick, _repeats: bench_lockstep_loop(quick),
     "bridge": lambda quick, _repeats: bench_bridge(quick),
+    "robustness": lambda quick, _repeats: _bench_robustness(quick),
 }
+
+
+def _bench_robustness(quick: bool) -> dict[str, Figure]:
+    from studies.robustness.bench import bench_robustness
+
+    return bench_robustness(quick)
 
 
 def _optional_gcs() -> None:

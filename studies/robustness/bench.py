@@ -13,15 +13,15 @@ timing (warm-up runs not counted).
 
 from __future__ import annotations
 
-import math
 import statistics
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
 
-Figure = dict[str, Any]
+from quadlink.measure import Figure, figure
 
 #: Issue 13: "the world may cost at most 3x" the calm batch.
 MAX_SLOWDOWN = 3.0
@@ -36,17 +36,13 @@ def _median_time(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
-def _figure(value: float, unit: str, baseline: float, note: str) -> Figure:
-    ratio = value / baseline if baseline and math.isfinite(baseline) else math.nan
-    return {"value": value, "unit": unit, "baseline": baseline, "ratio": ratio, "note": note}
-
-
 def bench_robustness(quick: bool) -> dict[str, Figure]:
     """Runs/s and vehicle-steps/s of the full world vs the calm batch (see the module)."""
     from quadlink.control.hosmc import PAPER_GAINS
     from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
     from sitl.batch import simulate_batch
-    from sitl.world import full_world, named_world, simulate_world_runs
+    from sitl.world import full_world, named_world
+    from sitl.world.loop import simulate_world_runs
     from studies.robustness.seeds import run_seeds
 
     runs, duration_s, dt_s, repeats = (16, 3.0, 0.001, 3) if quick else (64, 10.0, 0.001, 7)
@@ -73,8 +69,8 @@ def bench_robustness(quick: bool) -> dict[str, Figure]:
     # Interleaved: each repeat times the baseline and every case back to back, so a
     # neighbour's burst of load hits both sides of a ratio alike.
     times: dict[str, list[float]] = {"calm": [], **{key: [] for key in cases}}
-    jobs = {"calm": calm, **{key: (lambda w=w, c=c: world_loop(w, c))
-                             for key, (w, c) in cases.items()}}  # fmt: skip
+    jobs: dict[str, Callable[[], None]] = {"calm": calm}
+    jobs.update({key: partial(world_loop, w, c) for key, (w, c) in cases.items()})
     for _ in range(repeats):
         for key, job in jobs.items():
             times[key].append(_median_time(job, 1))
@@ -86,12 +82,12 @@ def bench_robustness(quick: bool) -> dict[str, Figure]:
             f"{1 / MAX_SLOWDOWN:.2f} (the world costs at most {MAX_SLOWDOWN:g}x)")
     out: dict[str, Figure] = {}
     for key in ("robustness_full_world_hosmc", "robustness_full_world_pid"):
-        out[f"{key}_runs_per_s"] = _figure(runs / seconds[key], "runs/s", runs / calm_s, note)
-        out[f"{key}_vehicle_steps_per_s"] = _figure(steps / seconds[key], "vehicle-steps/s",
+        out[f"{key}_runs_per_s"] = figure(runs / seconds[key], "runs/s", runs / calm_s, note)
+        out[f"{key}_vehicle_steps_per_s"] = figure(steps / seconds[key], "vehicle-steps/s",
                                                     steps / calm_s, note)  # fmt: skip
     # The world's own price, apart from the loop around it (measure, outer loop, metrics).
     world_calm = steps / seconds["robustness_calm_world_hosmc"]
-    out["robustness_full_vs_calm_world_loop_vehicle_steps_per_s"] = _figure(
+    out["robustness_full_vs_calm_world_loop_vehicle_steps_per_s"] = figure(
         steps / seconds["robustness_full_world_hosmc"], "vehicle-steps/s", world_calm,
         f"{runs} runs x {duration_s:g} s, HOSMC; baseline: the same world loop in calm")
     return out
