@@ -247,6 +247,13 @@ class VehicleModel:
     def heartbeat_age_s(self, now_s: float) -> float:
         return now_s - self.heartbeat_s
 
+    @property
+    def lockstep_period_s(self) -> float | None:
+        """The period a lockstep vehicle advertises (quadlink's SITL: QL_LOCKSTEP_US, read
+        from the fetched parameter list); None when it runs free or has no such parameter."""
+        param = self.params.get("QL_LOCKSTEP_US")
+        return param.value * 1e-6 if param is not None and param.value > 0 else None
+
     def check_link(self, now_s: float) -> None:
         """Declare the link lost once the vehicle's heartbeat is LINK_LOST_S old; the log
         says so, as QGC's "communication lost" does."""

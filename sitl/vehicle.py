@@ -47,6 +47,9 @@ from sitl.telemetry import DEFAULT_RATES_HZ, DUE_TOLERANCE_S, StreamScheduler
 M = mavlink2
 #: PX4's force-arm/disarm magic number in COMPONENT_ARM_DISARM param2 (MAVSDK kill/QGC force).
 FORCE_MAGIC = (21196.0, 2989.0)
+#: Read-only parameter that tells clients the vehicle runs lockstep and its period, µs
+#: (0: free-running), so they need no flag; a real PX4 has no such parameter.
+LOCKSTEP_PARAM = "QL_LOCKSTEP_US"
 #: Vendor command that advances a lockstep vehicle: param1 = simulated seconds (NaN or 0:
 #: one lockstep period). MAV_CMD_USER_1 is reserved for such vendor use in common.xml.
 MAV_CMD_LOCKSTEP_STEP = M.MAV_CMD_USER_1
@@ -310,6 +313,12 @@ def vehicle_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
         ParamSpec("QL_MASS_KG", quad.mass_kg, "Vehicle mass (Table II)", read_only=True),
         ParamSpec("QL_ARM_M", quad.arm_length_m, "Arm length (Table II)", read_only=True),
         ParamSpec("QL_PHYS_HZ", config.physics_rate_hz, "Physics rate", read_only=True),
+        ParamSpec(
+            LOCKSTEP_PARAM,
+            round((config.lockstep_period_s or 0.0) * 1e6),
+            "Lockstep period: simulated time one setpoint advances (0: free-running)",
+            INT32, 0, 10**6, read_only=True, unit="us",
+        ),  # fmt: skip
         ParamSpec(
             "MAV_SYS_ID", config.system_id, "MAVLink system id", INT32, 1, 254, read_only=True
         ),

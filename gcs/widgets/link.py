@@ -40,6 +40,8 @@ class LinkView(Vertical):
         line.append(f"HB {fmt(age, '.1f', ' s')}  ", style="bold red" if age > 3 else "")
         line.append(f"{link.rate_hz:.0f} msg/s  rx {link.received}  lost {link.lost} ")
         line.append(f"({link.loss_pct:.1f} %)", style="red" if link.loss_pct > 1 else "")
+        if (period := vehicle.lockstep_period_s) is not None:
+            line.append(f"  lockstep {period * 1e3:g} ms", style="bold")
         if extra:
             line.append(f"  {extra}")
         summary.update(line, layout=False)

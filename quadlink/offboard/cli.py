@@ -44,11 +44,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--altitude", type=float, default=2.5, help="hover altitude, m (default 2.5)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="scenario seconds to fly (default: the scenario's own)")  # fmt: skip
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ",
-                   help="setpoint and telemetry rate (default 100; up to 1000)")  # fmt: skip
-    p.add_argument("--lockstep", action="store_true",
-                   help="the vehicle runs --lockstep: set --rate to its lockstep rate (250 Hz "
-                        "for the default 4 ms period)")  # fmt: skip
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="setpoint and telemetry rate (default: the vehicle's lockstep rate if "
+                        "it advertises QL_LOCKSTEP_US, else 100; up to 1000)")  # fmt: skip
+    p.add_argument("--lockstep", action="store_true", default=None,
+                   help="fly lockstep even if the vehicle does not advertise it "
+                        "(QL_LOCKSTEP_US; quadlink's SITL does)")  # fmt: skip
     p.add_argument("--max-thrust", type=float, default=None, metavar="N",
                    help="collective thrust at normalised 1.0 (default: the vehicle's "
                         "QL_THR_MAX_N parameter)")  # fmt: skip
@@ -87,7 +88,7 @@ def _scenario(args: argparse.Namespace, parser: argparse.ArgumentParser) -> scen
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
+    if args.rate is not None and not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
         parser.error("--rate must be between 1 and 1000 Hz")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         parser.error("--duration must be a positive number of seconds")
@@ -140,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         program.hand_back()
         print("quadlink offboard: interrupted; vehicle handed back", file=sys.stderr)
-        summary, status = program.flight.summary(lockstep=config.lockstep), 130
+        summary, status = program.flight.summary(lockstep=bool(program.config.lockstep)), 130
     except (LinkError, FlightError) as exc:
         program.hand_back()
         print(f"quadlink offboard: {exc}", file=sys.stderr)

@@ -13,13 +13,14 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.io.connection import LinkError, MavConnection
 from quadlink.mavlink import px4_modes
+from quadlink.mavlink.params import decode_param_value
 from quadlink.offboard.controller import Estimate, OffboardController, Setpoint, VehicleModel
 from quadlink.offboard.metrics import FlightLog
 from quadlink.offboard.scenarios import Scenario
@@ -60,6 +61,12 @@ FAILSAFE_AFTER_GAP_S = 5.0
 #: A telemetry gap this long (wall) counts for that even below ``link_timeout_s``: against
 #: a sped-up vehicle a short gap here is a long one in simulated time (COM_OF_LOSS_T).
 GAP_S = 0.2
+#: quadlink's SITL advertises lockstep and its period (µs, 0: free-running) in this
+#: read-only vendor parameter (docs/sitl.md); a vehicle without it (a real PX4) is
+#: flown free-running, as before.
+LOCKSTEP_PARAM = "QL_LOCKSTEP_US"
+#: Setpoint rate against a free-running vehicle when none is given.
+DEFAULT_RATE_HZ = 100.0
 
 
 class FlightError(Exception):
@@ -69,12 +76,15 @@ class FlightError(Exception):
 @dataclass(frozen=True, slots=True)
 class ProgramConfig:
     scenario: Scenario
-    rate_hz: float = 100.0
-    """Setpoint (and requested telemetry) rate."""
+    rate_hz: float | None = None
+    """Setpoint (and requested telemetry) rate; None: the vehicle's lockstep rate
+    (1 / QL_LOCKSTEP_US) if it advertises one, else DEFAULT_RATE_HZ. Concrete after
+    ``connect()``."""
     duration_s: float | None = None
     """Scenario seconds to fly (None: the scenario's own duration)."""
-    lockstep: bool = False
-    """The vehicle runs in lockstep: no wall-clock pacing, and no end-to-end latency."""
+    lockstep: bool | None = None
+    """The vehicle runs in lockstep: no wall-clock pacing, and no end-to-end latency.
+    None: ask the vehicle (QL_LOCKSTEP_US); concrete after ``connect()``."""
     heartbeat_timeout_s: float = 10.0
     vehicle: VehicleModel | None = None
     """None: ask the vehicle (QL_THR_MAX_N, QL_MASS_KG) and fall back to quadlink's SITL."""
@@ -103,6 +113,8 @@ class Telemetry:
     timesync_rtt_ns: float = math.inf
     acks: dict[int, int] = field(default_factory=dict)
     params: dict[str, float] = field(default_factory=dict)
+    param_errors: set[str] = field(default_factory=set)
+    """Names the vehicle answered with PARAM_ERROR (e.g. DOES_NOT_EXIST)."""
 
     @property
     def armed(self) -> bool:
@@ -197,7 +209,9 @@ class OffboardProgram:
         elif kind == "COMMAND_ACK":
             tm.acks[msg.command] = msg.result
         elif kind == "PARAM_VALUE":
-            tm.params[msg.param_id] = msg.param_value
+            tm.params[msg.param_id] = decode_param_value(msg.param_value, msg.param_type)
+        elif kind == "PARAM_ERROR":
+            tm.param_errors.add(msg.param_id)
         elif kind == "TIMESYNC" and msg.tc1 != 0:
             ours = int(self.clock() * 1e9)
             rtt = ours - msg.ts1
@@ -257,14 +271,21 @@ class OffboardProgram:
         if result != M.MAV_RESULT_ACCEPTED:
             self.say(f"warning: vehicle refused {rate_hz:g} Hz for message {message_id}")
 
-    def read_param(self, name: str, timeout_s: float = 1.0) -> float | None:
-        self.tm.params.pop(name, None)
-        self.conn.mav.param_request_read_send(self.conn.target_system, self.conn.target_component,
-                                              name.encode(), -1)  # fmt: skip
-        deadline = self.clock() + timeout_s
-        while self.clock() < deadline and name not in self.tm.params:
-            self.pump(0.05)
-        return self.tm.params.get(name)
+    def read_param(self, name: str, timeout_s: float = 1.0, tries: int = 1) -> float | None:
+        """The parameter's value, or None if the vehicle has no such parameter (a
+        PARAM_ERROR) or never answered ``tries`` requests of ``timeout_s`` each."""
+        tm = self.tm
+        tm.params.pop(name, None)
+        tm.param_errors.discard(name)
+        for _ in range(tries):
+            self.conn.mav.param_request_read_send(self.conn.target_system,
+                                                  self.conn.target_component, name.encode(), -1)  # fmt: skip
+            deadline = self.clock() + timeout_s
+            while self.clock() < deadline and name not in tm.params and name not in tm.param_errors:
+                self.pump(0.05)
+            if name in tm.params or name in tm.param_errors:
+                break
+        return tm.params.get(name)
 
     # --- setpoints ----------------------------------------------------------------
 
@@ -314,6 +335,7 @@ class OffboardProgram:
         if self.conn.vehicle_signs and self.conn.signing is None:
             self.say("warning: the vehicle signs its messages and will refuse ours: "
                      "pass --signing-key")  # fmt: skip
+        self._choose_timing()
         for message_id in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
             self.request_interval(message_id, self.config.rate_hz)
         self.request_interval(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0)
@@ -322,6 +344,35 @@ class OffboardProgram:
             z_start=self.config.z_start,
             sample_period_s=1.0 / self.config.rate_hz,
         )
+
+    def _choose_timing(self) -> None:
+        """Lockstep and rate from the vehicle's QL_LOCKSTEP_US unless the config fixes
+        them: a lockstep vehicle is flown one setpoint per period, with no flags."""
+        cfg = self.config
+        period_us = None
+        if cfg.lockstep is None or cfg.rate_hz is None:
+            # Retried as a command is: a lost answer must not turn lockstep into a stall.
+            period_us = self.read_param(LOCKSTEP_PARAM, COMMAND_TIMEOUT_S, COMMAND_RETRIES + 1)
+        advertised = period_us is not None and period_us > 0
+        lockstep = cfg.lockstep if cfg.lockstep is not None else advertised
+        if cfg.rate_hz is not None:
+            rate = cfg.rate_hz
+        elif advertised:
+            rate = 1e6 / period_us  # type: ignore[operator]
+        else:
+            rate = DEFAULT_RATE_HZ
+        if advertised and rate < 1e6 / period_us * (1 - 1e-9):  # type: ignore[operator]
+            # Each setpoint waits for telemetry newer than the last; at a lower rate a
+            # step brings none, and the loop would stall waiting for it.
+            raise FlightError(f"rate {rate:g} Hz is below the vehicle's lockstep rate "
+                              f"{1e6 / period_us:g} Hz ({LOCKSTEP_PARAM}={period_us:g}): "  # type: ignore[operator]
+                              "leave --rate out to follow it")  # fmt: skip
+        if lockstep and cfg.lockstep is None:
+            self.say(f"vehicle runs lockstep ({LOCKSTEP_PARAM}={period_us:g}): "
+                     f"one setpoint per step at {rate:g} Hz")  # fmt: skip
+        self.config = replace(cfg, lockstep=lockstep, rate_hz=rate)
+        if lockstep:
+            self.conn.busy_wait_s = LOCKSTEP_BUSY_WAIT_S
 
     def _vehicle_model(self) -> VehicleModel:
         if self.config.vehicle is not None:
@@ -355,6 +406,9 @@ class OffboardProgram:
         deadline = self.clock() + timeout_s
         while self.tm.attitude is None or self.tm.position is None:
             if self.clock() > deadline:
+                if self.config.lockstep:
+                    raise FlightError(f"lockstep vehicle answered {timeout_s:g} s of setpoints "
+                                      "with no ATTITUDE/LOCAL_POSITION_NED")  # fmt: skip
                 raise FlightError("vehicle sends no ATTITUDE/LOCAL_POSITION_NED (no position?)")
             if self.config.lockstep:
                 self._keep_alive()
@@ -367,6 +421,9 @@ class OffboardProgram:
         wall_deadline = self.clock() + 5.0
         while self.tm.stamp_ms - start_ms < PRE_STREAM_S * 1000.0:
             if self.clock() > wall_deadline:
+                if self.config.lockstep:
+                    raise FlightError("lockstep vehicle did not step while setpoints streamed "
+                                      f"for 5 s (rate {self.config.rate_hz:g} Hz)")  # fmt: skip
                 raise FlightError("vehicle time does not advance while setpoints stream")
             self._keep_alive()
             self.pump(1.0 / self.config.rate_hz)

@@ -181,3 +181,15 @@ def test_named_values_become_a_controller_plot_group() -> None:
         fleet.apply(_wire(mav, mav.named_value_float_encode(i, b"S_Z", 0.1 * i)), 0.1 * i)
     assert vehicle.plot_groups()["controller"] == ("named:S_Z",)
     assert list(vehicle.series["named:S_Z"].v) == pytest.approx([0.0, 0.1, 0.2])
+
+
+def test_lockstep_shows_from_the_advertised_period() -> None:
+    """QL_LOCKSTEP_US (INT32, bytewise as PX4) > 0 is a lockstep vehicle; 0 runs free."""
+    fleet = Fleet()
+    mav = _codec(1)
+    int32 = mavlink2.MAV_PARAM_TYPE_INT32
+    for us, expected in ((4000, 0.004), (0, None)):
+        fleet.apply(_wire(mav, mav.param_value_encode(
+            b"QL_LOCKSTEP_US", encode_param_value(us, int32), int32, 40, 21)), 0.0)  # fmt: skip
+        period = fleet.by_sysid[1].lockstep_period_s
+        assert period == (None if expected is None else pytest.approx(expected))
