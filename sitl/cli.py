@@ -131,6 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-mavlink1", action="store_true", help="drop (and count) incoming MAVLink 1 frames"
     )
     p.add_argument(
+        "--no-pack", action="store_true",
+        help="one MAVLink frame per datagram (default: a flush's frames packed up to 1400 B)",
+    )  # fmt: skip
+    p.add_argument(
         "--duration", type=float, default=None, metavar="S", help="exit after S simulated seconds"
     )
     p.add_argument(
@@ -243,7 +247,8 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
     runner_config = RunnerConfig(speedup=speedup, lockstep=args.lockstep,
                                  duration_s=args.duration,
                                  accept_mavlink1=not args.no_mavlink1,
-                                 signing_key=signing_key_from_args(args))  # fmt: skip
+                                 signing_key=signing_key_from_args(args),
+                                 **({"pack_bytes": 0} if args.no_pack else {}))  # fmt: skip
     params: list[tuple[str, float]] = []
     for item in args.param:
         name, sep, value = item.partition("=")

@@ -24,7 +24,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from quadlink.io.udp import Address, UdpEndpoint, UdpEndpointSpec, open_endpoint
+from quadlink.io.udp import (
+    PACKED_DATAGRAM_BYTES,
+    Address,
+    UdpEndpoint,
+    UdpEndpointSpec,
+    open_endpoint,
+    pack_datagrams,
+)
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
@@ -57,6 +64,10 @@ class RunnerConfig:
     """Sign every frame sent and accept only signed ones (PX4's unsigned allowlist aside,
     MAVLink 1 refused); None: unsigned until a SETUP_SIGNING sets a key."""
     signing_link_id: int = 0
+    pack_bytes: int = PACKED_DATAGRAM_BYTES
+    """Each flush sends a link's frames packed, in order, into datagrams of at most this
+    many bytes, as PX4 and ArduPilot fill a datagram per loop iteration; 0: one frame
+    per datagram (``--no-pack``)."""
 
     def __post_init__(self) -> None:
         if not self.speedup > 0.0:
@@ -292,9 +303,9 @@ class Runner:
 
     def flush(self) -> None:
         """Send everything the vehicle has queued: all frames are encoded first, then sent
-        back to back, so a lockstep client finds a step's telemetry together in its socket
-        and wakes once per step instead of once per datagram (the datagrams and their
-        order are the same as sending each as it is encoded)."""
+        back to back, each link's packed into as few datagrams as ``pack_bytes`` allows
+        (in order; a frame is never split), so a lockstep client finds a step's telemetry
+        in one datagram and wakes once per step."""
         outgoing = self.vehicle.drain()
         if not outgoing:
             return
@@ -313,8 +324,14 @@ class Runner:
                     if not recorded:  # the frame just packed, as the first link got it
                         self.tlog.write(out.message, self._tlog_stamp())  # type: ignore[union-attr]
                         recorded = True
-        for link, data in frames:
-            link.transmit(data)
+        if self.config.pack_bytes <= 0 or len(frames) < 2:
+            for link, data in frames:
+                link.transmit(data)
+            return
+        for link in self.links:
+            mine = [data for owner, data in frames if owner is link]
+            for datagram in pack_datagrams(mine, self.config.pack_bytes):
+                link.transmit(datagram)
 
     async def run(self) -> None:
         """Run until ``stop()`` (or ``duration_s`` of simulated time)."""

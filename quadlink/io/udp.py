@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 Address = tuple[str, int]
@@ -52,6 +52,29 @@ def parse_host_port(text: str) -> Address:
     if not 0 <= port <= 65535:
         raise ValueError(f"port out of range in {text!r}")
     return (host or "0.0.0.0"), port
+
+
+#: Largest datagram ``pack_datagrams`` builds by default: under Ethernet's 1500-byte MTU
+#: less the IPv4 (20, RFC 791) and UDP (8, RFC 768) headers, with room for IP options or
+#: a tunnel, so a packed datagram is never fragmented on a real network.
+PACKED_DATAGRAM_BYTES = 1400
+
+
+def pack_datagrams(frames: Iterable[bytes], max_bytes: int = PACKED_DATAGRAM_BYTES) -> list[bytes]:
+    """Concatenate frames, in order, into datagrams of at most ``max_bytes`` (a frame
+    longer than that goes alone, never split). Several self-delimiting MAVLink frames in
+    one datagram are what autopilots send and every client's byte-stream parser reads,
+    and one send per datagram instead of per frame is most of a fast sender's cost."""
+    out: list[bytes] = []
+    current = bytearray()
+    for frame in frames:
+        if current and len(current) + len(frame) > max_bytes:
+            out.append(bytes(current))
+            current.clear()
+        current += frame
+    if current:
+        out.append(bytes(current))
+    return out
 
 
 class UdpEndpoint(asyncio.DatagramProtocol):
