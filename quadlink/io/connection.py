@@ -24,7 +24,7 @@ from typing import Any  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
-from quadlink.mavlink.codec import decode_single_frame  # noqa: E402
+from quadlink.mavlink.codec import decode_whole_frames  # noqa: E402
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint  # noqa: E402
 from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed  # noqa: E402
 from quadlink.mavlink.tlog import TlogWriter  # noqa: E402
@@ -157,8 +157,8 @@ class MavConnection:
         if conn.first_byte:
             conn.auto_mavlink_version(data)
         mav = conn.mav
-        single = decode_single_frame(mav, data) if mav.buf_len() == 0 else None
-        messages = [single] if single is not None else (mav.parse_buffer(data) or [])
+        whole = decode_whole_frames(mav, data) if mav.buf_len() == 0 else None
+        messages = whole if whole is not None else (mav.parse_buffer(data) or [])
         for msg in messages:
             conn.post_message(msg)
             if msg.get_type() != "BAD_DATA" and not self._refused_v1(msg):

@@ -63,6 +63,41 @@ def decode_single_frame(mav: mavlink2.MAVLink, datagram: bytes) -> MavlinkMessag
     return msg
 
 
+def decode_whole_frames(mav: mavlink2.MAVLink, datagram: bytes) -> list[MavlinkMessage] | None:
+    """The messages of a datagram that is one or more whole unsigned MAVLink 2 frames back
+    to back (what a packing sender such as ``quadlink sitl`` sends), else None.
+
+    ``decode_single_frame`` frame by frame: each frame's length is in its header, so the
+    datagram is cut at the frame boundaries and every frame decoded in one ``mav.decode``
+    call. None, as there, means "not that simple case" (a bad CRC, a signed or partial
+    frame, garbage, an unknown id): the caller parses the whole datagram the general way,
+    and nothing has been counted yet.
+    """
+    if mav.signing.secret_key is not None or mav.callback is not None:
+        return None
+    n, i = len(datagram), 0
+    out: list[MavlinkMessage] = []
+    while i < n:
+        if n - i < _V2_OVERHEAD or datagram[i] != mavlink2.PROTOCOL_MARKER_V2 or datagram[i + 2]:
+            return None
+        end = i + datagram[i + 1] + _V2_OVERHEAD
+        if end > n:
+            return None
+        try:
+            msg = mav.decode(bytearray(datagram[i:end]))
+        except Exception:  # noqa: BLE001 - MAVError, struct.error: leave it to the full parser
+            return None
+        if msg.get_type().startswith("UNKNOWN_"):
+            return None
+        out.append(msg)
+        i = end
+    if not out:
+        return None
+    mav.total_packets_received += len(out)
+    mav.total_bytes_received += n
+    return out
+
+
 @dataclass(slots=True)
 class CodecCounters:
     """What came in and what was dropped, by reason (a mutable tally, not a value)."""
@@ -149,11 +184,10 @@ class MavlinkCodec:
         c.datagrams += 1
         mav = self._mav
         out: list[MavlinkMessage] = []
-        single = decode_single_frame(mav, datagram)
-        if single is not None and not single.get_type().startswith("UNKNOWN_"):
-            c.messages += 1
-            out.append(single)
-            return out
+        whole = decode_whole_frames(mav, datagram)
+        if whole is not None:
+            c.messages += len(whole)
+            return whole
         try:
             parsed = mav.parse_buffer(datagram) or []
         except Exception as exc:  # noqa: BLE001 - a parser bug must not stop the vehicle

@@ -76,3 +76,19 @@ def test_quadlink_codec_decodes_packed_datagrams_without_drops() -> None:
         got += receiver.decode(datagram)
     assert [bytes(m.get_msgbuf()) for m in got] == frames
     assert receiver.counters.dropped == 0
+
+
+def test_whole_frames_fast_path_matches_pymavlink_and_falls_back_on_a_bad_frame() -> None:
+    from quadlink.mavlink.codec import decode_whole_frames
+
+    frames = _frames(20, seed=5)
+    (datagram,) = pack_datagrams(frames)
+    fast = decode_whole_frames(mavlink2.MAVLink(None), datagram)
+    slow = mavlink2.MAVLink(None).parse_buffer(datagram)
+    assert fast is not None and [m.get_msgbuf() for m in fast] == [m.get_msgbuf() for m in slow]
+    broken = bytearray(datagram)
+    broken[-1] ^= 0xFF  # the last frame's CRC
+    assert decode_whole_frames(mavlink2.MAVLink(None), bytes(broken)) is None
+    receiver = MavlinkCodec(255, 190)
+    got = receiver.decode(bytes(broken))  # the general parser: 19 good, 1 counted bad
+    assert len(got) == 19 and receiver.counters.bad_crc == 1
