@@ -286,7 +286,9 @@ async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int
         except OSError as exc:
             print(f"quadlink sitl: cannot write {tlog_path}: {exc.strerror}", file=sys.stderr)
             return 2
-    runner = Runner(vehicle, specs, runner_config, tlog=tlog)
+    runner = Runner(vehicle, specs, runner_config, tlog=tlog,
+                    warn=lambda line: print(f"quadlink sitl: warning: {line}", file=sys.stderr,
+                                            flush=True))  # fmt: skip
     try:
         await runner.open()
     except OSError as exc:

@@ -50,6 +50,9 @@ LOCKSTEP_BUSY_WAIT_S = 0.002
 #: Longest run of polled datagrams before the event loop gets a turn (other links,
 #: signals, the keep-alive heartbeat).
 LOCKSTEP_MAX_POLL_S = 0.01
+#: ``--speedup X`` counts as fallen behind once simulated time lags X times the wall
+#: clock by this many wall seconds (a few batches' worth would be noise).
+BEHIND_WARN_S = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,8 +122,12 @@ class Runner:
         config: RunnerConfig,
         clock: Callable[[], float] = time.monotonic,
         tlog: TlogWriter | None = None,
+        warn: Callable[[str], None] = lambda line: None,
     ) -> None:
         self.vehicle = vehicle
+        self._warn = warn
+        """Told once, in one line, when ``--speedup X`` falls behind."""
+        self._behind_warned = False
         self.config = config
         self.tlog = tlog
         """Records every message in and out (each outgoing one once, whatever the number
@@ -197,7 +204,8 @@ class Runner:
             f"mavlink1_rejected={c.mavlink1_rejected} tx_messages={c.sent} "
             f"encode_errors={sum(link.encode_errors for link in self.links)} "
             f"handler_errors={self.handler_errors} "
-            f"bad_setpoints={self.vehicle.counters['bad_setpoint']}"
+            f"bad_setpoints={self.vehicle.counters['bad_setpoint']} "
+            f"speedup_achieved={self.achieved_speedup():.2f}"
         )
         s = self.signing
         if s is not None:
@@ -231,6 +239,26 @@ class Runner:
 
     def _sim_target(self) -> float:
         return self._sim0 + (self._clock() - self._wall0) * self.config.speedup
+
+    def achieved_speedup(self) -> float:
+        """Simulated seconds per wall second since ``run()`` began (NaN before)."""
+        wall = self._clock() - self._wall0
+        return (self.vehicle.now_s - self._sim0) / wall if wall > 0.0 else math.nan
+
+    def _check_pace(self) -> None:
+        """``--speedup X``: warn once when simulated time lags X times the wall clock by
+        ``BEHIND_WARN_S`` (the machine cannot hold X); catching up continues as before."""
+        speedup = self.config.speedup
+        if self._behind_warned or self.config.lockstep or math.isinf(speedup):
+            return
+        lag_wall_s = (self._sim_target() - self.vehicle.now_s) / speedup
+        if self.config.duration_s is not None and self.vehicle.now_s >= self.config.duration_s:
+            return
+        if lag_wall_s > BEHIND_WARN_S:
+            self._behind_warned = True
+            self._warn(f"--speedup {speedup:g} falls behind: {self.achieved_speedup():.1f}x so "
+                       f"far, {lag_wall_s:.1f} s behind the wall clock (this machine cannot "
+                       "hold it)")  # fmt: skip
 
     def _catch_up(self) -> None:
         """Free-running modes: bring simulated time up to the wall clock's."""
@@ -346,6 +374,7 @@ class Runner:
         while not self._stop.is_set():
             self._catch_up()
             self.flush()
+            self._check_pace()
             if (
                 self.config.duration_s is not None
                 and vehicle.now_s >= self.config.duration_s - 1e-9

@@ -33,3 +33,47 @@ def test_duration_caps_simulated_time() -> None:
     for _ in range(1000):
         runner._catch_up()
     assert runner.vehicle.now_s == pytest.approx(3.0, abs=runner.vehicle.dt_s)
+
+
+def test_achieved_speedup_is_simulated_over_wall_time() -> None:
+    wall = [100.0]
+    runner = Runner(Vehicle(), [], RunnerConfig(speedup=4.0), clock=lambda: wall[0])
+    runner._wall0, runner._sim0 = wall[0], 0.0
+    wall[0] = 102.5
+    before = -1.0
+    while runner.vehicle.now_s != before:
+        before = runner.vehicle.now_s
+        runner._catch_up()
+    assert runner.achieved_speedup() == pytest.approx(4.0, abs=runner.vehicle.dt_s / 2.5)
+    assert "speedup_achieved=4.00" in runner.summary_line()
+
+
+def test_falling_behind_is_said_once() -> None:
+    wall = [0.0]
+    said: list[str] = []
+    runner = Runner(Vehicle(), [], RunnerConfig(speedup=50.0), clock=lambda: wall[0],
+                    warn=said.append)  # fmt: skip
+    runner._wall0, runner._sim0 = 0.0, 0.0
+    wall[0] = 0.4  # 20 simulated seconds due, none run: 0.4 s behind, under the threshold
+    runner._check_pace()
+    assert said == []
+    wall[0] = 1.0  # 50 s due, none run (a machine that cannot keep up): 1 s behind
+    runner._check_pace()
+    runner._check_pace()
+    assert len(said) == 1 and "--speedup 50 falls behind" in said[0], said
+
+
+def test_a_runner_that_keeps_up_says_nothing() -> None:
+    wall = [0.0]
+    said: list[str] = []
+    runner = Runner(Vehicle(), [], RunnerConfig(speedup=4.0), clock=lambda: wall[0],
+                    warn=said.append)  # fmt: skip
+    runner._wall0, runner._sim0 = 0.0, 0.0
+    for step in range(1, 40):
+        wall[0] = step * 0.05
+        before = -1.0
+        while runner.vehicle.now_s != before:  # the run loop does not sleep while behind
+            before = runner.vehicle.now_s
+            runner._catch_up()
+            runner._check_pace()
+    assert said == []
