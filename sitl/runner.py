@@ -53,6 +53,12 @@ LOCKSTEP_MAX_POLL_S = 0.01
 #: ``--speedup X`` counts as fallen behind once simulated time lags X times the wall
 #: clock by this many wall seconds (a few batches' worth would be noise).
 BEHIND_WARN_S = 0.5
+#: Free-running as fast as the CPU allows, telemetry is held back (per link, in order)
+#: until a full datagram's worth is waiting or this much wall time passed: on a virtual
+#: machine every datagram to a sleeping listener costs the sender ~150-200 µs of waking
+#: it (measured here: 8-15 µs back to back, 140-210 µs 0.5 ms apart), more than a
+#: 20 ms batch of physics. Replies to a received datagram still go out at once.
+HOLD_WALL_S = 0.002
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,6 +155,10 @@ class Runner:
         """Messages whose handler raised (a vehicle bug: reported, never fatal)."""
         if config.signing_key is not None:
             self._set_signing(config.signing_key, 0)
+        self._held: list[tuple[Link, bytes]] = []
+        """Encoded frames not sent yet (``flush(hold=True)``), in encoding order."""
+        self._held_bytes: dict[str, int] = {}
+        self._held_since = 0.0
         self._stop = asyncio.Event()
         self._wall0 = 0.0
         self._sim0 = 0.0
@@ -329,15 +339,18 @@ class Runner:
     def _tlog_stamp(self) -> float:
         return self.vehicle.config.boot_unix_time_s + self.vehicle.now_s
 
-    def flush(self) -> None:
+    def flush(self, hold: bool = False) -> None:
         """Send everything the vehicle has queued: all frames are encoded first, then sent
         back to back, each link's packed into as few datagrams as ``pack_bytes`` allows
         (in order; a frame is never split), so a lockstep client finds a step's telemetry
-        in one datagram and wakes once per step."""
+        in one datagram and wakes once per step. ``hold`` (packing only): keep them until
+        a link has a full datagram's worth or ``HOLD_WALL_S`` passed."""
         outgoing = self.vehicle.drain()
-        if not outgoing:
+        frames, held = self._held, self._held_bytes
+        if not outgoing and not frames:
             return
-        frames: list[tuple[Link, bytes]] = []
+        if not frames:
+            self._held_since = self._clock()
         for out in outgoing:
             if out.link is None:
                 targets = self.links
@@ -349,16 +362,22 @@ class Runner:
                 data = link.encode(out.message)
                 if data is not None:
                     frames.append((link, data))
+                    held[link.name] = held.get(link.name, 0) + len(data)
                     if not recorded:  # the frame just packed, as the first link got it
                         self.tlog.write(out.message, self._tlog_stamp())  # type: ignore[union-attr]
                         recorded = True
-        if self.config.pack_bytes <= 0 or len(frames) < 2:
+        pack = self.config.pack_bytes
+        if (hold and pack > 0 and frames and max(held.values()) < pack
+                and self._clock() - self._held_since < HOLD_WALL_S):  # fmt: skip
+            return
+        self._held, self._held_bytes = [], {}
+        if pack <= 0 or len(frames) < 2:
             for link, data in frames:
                 link.transmit(data)
             return
         for link in self.links:
             mine = [data for owner, data in frames if owner is link]
-            for datagram in pack_datagrams(mine, self.config.pack_bytes):
+            for datagram in pack_datagrams(mine, pack):
                 link.transmit(datagram)
 
     async def run(self) -> None:
@@ -373,7 +392,7 @@ class Runner:
         speedup = self.config.speedup
         while not self._stop.is_set():
             self._catch_up()
-            self.flush()
+            self.flush(hold=math.isinf(speedup))
             self._check_pace()
             if (
                 self.config.duration_s is not None
@@ -386,6 +405,7 @@ class Runner:
             wake_sim = min(vehicle.next_deadline_s(), vehicle.now_s + MAX_SLEEP_S * speedup)
             delay = (wake_sim - self._sim0) / speedup - (self._clock() - self._wall0)
             await asyncio.sleep(min(max(delay, 0.0), MAX_SLEEP_S))
+        self.flush()  # whatever was held back
 
     async def _run_lockstep(self) -> None:
         vehicle = self.vehicle

@@ -77,3 +77,48 @@ def test_a_runner_that_keeps_up_says_nothing() -> None:
             runner._catch_up()
             runner._check_pace()
     assert said == []
+
+
+class _Capture:
+    """Stands in for a bound UdpEndpoint: one listener, every datagram kept."""
+
+    def __init__(self) -> None:
+        self.sent: list[bytes] = []
+
+    def destinations(self) -> list[tuple[str, int]]:
+        return [("127.0.0.1", 9)]
+
+    def send(self, data: bytes) -> None:
+        self.sent.append(data)
+
+
+def test_free_running_holds_telemetry_until_a_datagram_is_full_or_2_ms_pass() -> None:
+    from quadlink.io.udp import UdpEndpointSpec
+    from sitl.runner import HOLD_WALL_S
+
+    wall = [0.0]
+    runner = Runner(Vehicle(), [UdpEndpointSpec("gcs")], RunnerConfig(speedup=float("inf")),
+                    clock=lambda: wall[0])  # fmt: skip
+    capture = _Capture()
+    runner.links[0].endpoint = capture  # type: ignore[assignment]
+    vehicle = runner.vehicle
+    vehicle.advance_to(0.004)  # a few messages: far less than 1400 B
+    runner.flush(hold=True)
+    assert capture.sent == []
+    wall[0] = HOLD_WALL_S  # the wall-time bound
+    runner.flush(hold=True)
+    assert len(capture.sent) == 1
+    first = capture.sent[0]
+    t = 0.004
+    while len(capture.sent) == 1:  # simulated time only: sent once a datagram is full
+        t += 0.001
+        vehicle.advance_to(t)
+        runner.flush(hold=True)
+    # Full: no room for one more frame of up to 280 B (the MAVLink 2 maximum, signed).
+    assert 1400 - 280 < len(capture.sent[1]) <= 1400
+    assert len(first) < 1400
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    parser = mavlink2.MAVLink(None)
+    seqs = [m.get_seq() for d in capture.sent for m in parser.parse_buffer(d) or []]
+    assert seqs == list(range(len(seqs)))  # every frame, in order, none split
