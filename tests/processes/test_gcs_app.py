@@ -502,3 +502,22 @@ def test_keys_disarm_mode_hold_tabs_and_quit(fast_rig: Rig) -> None:
             await until(pilot, lambda: not app.is_running, 5, "quit")
 
     asyncio.run(body())
+
+
+@pytest.fixture
+def lockstep_rig() -> Iterator[Rig]:
+    yield from _rig(["--lockstep"])
+
+
+def test_link_tab_shows_a_lockstep_vehicle(lockstep_rig: Rig) -> None:
+    """QL_LOCKSTEP_US (4000 µs: the SITL's default 4 ms period) from the parameter list
+    the GCS fetches is shown as 'lockstep 4 ms' on the Link tab."""
+
+    async def body() -> None:
+        app = lockstep_rig.app()
+        async with app.run_test(size=(100, 24)) as pilot:
+            await press(pilot, "3")
+            summary = lambda: str(app.query_one("#link-summary").render())  # noqa: E731
+            await until(pilot, lambda: "lockstep 4 ms" in summary(), 15, "lockstep shown")
+
+    asyncio.run(body())
