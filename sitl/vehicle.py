@@ -317,7 +317,11 @@ def vehicle_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
             LOCKSTEP_PARAM,
             round((config.lockstep_period_s or 0.0) * 1e6),
             "Lockstep period: simulated time one setpoint advances (0: free-running)",
-            INT32, 0, 10**6, read_only=True, unit="us",
+            INT32,
+            0,
+            10**6,
+            read_only=True,
+            unit="us",
         ),  # fmt: skip
         ParamSpec(
             "MAV_SYS_ID", config.system_id, "MAVLink system id", INT32, 1, 254, read_only=True

@@ -111,7 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(str(exc))
     config = ProgramConfig(
         scenario=scenario,
-        rate_hz=args.rate,
+        rate_hz=args.rate or 0.0,
         duration_s=args.duration,
         lockstep=args.lockstep,
         heartbeat_timeout_s=args.timeout,

@@ -76,10 +76,9 @@ class FlightError(Exception):
 @dataclass(frozen=True, slots=True)
 class ProgramConfig:
     scenario: Scenario
-    rate_hz: float | None = None
-    """Setpoint (and requested telemetry) rate; None: the vehicle's lockstep rate
-    (1 / QL_LOCKSTEP_US) if it advertises one, else DEFAULT_RATE_HZ. Concrete after
-    ``connect()``."""
+    rate_hz: float = 0.0
+    """Setpoint (and requested telemetry) rate, Hz; 0: the vehicle's lockstep rate
+    (1 / QL_LOCKSTEP_US) if it advertises one, else DEFAULT_RATE_HZ (set by ``connect()``)."""
     duration_s: float | None = None
     """Scenario seconds to fly (None: the scenario's own duration)."""
     lockstep: bool | None = None
@@ -277,9 +276,10 @@ class OffboardProgram:
         tm = self.tm
         tm.params.pop(name, None)
         tm.param_errors.discard(name)
+        conn = self.conn
         for _ in range(tries):
-            self.conn.mav.param_request_read_send(self.conn.target_system,
-                                                  self.conn.target_component, name.encode(), -1)  # fmt: skip
+            conn.mav.param_request_read_send(conn.target_system, conn.target_component,
+                                             name.encode(), -1)  # fmt: skip
             deadline = self.clock() + timeout_s
             while self.clock() < deadline and name not in tm.params and name not in tm.param_errors:
                 self.pump(0.05)
@@ -349,23 +349,19 @@ class OffboardProgram:
         """Lockstep and rate from the vehicle's QL_LOCKSTEP_US unless the config fixes
         them: a lockstep vehicle is flown one setpoint per period, with no flags."""
         cfg = self.config
-        period_us = None
-        if cfg.lockstep is None or cfg.rate_hz is None:
+        period_us = 0.0  # not asked, not there (a real PX4), or free-running
+        if cfg.lockstep is None or not cfg.rate_hz:
             # Retried as a command is: a lost answer must not turn lockstep into a stall.
-            period_us = self.read_param(LOCKSTEP_PARAM, COMMAND_TIMEOUT_S, COMMAND_RETRIES + 1)
-        advertised = period_us is not None and period_us > 0
-        lockstep = cfg.lockstep if cfg.lockstep is not None else advertised
-        if cfg.rate_hz is not None:
-            rate = cfg.rate_hz
-        elif advertised:
-            rate = 1e6 / period_us  # type: ignore[operator]
-        else:
-            rate = DEFAULT_RATE_HZ
-        if advertised and rate < 1e6 / period_us * (1 - 1e-9):  # type: ignore[operator]
+            period_us = self.read_param(LOCKSTEP_PARAM, COMMAND_TIMEOUT_S,
+                                        COMMAND_RETRIES + 1) or 0.0  # fmt: skip
+        step_rate = 1e6 / period_us if period_us > 0 else 0.0
+        lockstep = cfg.lockstep if cfg.lockstep is not None else step_rate > 0
+        rate = cfg.rate_hz or step_rate or DEFAULT_RATE_HZ
+        if rate < step_rate * (1 - 1e-9):
             # Each setpoint waits for telemetry newer than the last; at a lower rate a
             # step brings none, and the loop would stall waiting for it.
             raise FlightError(f"rate {rate:g} Hz is below the vehicle's lockstep rate "
-                              f"{1e6 / period_us:g} Hz ({LOCKSTEP_PARAM}={period_us:g}): "  # type: ignore[operator]
+                              f"{step_rate:g} Hz ({LOCKSTEP_PARAM}={period_us:g}): "
                               "leave --rate out to follow it")  # fmt: skip
         if lockstep and cfg.lockstep is None:
             self.say(f"vehicle runs lockstep ({LOCKSTEP_PARAM}={period_us:g}): "
@@ -400,7 +396,10 @@ class OffboardProgram:
             self._loop()
         finally:
             self.hand_back()
-        return {**self.flight.summary(lockstep=self.config.lockstep), "link": self.link_summary()}
+        return {
+            **self.flight.summary(lockstep=bool(self.config.lockstep)),
+            "link": self.link_summary(),
+        }
 
     def _wait_estimate(self, timeout_s: float) -> None:
         deadline = self.clock() + timeout_s
