@@ -98,6 +98,30 @@ def decode_whole_frames(mav: mavlink2.MAVLink, datagram: bytes) -> list[MavlinkM
     return out
 
 
+def count_frames(datagram: bytes) -> int:
+    """How many MAVLink frames a datagram holds, from their headers' length fields alone
+    (no CRC check: for counting a sender's messages, e.g. a benchmark's listener, now that
+    datagrams carry several). Stops at the first byte that does not start a frame."""
+    n, i, count = len(datagram), 0, 0
+    while i < n:
+        marker = datagram[i]
+        if marker == mavlink2.PROTOCOL_MARKER_V2 and i + 2 < n:
+            signed = datagram[i + 2] & mavlink2.MAVLINK_IFLAG_SIGNED
+            i += (
+                datagram[i + 1]
+                + _V2_OVERHEAD
+                + (mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
+            )
+        elif marker == MAVLINK1_MARKER and i + 1 < n:
+            i += datagram[i + 1] + mavlink2.HEADER_LEN_V1 + 2
+        else:
+            break
+        if i > n:
+            break
+        count += 1
+    return count
+
+
 @dataclass(slots=True)
 class CodecCounters:
     """What came in and what was dropped, by reason (a mutable tally, not a value)."""

@@ -92,3 +92,16 @@ def test_whole_frames_fast_path_matches_pymavlink_and_falls_back_on_a_bad_frame(
     receiver = MavlinkCodec(255, 190)
     got = receiver.decode(bytes(broken))  # the general parser: 19 good, 1 counted bad
     assert len(got) == 19 and receiver.counters.bad_crc == 1
+
+
+def test_count_frames_reads_the_headers_of_v2_and_v1_frames() -> None:
+    from pymavlink.dialects.v10 import common as mavlink1
+
+    from quadlink.mavlink.codec import count_frames
+
+    frames = _frames(30, seed=9)
+    v1 = mavlink1.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mavlink1.MAVLink(None))
+    assert v1[0] == 0xFE  # MAVLink 1 start marker (mavlink-devguide: serialization)
+    datagrams = pack_datagrams([*frames, v1])
+    assert sum(count_frames(d) for d in datagrams) == 31
+    assert count_frames(b"") == 0 and count_frames(b"\x00garbage") == 0
