@@ -58,3 +58,22 @@ def test_no_pack_sends_one_frame_per_datagram() -> None:
     per, seqs = _frames_per_datagram(_datagrams(["--no-pack"], 200))
     assert per == [1] * 200
     assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
+
+
+def test_signed_frames_packed_each_verify() -> None:
+    """Signing is per frame (13-byte signature block after each CRC), so a packed
+    datagram of signed frames verifies frame by frame with the shared key."""
+    import time
+
+    from quadlink.mavlink.codec import MavlinkCodec, count_frames
+    from quadlink.mavlink.signing import SigningKey, SigningSession
+
+    passphrase = "packed-and-signed"
+    datagrams = _datagrams(["--signing-key", passphrase], 100)
+    reader = MavlinkCodec(255, 190)
+    reader.set_signing(SigningSession(SigningKey.from_passphrase(passphrase),
+                                      now_unix_s=time.time(), link_id=9))  # fmt: skip
+    got = sum(len(reader.decode(d)) for d in datagrams)
+    frames = sum(count_frames(d) for d in datagrams)
+    assert frames > len(datagrams)  # packed
+    assert got == frames and reader.counters.dropped == 0, reader.counters
