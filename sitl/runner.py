@@ -54,11 +54,14 @@ LOCKSTEP_MAX_POLL_S = 0.01
 #: clock by this many wall seconds (a few batches' worth would be noise).
 BEHIND_WARN_S = 0.5
 #: Free-running as fast as the CPU allows, telemetry is held back (per link, in order)
-#: until a full datagram's worth is waiting or this much wall time passed: on a virtual
-#: machine every datagram to a sleeping listener costs the sender ~150-200 µs of waking
-#: it (measured here: 8-15 µs back to back, 140-210 µs 0.5 ms apart), more than a
-#: 20 ms batch of physics. Replies to a received datagram still go out at once.
+#: until ``HOLD_DATAGRAMS`` full datagrams wait or this much wall time passed: on a
+#: virtual machine every datagram to a sleeping listener costs the sender ~150-200 µs of
+#: waking it (measured here: 8-15 µs back to back, 140-210 µs 0.5 ms apart), more than
+#: a 20 ms batch of physics. Replies to a received datagram still go out at once.
 HOLD_WALL_S = 0.002
+#: ... and at most this many full datagrams per link: sent back to back, only the first
+#: of a burst wakes the listener.
+HOLD_DATAGRAMS = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -344,7 +347,7 @@ class Runner:
         back to back, each link's packed into as few datagrams as ``pack_bytes`` allows
         (in order; a frame is never split), so a lockstep client finds a step's telemetry
         in one datagram and wakes once per step. ``hold`` (packing only): keep them until
-        a link has a full datagram's worth or ``HOLD_WALL_S`` passed."""
+        a link has ``HOLD_DATAGRAMS`` full datagrams' worth or ``HOLD_WALL_S`` passed."""
         outgoing = self.vehicle.drain()
         frames, held = self._held, self._held_bytes
         if not outgoing and not frames:
@@ -367,7 +370,7 @@ class Runner:
                         self.tlog.write(out.message, self._tlog_stamp())  # type: ignore[union-attr]
                         recorded = True
         pack = self.config.pack_bytes
-        if (hold and pack > 0 and frames and max(held.values()) < pack
+        if (hold and pack > 0 and frames and max(held.values()) < pack * HOLD_DATAGRAMS
                 and self._clock() - self._held_since < HOLD_WALL_S):  # fmt: skip
             return
         self._held, self._held_bytes = [], {}

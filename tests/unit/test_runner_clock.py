@@ -92,9 +92,9 @@ class _Capture:
         self.sent.append(data)
 
 
-def test_free_running_holds_telemetry_until_a_datagram_is_full_or_2_ms_pass() -> None:
+def test_free_running_holds_telemetry_until_8_datagrams_are_full_or_2_ms_pass() -> None:
     from quadlink.io.udp import UdpEndpointSpec
-    from sitl.runner import HOLD_WALL_S
+    from sitl.runner import HOLD_DATAGRAMS, HOLD_WALL_S
 
     wall = [0.0]
     runner = Runner(Vehicle(), [UdpEndpointSpec("gcs")], RunnerConfig(speedup=float("inf")),
@@ -114,11 +114,14 @@ def test_free_running_holds_telemetry_until_a_datagram_is_full_or_2_ms_pass() ->
         t += 0.001
         vehicle.advance_to(t)
         runner.flush(hold=True)
-    # Full: no room for one more frame of up to 280 B (the MAVLink 2 maximum, signed).
-    assert 1400 - 280 < len(capture.sent[1]) <= 1400
+    # A burst of full datagrams (no room for one more frame of up to 280 B, the MAVLink 2
+    # maximum, signed), sent back to back, and the rest.
+    burst = capture.sent[1:]
+    assert len(burst) in (HOLD_DATAGRAMS, HOLD_DATAGRAMS + 1)
+    assert all(1400 - 280 < len(d) <= 1400 for d in burst[:HOLD_DATAGRAMS - 1])
     assert len(first) < 1400
     from pymavlink.dialects.v20 import common as mavlink2
 
     parser = mavlink2.MAVLink(None)
     seqs = [m.get_seq() for d in capture.sent for m in parser.parse_buffer(d) or []]
-    assert seqs == list(range(len(seqs)))  # every frame, in order, none split
+    assert seqs == [i % 256 for i in range(len(seqs))]  # every frame, in order, none split
