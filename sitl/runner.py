@@ -106,12 +106,12 @@ class Link:
         if data is not None:
             self.transmit(data)
 
-    def encode(self, message) -> bytes | None:  # noqa: ANN001 - a pymavlink message
+    def encode(self, message, framed_elsewhere: bool = False) -> bytes | None:  # noqa: ANN001
         """The frame for ``message``, or None if nobody is listening or pymavlink refuses
         it (then no sequence number is used, as before)."""
         if self.endpoint is not None and self.endpoint.destinations():
             try:
-                return self.codec.encode(message)
+                return self.codec.encode(message, framed_elsewhere=framed_elsewhere)
             except Exception:  # noqa: BLE001 - struct.error and friends from pymavlink
                 self.encode_errors += 1
         return None
@@ -361,9 +361,11 @@ class Runner:
                 link = self._by_name.get(out.link)
                 targets = [] if link is None else [link]
             recorded = self.tlog is None
+            framed = False
             for link in targets:
-                data = link.encode(out.message)
+                data = link.encode(out.message, framed)
                 if data is not None:
+                    framed = True
                     frames.append((link, data))
                     held[link.name] = held.get(link.name, 0) + len(data)
                     if not recorded:  # the frame just packed, as the first link got it

@@ -192,10 +192,18 @@ class MavlinkCodec:
         """The pymavlink dialect module (constants, message classes)."""
         return mavlink2
 
-    def encode(self, message: MavlinkMessage) -> bytes:
-        """Frame ``message`` as MAVLink 2 from our ids with the next sequence number."""
+    def encode(self, message: MavlinkMessage, *, framed_elsewhere: bool = False) -> bytes:
+        """Frame ``message`` as MAVLink 2 from our ids with the next sequence number.
+        ``framed_elsewhere``: another codec has just framed this very message, unchanged
+        since (a vehicle sending one message on every link), so its payload is reused."""
         mav = self._mav
-        data = None if mav.signing.sign_outgoing else self._packer.frame(message, mav)
+        data = None
+        if not mav.signing.sign_outgoing:
+            packer = self._packer
+            if framed_elsewhere:
+                data = packer.reframe(message, mav)
+            if data is None:
+                data = packer.frame(message, mav)
         if data is None:
             data = message.pack(mav)
         self._mav.seq = (self._mav.seq + 1) % 256

@@ -68,9 +68,23 @@ class FramePacker:
             return self._first(msg, mav)
         return self._pack(plan, msg, mav)  # type: ignore[arg-type]
 
+    def reframe(self, msg: Any, mav: Any) -> bytes | None:
+        """``frame`` for a message that was just framed (by any packer, for another link)
+        and has not changed since: its payload is reused, only the header (``mav``'s ids
+        and sequence number) and the CRC are new. None: call ``frame`` or ``pack``."""
+        plan = self._plans.get(type(msg))
+        payload = getattr(msg, "_payload", None)
+        if plan is None or plan is _UNCHECKED or not self.enabled or not payload:
+            return None
+        return self._wrap(plan, msg, mav, payload)
+
     def _pack(self, plan: _Plan, msg: Any, mav: Any) -> bytes:
-        values, packer, crc_extra, msg_id = plan
+        values, packer, _, _ = plan
         payload = packer.pack(*values(msg)).rstrip(b"\0") or b"\0"
+        return self._wrap(plan, msg, mav, payload)
+
+    def _wrap(self, plan: _Plan, msg: Any, mav: Any, payload: bytes) -> bytes:
+        _, _, crc_extra, msg_id = plan
         seq, src, comp = mav.seq, mav.srcSystem, mav.srcComponent
         body = _HEADER.pack(len(payload), 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16)
         body += payload

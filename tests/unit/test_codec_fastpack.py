@@ -106,3 +106,17 @@ def test_signed_links_keep_pymavlink_packing() -> None:
     parser.signing.secret_key = bytes(range(32))
     decoded = parser.parse_buffer(signed)
     assert decoded and decoded[0].get_type() == "ATTITUDE" and decoded[0].roll == pytest.approx(0.1)
+
+
+def test_a_second_link_reusing_the_payload_frames_as_pymavlink_does() -> None:
+    """The vehicle frames each message once per link; the second link reuses the first's
+    payload (``framed_elsewhere``): its frames must still be pymavlink's own, with its own
+    sequence numbers (the links' counters differ, as after a reply on one link)."""
+    first, second = MavlinkCodec(1, 1), MavlinkCodec(1, 1)
+    for _ in range(7):
+        second.encode(M.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))  # out of step
+    for i, msg in enumerate(_everything_a_vehicle_sends()):
+        assert first.encode(msg) == _reference(msg, 1, 1, i % 256), msg.get_type()
+        expected = _reference(msg, 1, 1, (i + 7) % 256)
+        assert second.encode(msg, framed_elsewhere=True) == expected, msg.get_type()
+        assert bytes(msg.get_msgbuf()) == expected  # what a tlog of the second link records
