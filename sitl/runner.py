@@ -24,7 +24,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from quadlink.io.udp import Address, UdpEndpoint, UdpEndpointSpec, open_endpoint
+from quadlink.io.udp import (
+    PACKED_DATAGRAM_BYTES,
+    Address,
+    UdpEndpoint,
+    UdpEndpointSpec,
+    open_endpoint,
+    pack_datagrams,
+)
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
@@ -43,6 +50,18 @@ LOCKSTEP_BUSY_WAIT_S = 0.002
 #: Longest run of polled datagrams before the event loop gets a turn (other links,
 #: signals, the keep-alive heartbeat).
 LOCKSTEP_MAX_POLL_S = 0.01
+#: ``--speedup X`` counts as fallen behind once simulated time lags X times the wall
+#: clock by this many wall seconds (a few batches' worth would be noise).
+BEHIND_WARN_S = 0.5
+#: Free-running as fast as the CPU allows, telemetry is held back (per link, in order)
+#: until ``HOLD_DATAGRAMS`` full datagrams wait or this much wall time passed: on a
+#: virtual machine every datagram to a sleeping listener costs the sender ~150-200 µs of
+#: waking it (measured here: 8-15 µs back to back, 140-210 µs 0.5 ms apart), more than
+#: a 20 ms batch of physics. Replies to a received datagram still go out at once.
+HOLD_WALL_S = 0.002
+#: ... and at most this many full datagrams per link: sent back to back, only the first
+#: of a burst wakes the listener.
+HOLD_DATAGRAMS = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +76,10 @@ class RunnerConfig:
     """Sign every frame sent and accept only signed ones (PX4's unsigned allowlist aside,
     MAVLink 1 refused); None: unsigned until a SETUP_SIGNING sets a key."""
     signing_link_id: int = 0
+    pack_bytes: int = PACKED_DATAGRAM_BYTES
+    """Each flush sends a link's frames packed, in order, into datagrams of at most this
+    many bytes, as PX4 and ArduPilot fill a datagram per loop iteration; 0: one frame
+    per datagram (``--no-pack``)."""
 
     def __post_init__(self) -> None:
         if not self.speedup > 0.0:
@@ -83,12 +106,12 @@ class Link:
         if data is not None:
             self.transmit(data)
 
-    def encode(self, message) -> bytes | None:  # noqa: ANN001 - a pymavlink message
+    def encode(self, message, framed_elsewhere: bool = False) -> bytes | None:  # noqa: ANN001
         """The frame for ``message``, or None if nobody is listening or pymavlink refuses
         it (then no sequence number is used, as before)."""
         if self.endpoint is not None and self.endpoint.destinations():
             try:
-                return self.codec.encode(message)
+                return self.codec.encode(message, framed_elsewhere=framed_elsewhere)
             except Exception:  # noqa: BLE001 - struct.error and friends from pymavlink
                 self.encode_errors += 1
         return None
@@ -108,8 +131,12 @@ class Runner:
         config: RunnerConfig,
         clock: Callable[[], float] = time.monotonic,
         tlog: TlogWriter | None = None,
+        warn: Callable[[str], None] = lambda line: None,
     ) -> None:
         self.vehicle = vehicle
+        self._warn = warn
+        """Told once, in one line, when ``--speedup X`` falls behind."""
+        self._behind_warned = False
         self.config = config
         self.tlog = tlog
         """Records every message in and out (each outgoing one once, whatever the number
@@ -131,6 +158,10 @@ class Runner:
         """Messages whose handler raised (a vehicle bug: reported, never fatal)."""
         if config.signing_key is not None:
             self._set_signing(config.signing_key, 0)
+        self._held: list[tuple[Link, bytes]] = []
+        """Encoded frames not sent yet (``flush(hold=True)``), in encoding order."""
+        self._held_bytes: dict[str, int] = {}
+        self._held_since = 0.0
         self._stop = asyncio.Event()
         self._wall0 = 0.0
         self._sim0 = 0.0
@@ -186,7 +217,8 @@ class Runner:
             f"mavlink1_rejected={c.mavlink1_rejected} tx_messages={c.sent} "
             f"encode_errors={sum(link.encode_errors for link in self.links)} "
             f"handler_errors={self.handler_errors} "
-            f"bad_setpoints={self.vehicle.counters['bad_setpoint']}"
+            f"bad_setpoints={self.vehicle.counters['bad_setpoint']} "
+            f"speedup_achieved={self.achieved_speedup():.2f}"
         )
         s = self.signing
         if s is not None:
@@ -220,6 +252,26 @@ class Runner:
 
     def _sim_target(self) -> float:
         return self._sim0 + (self._clock() - self._wall0) * self.config.speedup
+
+    def achieved_speedup(self) -> float:
+        """Simulated seconds per wall second since ``run()`` began (NaN before)."""
+        wall = self._clock() - self._wall0
+        return (self.vehicle.now_s - self._sim0) / wall if wall > 0.0 else math.nan
+
+    def _check_pace(self) -> None:
+        """``--speedup X``: warn once when simulated time lags X times the wall clock by
+        ``BEHIND_WARN_S`` (the machine cannot hold X); catching up continues as before."""
+        speedup = self.config.speedup
+        if self._behind_warned or self.config.lockstep or math.isinf(speedup):
+            return
+        lag_wall_s = (self._sim_target() - self.vehicle.now_s) / speedup
+        if self.config.duration_s is not None and self.vehicle.now_s >= self.config.duration_s:
+            return
+        if lag_wall_s > BEHIND_WARN_S:
+            self._behind_warned = True
+            self._warn(f"--speedup {speedup:g} falls behind: {self.achieved_speedup():.1f}x so "
+                       f"far, {lag_wall_s:.1f} s behind the wall clock (this machine cannot "
+                       "hold it)")  # fmt: skip
 
     def _catch_up(self) -> None:
         """Free-running modes: bring simulated time up to the wall clock's."""
@@ -290,15 +342,18 @@ class Runner:
     def _tlog_stamp(self) -> float:
         return self.vehicle.config.boot_unix_time_s + self.vehicle.now_s
 
-    def flush(self) -> None:
+    def flush(self, hold: bool = False) -> None:
         """Send everything the vehicle has queued: all frames are encoded first, then sent
-        back to back, so a lockstep client finds a step's telemetry together in its socket
-        and wakes once per step instead of once per datagram (the datagrams and their
-        order are the same as sending each as it is encoded)."""
+        back to back, each link's packed into as few datagrams as ``pack_bytes`` allows
+        (in order; a frame is never split), so a lockstep client finds a step's telemetry
+        in one datagram and wakes once per step. ``hold`` (packing only): keep them until
+        a link has ``HOLD_DATAGRAMS`` full datagrams' worth or ``HOLD_WALL_S`` passed."""
         outgoing = self.vehicle.drain()
-        if not outgoing:
+        frames, held = self._held, self._held_bytes
+        if not outgoing and not frames:
             return
-        frames: list[tuple[Link, bytes]] = []
+        if not frames:
+            self._held_since = self._clock()
         for out in outgoing:
             if out.link is None:
                 targets = self.links
@@ -306,15 +361,29 @@ class Runner:
                 link = self._by_name.get(out.link)
                 targets = [] if link is None else [link]
             recorded = self.tlog is None
+            framed = False
             for link in targets:
-                data = link.encode(out.message)
+                data = link.encode(out.message, framed)
                 if data is not None:
+                    framed = True
                     frames.append((link, data))
+                    held[link.name] = held.get(link.name, 0) + len(data)
                     if not recorded:  # the frame just packed, as the first link got it
                         self.tlog.write(out.message, self._tlog_stamp())  # type: ignore[union-attr]
                         recorded = True
-        for link, data in frames:
-            link.transmit(data)
+        pack = self.config.pack_bytes
+        if (hold and pack > 0 and frames and max(held.values()) < pack * HOLD_DATAGRAMS
+                and self._clock() - self._held_since < HOLD_WALL_S):  # fmt: skip
+            return
+        self._held, self._held_bytes = [], {}
+        if pack <= 0 or len(frames) < 2:
+            for link, data in frames:
+                link.transmit(data)
+            return
+        for link in self.links:
+            mine = [data for owner, data in frames if owner is link]
+            for datagram in pack_datagrams(mine, pack):
+                link.transmit(datagram)
 
     async def run(self) -> None:
         """Run until ``stop()`` (or ``duration_s`` of simulated time)."""
@@ -328,7 +397,8 @@ class Runner:
         speedup = self.config.speedup
         while not self._stop.is_set():
             self._catch_up()
-            self.flush()
+            self.flush(hold=math.isinf(speedup))
+            self._check_pace()
             if (
                 self.config.duration_s is not None
                 and vehicle.now_s >= self.config.duration_s - 1e-9
@@ -340,6 +410,7 @@ class Runner:
             wake_sim = min(vehicle.next_deadline_s(), vehicle.now_s + MAX_SLEEP_S * speedup)
             delay = (wake_sim - self._sim0) / speedup - (self._clock() - self._wall0)
             await asyncio.sleep(min(max(delay, 0.0), MAX_SLEEP_S))
+        self.flush()  # whatever was held back
 
     async def _run_lockstep(self) -> None:
         vehicle = self.vehicle

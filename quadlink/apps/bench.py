@@ -260,8 +260,10 @@ def _landed_state(datagrams: Sequence[bytes]) -> int | None:
 
 
 def _free_run(sim_s: float, fly: bool) -> tuple[float, float, int | None]:
-    """(simulated s per wall s, datagrams/s the GCS side got, last landed_state)."""
+    """(simulated s per wall s, messages/s the GCS side got, last landed_state)."""
     from collections import deque
+
+    from quadlink.mavlink.codec import count_frames
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # a GCS that reads and drops
     sink.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)  # what 100x real time sends
@@ -289,8 +291,9 @@ def _free_run(sim_s: float, fly: bool) -> tuple[float, float, int | None]:
         ready_fds, _, _ = select.select(watched, [], [], 0.05)
         try:
             while True:
-                last.append(sink.recv(4096))
-                received += 1
+                data = sink.recv(65536)
+                last.append(data)
+                received += count_frames(data)  # a datagram may carry several
         except BlockingIOError:
             pass
         if proc.stdout in ready_fds and not stopped_line:
@@ -323,11 +326,11 @@ def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
             flying, "x", 100.0, "armed, took off, holding at 2.5 m; default telemetry to a GCS, "
             "--speedup max; target 100x"),
         "sitl_free_running_flying_messages_per_s": figure(
-            flying_msgs, "msg/s", math.nan, "telemetry datagrams the GCS side received"),
+            flying_msgs, "msg/s", math.nan, "telemetry messages the GCS side received"),
         "sitl_free_running_real_time_factor": figure(
             disarmed, "x", 100.0, "disarmed on the ground, default telemetry, --speedup max"),
         "sitl_free_running_messages_per_s": figure(
-            disarmed_msgs, "msg/s", math.nan, "telemetry datagrams the GCS side received"),
+            disarmed_msgs, "msg/s", math.nan, "telemetry messages the GCS side received"),
     }  # fmt: skip
 
 
@@ -434,7 +437,23 @@ SECTIONS: dict[str, Callable[[bool, int], dict[str, Figure]]] = {
     "lockstep": lambda quick, _repeats: bench_lockstep_loop(quick),
     "bridge": lambda quick, _repeats: bench_bridge(quick),
     "robustness": lambda quick, _repeats: _bench_robustness(quick),
+    "sitl_users": lambda quick, _repeats: bench_sitl_as_users_run_it(quick),
 }
+
+
+def bench_sitl_as_users_run_it(quick: bool) -> dict[str, Figure]:
+    """The SITL as users run it: --speedup max with both default links and real listeners
+    (a parsing pymavlink GCS, a reader on the API link), flying; frames packed per
+    datagram (the default) against --no-pack, alternated in the same run."""
+    from quadlink.apps.measure_free_running import compare_packing
+
+    warm_compile_cache()
+    result = compare_packing(2 if quick else 3, 2.0 if quick else 3.0)
+    return {"sitl_users_real_time_factor": figure(
+        float(result["packed_real_time_factor"]), "x",  # type: ignore[arg-type]
+        float(result["unpacked_real_time_factor"]),  # type: ignore[arg-type]
+        "both default links with real listeners, flying, --speedup max; baseline: the same "
+        "with --no-pack (one frame per datagram), alternated; issue 17's target 100x")}
 
 
 def _bench_robustness(quick: bool) -> dict[str, Figure]:

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from quadlink.mavlink.codec import decode_single_frame
+from quadlink.mavlink.codec import decode_whole_frames
 from quadlink.mavlink.dialect import mavlink2, mavutil
 from quadlink.mavlink.endpoints import Endpoint
 from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed
@@ -157,8 +157,8 @@ class MavConnection:
         if conn.first_byte:
             conn.auto_mavlink_version(data)
         mav = conn.mav
-        single = decode_single_frame(mav, data) if mav.buf_len() == 0 else None
-        messages = [single] if single is not None else (mav.parse_buffer(data) or [])
+        whole = decode_whole_frames(mav, data) if mav.buf_len() == 0 else None
+        messages = whole if whole is not None else (mav.parse_buffer(data) or [])
         for msg in messages:
             conn.post_message(msg)
             if msg.get_type() != "BAD_DATA" and not self._refused_v1(msg):
