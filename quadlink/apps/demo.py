@@ -37,7 +37,6 @@ PAPER_TOLERANCE = 0.10
 #: worst deviation over its last HOLD_WINDOW_S.
 HOLD_TOLERANCE_M = 0.05
 HOLD_WINDOW_S = 5.0
-LOCKSTEP_RATE_HZ = "250"
 
 
 class DemoError(Exception):
@@ -120,7 +119,7 @@ class Session:
         """One ``quadlink offboard --json`` flight; its figures, or DemoError."""
         self.say(f"{label}: quadlink offboard {' '.join(args)}")
         child = self.spawn(label, ["offboard", "--url", f"udpin:127.0.0.1:{self.api_port}",
-                                    "--lockstep", "--rate", LOCKSTEP_RATE_HZ, "--json", *args],
+                                    "--json", *args],  # lockstep: the vehicle says so
                             on_line=lambda line: self.say(f"  {label}: {line}"))  # fmt: skip
         try:
             child.proc.wait(timeout=self.config.flight_timeout_s)
