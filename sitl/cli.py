@@ -141,8 +141,49 @@ def build_parser() -> argparse.ArgumentParser:
         "--param", action="append", default=[], metavar="NAME=VALUE",
         help="set a parameter at start-up (repeatable), e.g. COM_DISARM_PRFLT=0",
     )  # fmt: skip
+    world = p.add_argument_group("world and controller (docs/sitl.md, World)")
+    world.add_argument(
+        "--world", default="calm", metavar="NAME|FILE",
+        help="the simulated world: a named world (calm, const_wind, noisy_sensors, ...) or a "
+             "TOML file (default calm)",
+    )  # fmt: skip
+    world.add_argument(
+        "--wind", default=None, metavar="N,E,D",
+        help="constant wind, the air's velocity in NED m/s (replaces the world's mean wind)",
+    )  # fmt: skip
+    world.add_argument(
+        "--seed", default="0", metavar="N",
+        help="seed of the world's random streams (turbulence, sensor noise; default 0)",
+    )  # fmt: skip
+    world.add_argument(
+        "--attitude-controller", default="hosmc", metavar="hosmc|pid",
+        help="inner loop of every mode: the paper's super-twisting HOSMC (default) or the "
+             "PX4-style PID cascade",
+    )  # fmt: skip
     add_signing_arguments(p)
     return p
+
+
+def world_from_args(world_text: str, wind_text: str | None):  # noqa: ANN201 - World
+    """The ``--world`` (name or TOML file) with ``--wind`` as its mean wind; UsageError."""
+    from sitl import world as worldlib
+
+    try:
+        world = worldlib.world_from_arg(world_text)
+    except worldlib.WorldError as exc:
+        raise UsageError(f"--world: {exc}") from None
+    if wind_text is not None:
+        try:
+            wind = tuple(float(v) for v in wind_text.split(","))
+        except ValueError:
+            wind = ()
+        if len(wind) != 3 or not all(math.isfinite(v) for v in wind):
+            raise UsageError(f"--wind expects N,E,D in m/s (three numbers), got {wind_text!r}")
+        try:
+            world = worldlib.with_constant_wind(world, wind)
+        except worldlib.WorldError as exc:
+            raise UsageError(f"--wind: {exc}") from None
+    return world
 
 
 def _endpoint(text: str, kind: str, name: str) -> UdpEndpointSpec:
@@ -217,6 +258,18 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         raise UsageError("--lockstep-period-ms must be in (0, 1000]")
     if args.duration is not None and not args.duration > 0.0:
         raise UsageError("--duration must be > 0")
+    from quadlink.control.pid import CONTROLLER_NAMES
+
+    if args.attitude_controller not in CONTROLLER_NAMES:
+        raise UsageError(f"--attitude-controller must be one of {', '.join(CONTROLLER_NAMES)}, "
+                         f"got {args.attitude_controller!r}")  # fmt: skip
+    try:
+        seed = int(args.seed)
+    except ValueError:
+        seed = -1
+    if not 0 <= seed < 2**63:
+        raise UsageError(f"--seed expects an integer >= 0, got {args.seed!r}")
+    world = world_from_args(args.world, args.wind)
 
     specs = [s for s in (
         _fixed_link("gcs", args.gcs, GCS_REMOTE_PORT, args.gcs_local_port, GCS_LOCAL_PORT,
@@ -239,6 +292,7 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         home_lat_deg=lat, home_lon_deg=lon, home_alt_m=alt,
         lockstep_period_s=args.lockstep_period_ms / 1000.0 if args.lockstep else None,
         boot_unix_time_s=time.time(),
+        world=world, world_seed=seed, controller=args.attitude_controller,
     )  # fmt: skip
     runner_config = RunnerConfig(speedup=speedup, lockstep=args.lockstep,
                                  duration_s=args.duration,

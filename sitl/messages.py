@@ -98,19 +98,19 @@ class TelemetryBuilder:
         return int(round(self.v.now_s * 1e6))
 
     def attitude_ned(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[PHI]), float(-s[THETA]), wrap_angle(float(-s[PSI]))
 
     def body_rates_frd(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[P]), float(-s[Q]), float(-s[R])
 
     def position_ned(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[X]), float(-s[Y]), float(-s[Z])
 
     def velocity_ned(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[VX]), float(-s[VY]), float(-s[VZ])
 
     def _latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
@@ -226,7 +226,7 @@ class TelemetryBuilder:
 
     def _msg_highres_imu(self) -> MavlinkMessage:
         """Specific force and rates in body FRD (≈ [0, 0, -g] at rest), field, baro."""
-        s = self.v.plant.state
+        s = self.v.estimate
         g = self.v.config.quad.gravity_m_s2
         ax, ay, az = self.v.accel_nwu_m_s2
         f_world = (ax, ay, az + g)  # NWU: specific force = a - g_vec, g_vec = (0, 0, -g)
@@ -287,7 +287,7 @@ class TelemetryBuilder:
         3.15) of the inner loop, paper frame, as NAMED_VALUE_FLOAT (the GCS plots them)."""
         channel = self._sigma_turn
         self._sigma_turn = (channel + 1) % len(SLIDING_VARIABLE_NAMES)
-        sigma = float(self.v.autopilot.hosmc.sigmas[channel])
+        sigma = float(self.v.autopilot.sigmas[channel])
         return M.MAVLink_named_value_float_message(
             self.time_boot_ms, SLIDING_VARIABLE_NAMES[channel], sigma
         )

@@ -162,9 +162,13 @@ class Runner:
             parts.append(link.spec.describe(link.endpoint.local_port))
         speed = "max" if math.isinf(self.config.speedup) else f"{self.config.speedup:g}"
         signing = "off" if self.signing is None else self.signing.key.fingerprint
+        vehicle = self.vehicle.config
         parts += [f"speedup={speed}", f"lockstep={'on' if self.config.lockstep else 'off'}",
-                  f"physics_hz={self.vehicle.config.physics_rate_hz:g}",
-                  f"signing={signing}"]  # fmt: skip
+                  f"physics_hz={vehicle.physics_rate_hz:g}", f"signing={signing}",
+                  f"world={self.vehicle.world.world.name}",
+                  "wind=" + ",".join(f"{v:g}" for v in self.vehicle.world.world.wind.mean_ned_m_s),
+                  f"seed={vehicle.world_seed}",
+                  f"controller={vehicle.controller}"]  # fmt: skip
         return " ".join(parts)
 
     def counters(self) -> CodecCounters:

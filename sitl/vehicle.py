@@ -10,6 +10,12 @@ acknowledgement, parameter echo, offboard proof of life) follows
 Frames: the plant state is the paper's (NWU world, FLU body); every message is NED/FRD.
 The paper's model identifies body rates with Euler-angle rates (eq. 2.37), and so does
 the telemetry: rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'.
+
+The world (``sitl.vehicle_world``): a calm world steps the plant directly (and fast, see
+``_quiet_steps``); any other world steps it through the world's kernels, and the
+controllers, the navigator and the telemetry read ``estimate`` (what the sensors and the
+estimator make of the state), never ``truth_state``. Ground contact and the land
+detector's "on the ground" are the plant's (a contact switch, not an estimate).
 """
 
 from __future__ import annotations
@@ -38,11 +44,14 @@ from quadlink.model import (
     Y,
     Z,
 )  # fmt: skip
+from quadlink.control.pid import CONTROLLER_NAMES
+from sitl import world as worldlib
 from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
 from sitl.messages import TelemetryBuilder
 from sitl.parameters import INT32, ParameterTable, ParamSpec, gain_param_names
 from sitl.plant import ModelOptions, Quadrotor
 from sitl.telemetry import DEFAULT_RATES_HZ, DUE_TOLERANCE_S, StreamScheduler
+from sitl.vehicle_world import DelayLine, VehicleWorld, motor_failure_request
 
 M = mavlink2
 #: PX4's force-arm/disarm magic number in COMPONENT_ARM_DISARM param2 (MAVSDK kill/QGC force).
@@ -124,12 +133,20 @@ class VehicleConfig:
     SET_ATTITUDE_TARGET / SET_POSITION_TARGET_LOCAL_NED (see docs/sitl.md)."""
     boot_unix_time_s: float = 0.0
     """Wall-clock time at simulated t = 0 (SYSTEM_TIME.time_unix_usec)."""
+    world: worldlib.World | None = None
+    """The world the vehicle flies in (``sitl.world``); None: calm."""
+    world_seed: int = 0
+    """Seed of the world's random streams (turbulence, sensor noise): same seed, same run."""
+    controller: str = "hosmc"
+    """Inner loop: 'hosmc' (the paper's) or 'pid' (the PX4-style baseline)."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.system_id <= 254:
             raise ValueError("system id must be 1..254 (255 is the GCS convention)")
         if not self.physics_rate_hz >= 50.0:
             raise ValueError("physics rate must be at least 50 Hz")
+        if self.controller not in CONTROLLER_NAMES:
+            raise ValueError(f"controller must be one of {sorted(CONTROLLER_NAMES)}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -319,6 +336,13 @@ def vehicle_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
         ParamSpec(
             "SYS_AUTOSTART", 10016, "Airframe (PX4 none_iris)", INT32, 0, 10**7, read_only=True
         ),
+        ParamSpec(
+            "SYS_FAILURE_EN", 0, "Failure injection (MAV_CMD_INJECT_FAILURE): 0 off, 1 on (PX4)",
+            INT32, 0, 1,
+        ),
+        ParamSpec(
+            "MPC_XY_VEL_I_ACC", outer.vel_i_per_s2, "Velocity loop I", minimum=0.0, maximum=60.0
+        ),
     ]
     for key, msg_id in (("ATT", M.MAVLINK_MSG_ID_ATTITUDE),
                         ("ATTQ", M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION),
@@ -351,7 +375,23 @@ class Vehicle:
         self.now_s = 0.0
         self._step_count = 0
         self.plant = Quadrotor(config.quad, config.model, config.initial_state)
-        self.autopilot = Autopilot(config.quad, config.gains, config.outer)
+        """The true plant; the controllers keep ``config.quad`` (nominal) whatever the world."""
+        self.world = VehicleWorld(config.world or worldlib.named_world("calm"),
+                                  config.world_seed, config.quad)  # fmt: skip
+        self.estimate: np.ndarray = self.plant.state
+        """The state the controllers and the telemetry see: the plant's own array while
+        the sensors are ideal, the world's estimate otherwise."""
+        if not self.world.ideal_sensors:
+            self.world.measure(self.plant.state, 0.0, self.dt_s)
+            self.estimate = self.world.estimate
+        self._setpoints: DelayLine[tuple[str, object]] = DelayLine(
+            self.world.setpoint_latency_s)
+        """Offboard setpoints on their way to the controllers (the world's latency)."""
+        self._telemetry_delay: DelayLine[MavlinkMessage] = DelayLine(
+            self.world.telemetry_latency_s)
+        """Streamed telemetry on its way out (the world's latency)."""
+        self.autopilot = Autopilot(config.quad, config.gains, config.outer,
+                                   controller=CONTROLLER_NAMES[config.controller])  # fmt: skip
         self.params = ParameterTable(vehicle_parameter_specs(config))
         self.params.observe(self._on_param_changed)
         self.telemetry = TelemetryBuilder(self)
@@ -378,9 +418,9 @@ class Vehicle:
         self._landed_below_thrust_n = 0.95 * config.quad.hover_thrust_n
 
         # Setpoints of the position-holding modes (paper frame) and the z ramp.
-        self.z_ref = ZReference(float(self.plant.state[Z]))
-        self._hold_xy = (float(self.plant.state[X]), float(self.plant.state[Y]))
-        self._hold_psi = float(self.plant.state[PSI])
+        self.z_ref = ZReference(float(self.estimate[Z]))
+        self._hold_xy = (float(self.estimate[X]), float(self.estimate[Y]))
+        self._hold_psi = float(self.estimate[PSI])
         self.rtl_phase = 0
         self._takeoff_target_m = 0.0
         self._takeoff_rel_m: float | None = None
@@ -446,8 +486,22 @@ class Vehicle:
             else:
                 self._rest(n)
 
+    @property
+    def truth_state(self) -> np.ndarray:
+        """The plant's true 12-state (paper frame), for logs and tests; the controllers and
+        the telemetry read ``estimate``."""
+        return self.plant.state
+
+    @property
+    def world_active(self) -> bool:
+        """The world is not calm: the plant steps through it, one step at a time."""
+        return not self.world.calm
+
     def step(self) -> None:
         """One physics period: control, plant, detectors, timers, telemetry."""
+        if not self.world.calm:
+            self._world_step()
+            return
         dt = self.dt_s
         plant = self.plant
         state = plant.state
@@ -462,15 +516,43 @@ class Vehicle:
                 self._feasible = plant.apply_controls(controls, dt)
         self._finish_steps(1, self._last_velocity)
 
+    def _world_step(self) -> None:
+        """``step`` in a world that is not calm: delayed setpoints that are due, the
+        sensors, the controllers on the estimate, the nominal mixer, the world's plant."""
+        dt = self.dt_s
+        now = self.now_s
+        world = self.world
+        plant = self.plant
+        for kind, setpoint in self._setpoints.pop_due(now):
+            self._apply_setpoint(kind, setpoint)
+        world.measure(plant.state, now, dt)
+        if not self.held:
+            if not self.armed:
+                self.autopilot.off()
+                world.rotor_command[:] = 0.0
+            else:
+                controls = self._control(self.estimate, dt)
+                assert controls is not None  # _hold returns controls in a world
+                self._feasible = world.mix(controls, plant)
+            world.plant_step(plant, now, dt)
+        self._finish_steps(1, self._last_velocity)
+
     def _finish_steps(self, steps: int, velocity_before: list[float] | tuple[float, ...]) -> None:
         """After ``steps`` physics steps: the clock, then the last step's detectors, timers
         and telemetry."""
         self._step_count += steps
         self.now_s = self._step_count * self.dt_s
         self._prev_velocity = velocity_before  # type: ignore[assignment]
-        self._last_velocity = self.plant.state[VX : VZ + 1 : 2].tolist()  # (vx, vy, vz)
+        self._last_velocity = self.estimate[VX : VZ + 1 : 2].tolist()  # (vx, vy, vz)
         self._detect_landing()
         self._check_timers()
+        delay = self._telemetry_delay
+        if delay.active:
+            for msg_id in self.streams.due(self.now_s):
+                delay.push(self._builder_table[msg_id](), self.now_s)
+            for message in delay.pop_due(self.now_s):
+                self._emit(message)
+            return
         for msg_id in self.streams.due(self.now_s):
             self._emit(self._builder_table[msg_id]())
 
@@ -481,6 +563,8 @@ class Vehicle:
         timers have nothing to do until the ground contact changes (the kernels stop
         there); only the last step can emit telemetry. 1 everywhere else."""
         plant = self.plant
+        if not self.world.calm:
+            return 1  # the world is stepped one step at a time (``_world_step``)
         if self.armed:
             if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
                 return 1
@@ -546,7 +630,7 @@ class Vehicle:
 
     def next_deadline_s(self) -> float:
         """The next simulated time something is due to go out (for a runner's sleep)."""
-        return self.streams.next_due_s
+        return min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
 
     def drain(self) -> list[Outgoing]:
         out, self._outbox = self._outbox, []
@@ -627,9 +711,9 @@ class Vehicle:
                 vx = speed * (pitch_fwd * c + roll_right * s)
                 vy = speed * (pitch_fwd * s - roll_right * c)
                 self._hold_xy = (float(state[X]), float(state[Y]))
-                phi, theta = ap.velocity_to_tilt(state, vx, vy, psi)
+                phi, theta = ap.velocity_to_tilt(state, vx, vy, psi, dt)
             else:
-                phi, theta = self._hold_position_tilt(state, psi)
+                phi, theta = self._hold_position_tilt(state, psi, dt)
             return ap.track(state, phi, theta, psi, dt, z_ref=self.z_ref)
         if mode is modes.AUTO_TAKEOFF:
             self.z_ref.target_m = self._takeoff_target_m
@@ -647,16 +731,22 @@ class Vehicle:
             return ap.idle()
         return self._hold(up, down, dt)
 
-    def _hold(self, up: float, down: float, dt: float) -> None:
-        """Hold position and heading, z on its ramp, and step the plant (one compiled call:
-        the modes that fly themselves spend most of their time here)."""
+    def _hold(self, up: float, down: float, dt: float) -> np.ndarray | None:
+        """Hold position and heading, z on its ramp. In the calm world this steps the
+        plant too (one compiled call: the modes that fly themselves spend most of their
+        time here) and returns None; in any other world it returns the controls."""
+        if not self.world.calm:
+            return self.autopilot.hold_controls(self.estimate, self._hold_xy, self._hold_psi,
+                                                self.z_ref, up, down, dt)  # fmt: skip
         _, self._feasible, _ = self.autopilot.hold_steps(self.plant, self._hold_xy,
                                                          self._hold_psi, self.z_ref, up, down,
                                                          dt)  # fmt: skip
+        return None
 
-    def _hold_position_tilt(self, state: np.ndarray, psi: float) -> tuple[float, float]:
+    def _hold_position_tilt(self, state: np.ndarray, psi: float, dt: float
+                            ) -> tuple[float, float]:  # fmt: skip
         vx, vy = self.autopilot.position_to_velocity(state, *self._hold_xy)
-        return self.autopilot.velocity_to_tilt(state, vx, vy, psi)
+        return self.autopilot.velocity_to_tilt(state, vx, vy, psi, dt)
 
     def _control_rtl(self, state: np.ndarray, dt: float, up: float, down: float) -> np.ndarray:
         ap = self.autopilot
@@ -667,11 +757,11 @@ class Vehicle:
             self.z_ref.advance(up, down, dt)
             if self.z_ref.settled and abs(state[Z] - self.z_ref.z_m) < 0.3:
                 self.rtl_phase = 1
-            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+            phi, theta = self._hold_position_tilt(state, self._hold_psi, dt)
         elif self.rtl_phase == 1:  # fly home
             self._hold_xy = home_xy
             self.z_ref.advance(up, down, dt)
-            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+            phi, theta = self._hold_position_tilt(state, self._hold_psi, dt)
             if math.hypot(state[X] - home_xy[0], state[Y] - home_xy[1]) < 0.5:
                 self.rtl_phase = 2
                 self.statustext(SEV_INFO, "RTL: landing at home")
@@ -680,7 +770,7 @@ class Vehicle:
                 return ap.idle()
             self.z_ref.target_m = -1.0
             self.z_ref.advance(up, self.params["MPC_LAND_SPEED"], dt)
-            phi, theta = self._hold_position_tilt(state, self._hold_psi)
+            phi, theta = self._hold_position_tilt(state, self._hold_psi, dt)
         return ap.track(state, phi, theta, self._hold_psi, dt, z_ref=self.z_ref)
 
     def _control_offboard(self, state: np.ndarray, dt: float) -> np.ndarray:
@@ -693,13 +783,13 @@ class Vehicle:
             if pos.position_m is not None:
                 self._hold_xy = pos.position_m[:2]
                 self.z_ref.target_m = pos.position_m[2]
-                phi, theta = self._hold_position_tilt(state, psi)
+                phi, theta = self._hold_position_tilt(state, psi, dt)
             else:
                 assert pos.velocity_m_s is not None
                 vx, vy, vz = pos.velocity_m_s
                 self._hold_xy = (float(state[X]), float(state[Y]))
                 self.z_ref.target_m = self.z_ref.z_m + vz * dt  # ramps at vz
-                phi, theta = ap.velocity_to_tilt(state, vx, vy, psi)
+                phi, theta = ap.velocity_to_tilt(state, vx, vy, psi, dt)
             if self.landed and self.z_ref.target_m <= state[Z] + 0.05:
                 return ap.idle()
             self.z_ref.advance(up, down, dt)
@@ -766,7 +856,7 @@ class Vehicle:
                     self._disarm("Disarmed by auto preflight disarming")
                     return
         if self.mode is modes.AUTO_TAKEOFF and self.z_ref.settled and self._takeoff_target_m > 0:
-            if abs(self.plant.state[Z] - self._takeoff_target_m) < 0.15:
+            if abs(self.estimate[Z] - self._takeoff_target_m) < 0.15:
                 self.statustext(SEV_INFO, "Takeoff complete")
                 self._last_command = None
                 self._set_mode(modes.AUTO_LOITER, announce=True)
@@ -840,7 +930,7 @@ class Vehicle:
         self.armed_since_s = self.now_s
         self.has_taken_off = not self.landed
         self.autopilot.reset()
-        state = self.plant.state
+        state = self.estimate
         if self.held:
             self.held = False
         else:
@@ -892,7 +982,7 @@ class Vehicle:
     def _set_mode(self, mode: modes.Px4Mode, *, announce: bool) -> None:
         if mode is self.mode:
             return
-        state = self.plant.state
+        state = self.estimate
         previous = self.mode
         self.mode = mode
         # Every mode starts holding where the vehicle is; a takeoff in progress ends.
@@ -913,12 +1003,12 @@ class Vehicle:
         home_up = -self.home_ned_m[2]
         self._takeoff_rel_m = altitude_m
         rel = self.params["MIS_TAKEOFF_ALT"] if altitude_m is None else altitude_m
-        self._takeoff_target_m = max(home_up + rel, float(self.plant.state[Z]))
-        self.z_ref.reset(float(self.plant.state[Z]), self._takeoff_target_m)
+        self._takeoff_target_m = max(home_up + rel, float(self.estimate[Z]))
+        self.z_ref.reset(float(self.estimate[Z]), self._takeoff_target_m)
 
     def set_home_here(self) -> None:
         """Home is where the vehicle is, on the ground plane (PX4 sets it at arming)."""
-        s = self.plant.state
+        s = self.estimate
         self.home_ned_m = (float(s[X]), float(-s[Y]), 0.0)
 
     def _on_param_changed(self, name: str, value: float) -> None:
@@ -938,6 +1028,8 @@ class Vehicle:
             self.autopilot.outer = replace(self.autopilot.outer, pos_p_per_s=value)
         elif name == "MPC_XY_VEL_P_ACC":
             self.autopilot.outer = replace(self.autopilot.outer, vel_p_per_s=value)
+        elif name == "MPC_XY_VEL_I_ACC":
+            self.autopilot.outer = replace(self.autopilot.outer, vel_i_per_s2=value)
         elif name == "MPC_XY_VEL_MAX":
             self.autopilot.outer = replace(self.autopilot.outer, max_speed_xy_m_s=value)
         elif name == "MPC_TILTMAX_AIR":
@@ -1071,12 +1163,28 @@ class Vehicle:
             return M.MAV_RESULT_ACCEPTED, [self.telemetry.autopilot_version()]
         if c == M.MAV_CMD_GET_HOME_POSITION:
             return M.MAV_RESULT_ACCEPTED, [self.telemetry.home_position()]
+        if c == M.MAV_CMD_INJECT_FAILURE:
+            return self._inject_failure(p), []
         if c == M.MAV_CMD_RUN_PREARM_CHECKS:
             reason = self.prearm_failure()
             self.statustext(SEV_INFO if reason is None else SEV_CRITICAL,
                             reason or "Preflight checks passed")  # fmt: skip
             return M.MAV_RESULT_ACCEPTED, []
         return M.MAV_RESULT_UNSUPPORTED, []
+
+    def _inject_failure(self, p: tuple[float, ...]) -> int:
+        """MAV_CMD_INJECT_FAILURE as PX4: only with SYS_FAILURE_EN = 1; motors OFF/OK act
+        through the world's motor-fault mechanism (the controllers are not told)."""
+        if int(self.params["SYS_FAILURE_EN"]) != 1:
+            self.statustext(SEV_CRITICAL, "Failure injection disabled (SYS_FAILURE_EN)")
+            return M.MAV_RESULT_DENIED
+        result, rotors, scale = motor_failure_request(p[0], p[1], p[2])
+        if result != M.MAV_RESULT_ACCEPTED:
+            return result
+        self.world.set_motor_scale(rotors, scale, self.now_s)
+        which = "all motors" if len(rotors) > 1 else f"motor {rotors[0] + 1}"
+        self.statustext(SEV_WARNING, f"Failure injected: {which} {'off' if scale == 0 else 'ok'}")
+        return M.MAV_RESULT_ACCEPTED
 
     def _lockstep_step(self, cmd: _Command) -> None:
         period = self.config.lockstep_period_s
@@ -1169,13 +1277,29 @@ class Vehicle:
             return
         if setpoint.angles_rad is None and all(r is None for r in setpoint.rates_rad_s):
             return  # thrust only: not a setpoint PX4 takes as proof of life
-        self.offboard_attitude = setpoint
-        self._offboard_kind = "attitude"
-        if setpoint.thrust_fraction is not None:
-            self._offboard_thrust_fraction = setpoint.thrust_fraction
+        self._receive_setpoint("attitude", setpoint)
+
+    def _receive_setpoint(self, kind: str, setpoint: AttitudeSetpoint | PositionSetpoint) -> None:
+        """A valid setpoint arrived: proof of life and the lockstep grant now, the
+        controllers get it after the world's setpoint latency."""
         self.last_offboard_setpoint_s = self.now_s
         if self.config.lockstep_period_s is not None:
             self._lockstep_request_s += self.config.lockstep_period_s
+        if self._setpoints.active:
+            self._setpoints.push((kind, setpoint), self.now_s)
+        else:
+            self._apply_setpoint(kind, setpoint)
+
+    def _apply_setpoint(self, kind: str, setpoint: object) -> None:
+        if kind == "attitude":
+            assert isinstance(setpoint, AttitudeSetpoint)
+            self.offboard_attitude = setpoint
+            if setpoint.thrust_fraction is not None:
+                self._offboard_thrust_fraction = setpoint.thrust_fraction
+        else:
+            assert isinstance(setpoint, PositionSetpoint)
+            self.offboard_position = setpoint
+        self._offboard_kind = kind
 
     def _on_set_position_target_local_ned(self, msg: MavlinkMessage, link: str) -> None:
         if not self._targets_us(msg.target_system, msg.target_component):
@@ -1191,11 +1315,7 @@ class Vehicle:
         if (pos is None and vel is None) or not all(math.isfinite(v) for v in values):
             self.counters["bad_setpoint"] += 1
             return
-        self.offboard_position = PositionSetpoint(pos, vel, yaw)
-        self._offboard_kind = "position"
-        self.last_offboard_setpoint_s = self.now_s
-        if self.config.lockstep_period_s is not None:
-            self._lockstep_request_s += self.config.lockstep_period_s
+        self._receive_setpoint("position", PositionSetpoint(pos, vel, yaw))
 
     def _on_manual_control(self, msg: MavlinkMessage, link: str) -> None:
         if not self._targets_us(msg.target):

@@ -102,11 +102,13 @@ def start_sitl(args: Sequence[str], timeout_s: float = 90.0) -> SitlProcess:
                 break
             lines.append(line)
             if line.startswith("READY "):
-                ports = {
-                    k: int(v)
-                    for k, v in re.findall(r"(\w+)=(\d+)", line)
-                    if k not in ("sysid", "physics_hz")
-                }
+                # Links are NAME=PORT or NAME=PORT->REMOTE; other numbers are not ports.
+                ports = {}
+                for token in line.split():
+                    key, _, value = token.partition("=")
+                    port = re.fullmatch(r"(\d+)(->\S+)?", value)
+                    if port and key not in ("sysid", "physics_hz", "seed"):
+                        ports[key] = int(port.group(1))
                 return SitlProcess(proc, line.strip(), ports, lines)
         elif proc.poll() is not None:
             break

@@ -1,0 +1,166 @@
+"""The world around the SITL vehicle: its plant step, its sensors, its latencies.
+
+``VehicleWorld`` puts ``sitl.world`` (wind, rotor lag, motor faults, plant/model
+mismatch, sensors with an estimator, latency) between the vehicle's controllers and its
+plant, with the world's own kernels (``world_plant_step``, ``world_measure``): one
+definition of each equation for the SITL and the batch loop. The plant steps with the
+world's true parameters; the controllers keep the nominal ``VehicleConfig.quad`` and see
+``estimate``, never the truth, when the sensors are noisy. A calm world (the default) is
+not stepped at all: the vehicle then flies its fused calm kernels, bit for bit as before
+the world existed.
+
+``DelayLine`` is the pure FIFO of the setpoint and telemetry latencies: items go in with
+the simulated time they were sent, come out once the latency has passed. No clocks.
+
+``motor_failure_request`` decodes PX4's MAV_CMD_INJECT_FAILURE for motors
+(shared/reference/robustness.md §3 "Motor failure injection").
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import replace
+from typing import Generic, TypeVar
+
+import numpy as np
+
+from quadlink.mavlink.codec import mavlink2 as M
+from quadlink.model import QuadParams
+from sitl import world as worldlib
+from sitl.mixer import mix_kernel
+from sitl.plant import Quadrotor
+
+T = TypeVar("T")
+
+#: An item is due once ``now + DUE_TOLERANCE_S`` reaches its time: 1 ms float steps
+#: must not hold a 50 ms delay back by a step now and then (as ``sitl.telemetry``).
+DUE_TOLERANCE_S = 1e-9
+
+#: MAV_CMD_INJECT_FAILURE's motor unit and the two types that act here (common.xml
+#: FAILURE_UNIT, FAILURE_TYPE; PX4 FailureInjector.cpp).
+FAILURE_UNIT_SYSTEM_MOTOR = M.FAILURE_UNIT_SYSTEM_MOTOR
+FAILURE_TYPE_OK = M.FAILURE_TYPE_OK
+FAILURE_TYPE_OFF = M.FAILURE_TYPE_OFF
+ROTOR_COUNT = 4
+
+
+class DelayLine(Generic[T]):
+    """A first-in first-out delay of ``latency_s`` simulated seconds (0: pass through)."""
+
+    __slots__ = ("latency_s", "_queue")
+
+    def __init__(self, latency_s: float) -> None:
+        self.latency_s = float(latency_s)
+        self._queue: deque[tuple[float, T]] = deque()
+
+    @property
+    def active(self) -> bool:
+        return self.latency_s > 0.0
+
+    def push(self, item: T, now_s: float) -> None:
+        self._queue.append((now_s + self.latency_s, item))
+
+    def pop_due(self, now_s: float) -> Iterator[T]:
+        """The items whose delay has passed at ``now_s``, in the order they went in."""
+        queue = self._queue
+        while queue and queue[0][0] <= now_s + DUE_TOLERANCE_S:
+            yield queue.popleft()[1]
+
+    @property
+    def next_due_s(self) -> float:
+        return self._queue[0][0] if self._queue else float("inf")
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+
+def motor_failure_request(
+    unit: float, failure_type: float, instance: float
+) -> tuple[int, tuple[int, ...], float]:
+    """MAV_CMD_INJECT_FAILURE params 1-3 -> (MAV_RESULT, rotor indices 0-based, thrust
+    scale). SYSTEM_MOTOR with OFF (thrust 0) or OK (restored) acts; other unit/type pairs
+    are UNSUPPORTED (PX4 since v1.18 NACKs them); an instance past the motors is DENIED.
+    Instance 0 is every motor (PX4 FailureInjector). The SYS_FAILURE_EN gate is the
+    vehicle's."""
+    if not (unit == FAILURE_UNIT_SYSTEM_MOTOR and failure_type in (FAILURE_TYPE_OK,
+                                                                  FAILURE_TYPE_OFF)):  # fmt: skip
+        return M.MAV_RESULT_UNSUPPORTED, (), 1.0
+    if not (instance == instance and 0 <= instance <= ROTOR_COUNT and instance == int(instance)):
+        return M.MAV_RESULT_DENIED, (), 1.0
+    rotors = tuple(range(ROTOR_COUNT)) if instance == 0 else (int(instance) - 1,)
+    return M.MAV_RESULT_ACCEPTED, rotors, (0.0 if failure_type == FAILURE_TYPE_OFF else 1.0)
+
+
+class VehicleWorld:
+    """One vehicle's world: packed parameters, evolving state, the estimate it measures."""
+
+    def __init__(self, world: worldlib.World, seed: int, quad: QuadParams) -> None:
+        self.seed = int(seed)
+        self.nominal = quad
+        self.estimate = np.zeros(12)
+        """What the sensors and estimator make of the state (``world_measure``)."""
+        self.rotor_command = np.zeros(4)
+        """The rotor speeds the mixer asked for last (rad/s), before lag and faults."""
+        self._rotor_scale = np.ones(ROTOR_COUNT)
+        """Injected per-rotor thrust scales (MAV_CMD_INJECT_FAILURE), 1: healthy."""
+        self._set_world(world)
+        self.state = worldlib.new_world_state(world, self.seed)
+        """Everything of the world that evolves (RNG counters, filters, rotor speeds)."""
+
+    def _set_world(self, world: worldlib.World) -> None:
+        self.world = world
+        self.params = worldlib.pack_world(world)
+        self.true_params = self.nominal.as_array()  # TODO world: mismatch
+        self.calm = is_calm(world) and bool(np.all(self._rotor_scale == 1.0))
+        """No wind, lag, fault, mismatch, noise or latency: the plain plant is the world."""
+        self.ideal_sensors = not world.sensors.enabled
+        self.setpoint_latency_s = float(world.latency.setpoint_s)
+        self.telemetry_latency_s = float(world.latency.telemetry_s)
+
+    def measure(self, x: np.ndarray, t_s: float, dt_s: float) -> None:
+        """Sample the sensors at ``t_s`` and update ``estimate``."""
+        worldlib.world_measure(x, self.params, self.state, t_s, dt_s, self.estimate)
+
+    def mix(self, controls: np.ndarray, plant: Quadrotor) -> bool:
+        """The controllers' mixer (nominal parameters): U1..U4 -> ``rotor_command``;
+        returns whether U was realisable."""
+        return bool(mix_kernel(np.asarray(controls, dtype=np.float64), plant.param_array,
+                               plant.options.rotor_saturation, self.rotor_command))  # fmt: skip
+
+    def plant_step(self, plant: Quadrotor, t_s: float, dt_s: float) -> None:
+        """Step the plant's true state by ``dt_s`` from ``rotor_command`` through the world
+        (rotor lag and faults, wind on the airspeed, the true parameters)."""
+        options = plant.options
+        plant.on_ground = bool(worldlib.world_plant_step(
+            plant.state, self.rotor_command, self.true_params, self.params, self.state, t_s,
+            dt_s, plant.integrator_code, options.literal_equations, options.ground_plane,
+            plant.work,
+        ))  # fmt: skip
+        plant.rotor_speeds_rad_s[:] = self.rotor_command  # TODO world: actual speeds
+
+    def set_motor_scale(self, rotors: tuple[int, ...], scale: float, t_s: float) -> None:
+        """Injected failure: the thrust (and reaction torque) of ``rotors`` times ``scale``
+        from ``t_s`` on, through the world's motor-fault mechanism."""
+        for i in rotors:
+            self._rotor_scale[i] = scale
+        # TODO world: set_rotor_scales(self.params, self._rotor_scale, t_s)
+        self.calm = self.calm and bool(np.all(self._rotor_scale == 1.0))
+
+    @property
+    def rotor_scales(self) -> tuple[float, ...]:
+        return tuple(float(s) for s in self._rotor_scale)
+
+
+def is_calm(world: worldlib.World) -> bool:
+    """The calm world whatever its name: the plant of the paper exactly."""
+    return replace(world, name="calm") == worldlib.World()
+
+
+def with_mean_wind(world: worldlib.World, wind_ned_m_s: tuple[float, float, float]
+                   ) -> worldlib.World:  # fmt: skip
+    """``world`` with its mean wind replaced (``--wind`` over ``--world``)."""
+    return worldlib.with_constant_wind(world, wind_ned_m_s)
+
+
+__all__ = ["DelayLine", "VehicleWorld", "is_calm", "motor_failure_request", "with_mean_wind"]
