@@ -105,6 +105,14 @@ class TelemetryBuilder:
         s = self.v.estimate
         return float(s[P]), float(-s[Q]), float(-s[R])
 
+    def _gyro_frd(self) -> tuple[float, float, float]:
+        """What the gyro says: the body rates, or with noisy sensors its last raw sample."""
+        world = self.v.world
+        if world.ideal_sensors:
+            return self.body_rates_frd()
+        g = world.imu_samples[0]
+        return float(g[0]), float(-g[1]), float(-g[2])
+
     def position_ned(self) -> tuple[float, float, float]:
         s = self.v.estimate
         return float(s[X]), float(-s[Y]), float(-s[Z])
@@ -234,7 +242,7 @@ class TelemetryBuilder:
         fb = _world_to_body(f_world, phi, theta, psi)  # FLU
         mag_nwu = (MAG_FIELD_NED_GAUSS[0], -MAG_FIELD_NED_GAUSS[1], -MAG_FIELD_NED_GAUSS[2])
         mb = _world_to_body(mag_nwu, phi, theta, psi)
-        p, q, r = self.body_rates_frd()
+        p, q, r = self._gyro_frd()
         alt = self.v.config.home_alt_m + float(s[Z])
         pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
         return M.MAVLink_highres_imu_message(

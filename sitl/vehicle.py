@@ -377,16 +377,13 @@ class Vehicle:
         self.plant = Quadrotor(config.quad, config.model, config.initial_state)
         """The true plant; the controllers keep ``config.quad`` (nominal) whatever the world."""
         self.world = VehicleWorld(config.world or worldlib.named_world("calm"),
-                                  config.world_seed, config.quad)  # fmt: skip
+                                  config.world_seed, config.quad, self.dt_s)  # fmt: skip
         self.estimate: np.ndarray = self.plant.state
         """The state the controllers and the telemetry see: the plant's own array while
         the sensors are ideal, the world's estimate otherwise."""
         if not self.world.ideal_sensors:
             self.world.measure(self.plant.state, 0.0, self.dt_s)
             self.estimate = self.world.estimate
-        self._setpoints: DelayLine[tuple[str, object]] = DelayLine(
-            self.world.setpoint_latency_s)
-        """Offboard setpoints on their way to the controllers (the world's latency)."""
         self._telemetry_delay: DelayLine[MavlinkMessage] = DelayLine(
             self.world.telemetry_latency_s)
         """Streamed telemetry on its way out (the world's latency)."""
@@ -517,15 +514,14 @@ class Vehicle:
         self._finish_steps(1, self._last_velocity)
 
     def _world_step(self) -> None:
-        """``step`` in a world that is not calm: delayed setpoints that are due, the
-        sensors, the controllers on the estimate, the nominal mixer, the world's plant."""
+        """``step`` in a world that is not calm: the sensors, the controllers on the
+        estimate, the nominal mixer, the world's plant (latency, rotors, wind, truth)."""
         dt = self.dt_s
         now = self.now_s
         world = self.world
         plant = self.plant
-        for kind, setpoint in self._setpoints.pop_due(now):
-            self._apply_setpoint(kind, setpoint)
-        world.measure(plant.state, now, dt)
+        if not world.ideal_sensors:
+            world.measure(plant.state, now, dt)
         if not self.held:
             if not self.armed:
                 self.autopilot.off()
@@ -600,7 +596,11 @@ class Vehicle:
     @property
     def accel_nwu_m_s2(self) -> tuple[float, float, float]:
         """World acceleration over the last step, by differencing velocity (zero before the
-        first step). Computed when asked (HIGHRES_IMU, 50 Hz), not every step."""
+        first step); with noisy sensors, the accelerometer's last sample. Computed when
+        asked (HIGHRES_IMU, 50 Hz), not every step."""
+        if not self.world.ideal_sensors:
+            accel = self.world.imu_samples[1]
+            return float(accel[0]), float(accel[1]), float(accel[2])
         pv = self._prev_velocity
         if pv is None:
             return 0.0, 0.0, 0.0
@@ -1181,7 +1181,7 @@ class Vehicle:
         result, rotors, scale = motor_failure_request(p[0], p[1], p[2])
         if result != M.MAV_RESULT_ACCEPTED:
             return result
-        self.world.set_motor_scale(rotors, scale, self.now_s)
+        self.world.set_motor_scale(rotors, scale)
         which = "all motors" if len(rotors) > 1 else f"motor {rotors[0] + 1}"
         self.statustext(SEV_WARNING, f"Failure injected: {which} {'off' if scale == 0 else 'ok'}")
         return M.MAV_RESULT_ACCEPTED
@@ -1280,26 +1280,18 @@ class Vehicle:
         self._receive_setpoint("attitude", setpoint)
 
     def _receive_setpoint(self, kind: str, setpoint: AttitudeSetpoint | PositionSetpoint) -> None:
-        """A valid setpoint arrived: proof of life and the lockstep grant now, the
-        controllers get it after the world's setpoint latency."""
-        self.last_offboard_setpoint_s = self.now_s
-        if self.config.lockstep_period_s is not None:
-            self._lockstep_request_s += self.config.lockstep_period_s
-        if self._setpoints.active:
-            self._setpoints.push((kind, setpoint), self.now_s)
-        else:
-            self._apply_setpoint(kind, setpoint)
-
-    def _apply_setpoint(self, kind: str, setpoint: object) -> None:
-        if kind == "attitude":
-            assert isinstance(setpoint, AttitudeSetpoint)
+        """A valid setpoint: flown from this step on (a world's setpoint latency is on the
+        way from the controllers to the motors), proof of life, the lockstep grant."""
+        if isinstance(setpoint, AttitudeSetpoint):
             self.offboard_attitude = setpoint
             if setpoint.thrust_fraction is not None:
                 self._offboard_thrust_fraction = setpoint.thrust_fraction
         else:
-            assert isinstance(setpoint, PositionSetpoint)
             self.offboard_position = setpoint
         self._offboard_kind = kind
+        self.last_offboard_setpoint_s = self.now_s
+        if self.config.lockstep_period_s is not None:
+            self._lockstep_request_s += self.config.lockstep_period_s
 
     def _on_set_position_target_local_ned(self, msg: MavlinkMessage, link: str) -> None:
         if not self._targets_us(msg.target_system, msg.target_component):

@@ -9,8 +9,9 @@ world's true parameters; the controllers keep the nominal ``VehicleConfig.quad``
 not stepped at all: the vehicle then flies its fused calm kernels, bit for bit as before
 the world existed.
 
-``DelayLine`` is the pure FIFO of the setpoint and telemetry latencies: items go in with
-the simulated time they were sent, come out once the latency has passed. No clocks.
+``DelayLine`` is the pure FIFO of the telemetry latency: messages go in with the
+simulated time they were built, come out once the latency has passed. No clocks. (The
+setpoint latency is the world's own rotor-command FIFO, inside ``world_plant_step``.)
 
 ``motor_failure_request`` decodes PX4's MAV_CMD_INJECT_FAILURE for motors
 (shared/reference/robustness.md §3 "Motor failure injection").
@@ -30,6 +31,13 @@ from quadlink.model import QuadParams
 from sitl import world as worldlib
 from sitl.mixer import mix_kernel
 from sitl.plant import Quadrotor
+from sitl.world.pack import (
+    W_ROTOR_SCALE,
+    WS_ACCEL_SAMPLE,
+    WS_GYRO_SAMPLE,
+    WS_ROTOR,
+    refresh_rotor_model,
+)  # fmt: skip
 
 T = TypeVar("T")
 
@@ -93,33 +101,39 @@ def motor_failure_request(
 
 
 class VehicleWorld:
-    """One vehicle's world: packed parameters, evolving state, the estimate it measures."""
+    """One vehicle's world: packed parameters, evolving state, the estimate it measures.
 
-    def __init__(self, world: worldlib.World, seed: int, quad: QuadParams) -> None:
+    The world's setpoint latency is its rotor-command FIFO (``world_plant_step``: the
+    controllers' output reaches the motors that late, offboard setpoints included, as in
+    the in-process loop); its telemetry latency is the vehicle's to apply (``DelayLine``).
+    """
+
+    def __init__(self, world: worldlib.World, seed: int, quad: QuadParams, dt_s: float) -> None:
+        self.world = world
         self.seed = int(seed)
         self.nominal = quad
+        self.params = worldlib.pack_world(world)
+        """The world's packed parameters ``w`` (``sitl.world.pack`` columns)."""
+        self._base_rotor_scale = self.params[W_ROTOR_SCALE:W_ROTOR_SCALE + ROTOR_COUNT].copy()
+        self.true_params = worldlib.true_params(world, quad).as_array()
+        """The plant's (mismatched) parameter array; the controllers keep ``quad``."""
+        self.state = worldlib.new_world_state(world, self.seed, dt_s)
+        """Everything of the world that evolves (RNG counters, filters, rotor speeds)."""
         self.estimate = np.zeros(12)
         """What the sensors and estimator make of the state (``world_measure``)."""
-        self.rotor_command = np.zeros(4)
-        """The rotor speeds the mixer asked for last (rad/s), before lag and faults."""
+        self.rotor_command = np.zeros(ROTOR_COUNT)
+        """The rotor speeds the mixer asked for last (rad/s), before latency, lag, faults."""
         self._rotor_scale = np.ones(ROTOR_COUNT)
         """Injected per-rotor thrust scales (MAV_CMD_INJECT_FAILURE), 1: healthy."""
-        self._set_world(world)
-        self.state = worldlib.new_world_state(world, self.seed)
-        """Everything of the world that evolves (RNG counters, filters, rotor speeds)."""
-
-    def _set_world(self, world: worldlib.World) -> None:
-        self.world = world
-        self.params = worldlib.pack_world(world)
-        self.true_params = self.nominal.as_array()  # TODO world: mismatch
-        self.calm = is_calm(world) and bool(np.all(self._rotor_scale == 1.0))
-        """No wind, lag, fault, mismatch, noise or latency: the plain plant is the world."""
+        self.calm = is_calm(world)
+        """No wind, lag, fault, mismatch, noise, latency or probe: the plain plant is the
+        world, and the vehicle flies its calm kernels without it."""
         self.ideal_sensors = not world.sensors.enabled
-        self.setpoint_latency_s = float(world.latency.setpoint_s)
         self.telemetry_latency_s = float(world.latency.telemetry_s)
 
     def measure(self, x: np.ndarray, t_s: float, dt_s: float) -> None:
-        """Sample the sensors at ``t_s`` and update ``estimate``."""
+        """Sample the sensors at ``t_s`` (once per physics step, before the controllers)
+        and update ``estimate``."""
         worldlib.world_measure(x, self.params, self.state, t_s, dt_s, self.estimate)
 
     def mix(self, controls: np.ndarray, plant: Quadrotor) -> bool:
@@ -130,26 +144,38 @@ class VehicleWorld:
 
     def plant_step(self, plant: Quadrotor, t_s: float, dt_s: float) -> None:
         """Step the plant's true state by ``dt_s`` from ``rotor_command`` through the world
-        (rotor lag and faults, wind on the airspeed, the true parameters)."""
+        (latency, rotor lag and faults, wind on the airspeed, the true parameters); the
+        plant's rotor speeds become the motors' actual ones."""
         options = plant.options
         plant.on_ground = bool(worldlib.world_plant_step(
             plant.state, self.rotor_command, self.true_params, self.params, self.state, t_s,
             dt_s, plant.integrator_code, options.literal_equations, options.ground_plane,
             plant.work,
         ))  # fmt: skip
-        plant.rotor_speeds_rad_s[:] = self.rotor_command  # TODO world: actual speeds
+        plant.rotor_speeds_rad_s[:] = self.state[WS_ROTOR:WS_ROTOR + ROTOR_COUNT]
 
-    def set_motor_scale(self, rotors: tuple[int, ...], scale: float, t_s: float) -> None:
-        """Injected failure: the thrust (and reaction torque) of ``rotors`` times ``scale``
-        from ``t_s`` on, through the world's motor-fault mechanism."""
+    def set_motor_scale(self, rotors: tuple[int, ...], scale: float) -> None:
+        """Injected failure from now on: the thrust and reaction torque of ``rotors``
+        times ``scale``, on top of the world's own (``W_ROTOR_SCALE``, its motor fault)."""
         for i in rotors:
             self._rotor_scale[i] = scale
-        # TODO world: set_rotor_scales(self.params, self._rotor_scale, t_s)
-        self.calm = self.calm and bool(np.all(self._rotor_scale == 1.0))
+        w = self.params
+        w[W_ROTOR_SCALE:W_ROTOR_SCALE + ROTOR_COUNT] = self._base_rotor_scale * self._rotor_scale
+        refresh_rotor_model(w)
+        if np.any(self._rotor_scale != 1.0):
+            self.calm = False
 
     @property
     def rotor_scales(self) -> tuple[float, ...]:
+        """The injected per-rotor scales (1: healthy)."""
         return tuple(float(s) for s in self._rotor_scale)
+
+    @property
+    def imu_samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last raw (gyro rad/s, Euler-rate axes; accelerometer m/s^2, NWU world
+        axes, gravity removed) samples of the noisy sensors."""
+        s = self.state
+        return s[WS_GYRO_SAMPLE:WS_GYRO_SAMPLE + 3], s[WS_ACCEL_SAMPLE:WS_ACCEL_SAMPLE + 3]
 
 
 def is_calm(world: worldlib.World) -> bool:
@@ -157,10 +183,4 @@ def is_calm(world: worldlib.World) -> bool:
     return replace(world, name="calm") == worldlib.World()
 
 
-def with_mean_wind(world: worldlib.World, wind_ned_m_s: tuple[float, float, float]
-                   ) -> worldlib.World:  # fmt: skip
-    """``world`` with its mean wind replaced (``--wind`` over ``--world``)."""
-    return worldlib.with_constant_wind(world, wind_ned_m_s)
-
-
-__all__ = ["DelayLine", "VehicleWorld", "is_calm", "motor_failure_request", "with_mean_wind"]
+__all__ = ["DelayLine", "VehicleWorld", "is_calm", "motor_failure_request"]
