@@ -382,7 +382,7 @@ class Vehicle:
         """The state the controllers and the telemetry see: the plant's own array while
         the sensors are ideal, the world's estimate otherwise."""
         if not self.world.ideal_sensors:
-            self.world.measure(self.plant.state, 0.0, self.dt_s)
+            self.world.estimate[:] = self.plant.state  # until the first step's sample
             self.estimate = self.world.estimate
         self._telemetry_delay: DelayLine[MavlinkMessage] = DelayLine(
             self.world.telemetry_latency_s)
