@@ -37,9 +37,9 @@ API_LOCAL_PORT = 14580
 
 def build_parser() -> argparse.ArgumentParser:
     p = RaisingArgumentParser(prog="quadlink sitl", description=(
-        "Simulated PX4-style quadrotor (paper model, HOSMC inner loop) speaking MAVLink 2 "
-        "over UDP. Sends to the GCS (14550) and offboard API (14540) ports first and answers "
-        "whoever talks to it. See docs/sitl.md."))  # fmt: skip
+        "Simulated PX4-style quadrotor (paper model, HOSMC or PID inner loop, a world around "
+        "it) speaking MAVLink 2 over UDP. Sends to the GCS (14550) and offboard API (14540) "
+        "ports first and answers whoever talks to it. See docs/sitl.md."))  # fmt: skip
     p.add_argument(
         "--instance",
         type=int,

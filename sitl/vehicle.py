@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from quadlink.control.hosmc import HosmcGains, actuator_limited_gains
+from quadlink.control.pid import CONTROLLER_NAMES
 from quadlink.control.supertwisting import SuperTwistingGains
 from quadlink.frames import euler_ned_to_nwu, quaternion_to_euler, wrap_angle
 from quadlink.mavlink import px4_modes as modes
@@ -44,7 +45,6 @@ from quadlink.model import (
     Y,
     Z,
 )  # fmt: skip
-from quadlink.control.pid import CONTROLLER_NAMES
 from sitl import world as worldlib
 from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
 from sitl.messages import TelemetryBuilder

@@ -290,8 +290,8 @@ def test_calm_world_keeps_the_fast_paths() -> None:
                                                   controller="pid")):  # fmt: skip
         vehicle = Vehicle(config)
         assert not vehicle.world_active and vehicle.estimate is vehicle.truth_state
-        single = []
+        single: list[int] = []
         step = vehicle.step
-        vehicle.step = lambda: (single.append(1), step())  # type: ignore[method-assign]
+        vehicle.step = lambda s=single, f=step: (s.append(1), f())  # type: ignore[method-assign]
         vehicle.advance_to(2.0)
         assert len(single) < 0.5 * 2000  # disarmed: mostly fused steps
