@@ -5,7 +5,8 @@ run is a function of (world, seed) alone.
 Public API (stable; see docs/world.md):
 - descriptions: ``World``, ``Wind``, ``Gust``, ``Sensors``, ``Actuators``, ``Mismatch``,
   ``Latency``, ``Probe``, ``WorldError``;
-- the suite and its forms: ``WORLD_NAMES``, ``named_world``, ``load_world``,
+- the suite and its forms: ``WORLD_NAMES``, ``named_world``, ``full_world()`` (every
+  part on at once, for the cost bench), ``load_world``,
   ``world_from_arg``, ``with_constant_wind``, ``parse_wind``;
 - arrays: ``pack_world(world)`` (== the kernels' ``w``), ``new_world_state(world, seed,
   dt_s=0.001)`` (``ws``), ``true_params(world, nominal)`` (the plant's QuadParams);
@@ -13,10 +14,13 @@ Public API (stable; see docs/world.md):
   literal, ground, work) -> bool``, ``world_measure(x, w, ws, t_s, dt_s, estimate_out)``;
   after a step the motors' speeds are ``ws[WS_ROTOR:WS_ROTOR+4]`` and the air velocity
   (NED) ``ws[WS_WIND:WS_WIND+3]``;
-- the in-process robust loop: ``sitl.world.loop.simulate_world_runs`` (imported lazily:
-  it pulls in the controllers).
+- ``DelayLine(delay_s)``: the telemetry delay (``world.latency.telemetry_s``) for the
+  SITL's transport layer (push(now_s, item), pop_due(now_s));
+- the in-process robust loop: ``simulate_world_runs`` (``sitl.world.loop``; imported on
+  first use, since it pulls in the controllers and the SITL's outer loops).
 """
 
+from sitl.world.latency import DelayLine
 from sitl.world.model import (
     Actuators,
     Gust,
@@ -30,6 +34,7 @@ from sitl.world.model import (
 )
 from sitl.world.named import (
     WORLD_NAMES,
+    full_world,
     load_world,
     named_world,
     parse_wind,
@@ -48,8 +53,17 @@ from sitl.world.plant import world_plant_step
 from sitl.world.sensors import world_measure
 
 __all__ = [
-    "WORLD_NAMES", "WS_ROTOR", "WS_WIND", "W_SIZE", "Actuators", "Gust", "Latency", "Mismatch",
-    "Probe", "Sensors", "Wind", "World", "WorldError", "load_world", "named_world",
-    "new_world_state", "pack_world", "parse_wind", "true_params", "with_constant_wind",
-    "world_from_arg", "world_measure", "world_plant_step",
+    "WORLD_NAMES", "WS_ROTOR", "WS_WIND", "W_SIZE", "Actuators", "DelayLine", "Gust", "Latency",
+    "Mismatch", "Probe", "Sensors", "Wind", "World", "WorldError", "full_world", "load_world",
+    "named_world", "new_world_state", "pack_world", "parse_wind", "true_params",
+    "with_constant_wind", "world_from_arg", "world_measure", "world_plant_step",
 ]  # fmt: skip
+
+
+def __getattr__(name: str) -> object:
+    """``sitl.world.simulate_world_runs`` and friends, imported on first use (PEP 562)."""
+    if name in ("simulate_world_runs", "WorldRunResult", "WorldTrajectory", "METRICS"):
+        from sitl.world import loop
+
+        return getattr(loop, name)
+    raise AttributeError(f"module 'sitl.world' has no attribute {name!r}")
