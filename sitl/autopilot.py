@@ -304,6 +304,16 @@ def hold_steps_kernel(
     return done, z_m, vz, thrust, feasible, on_ground, prev_vx, prev_vy, prev_vz
 
 
+def pack_outer(outer: OuterLoopGains, params: QuadParams) -> np.ndarray:
+    """``outer`` packed for the kernels (columns ``OUTER_*``), with the drag feed-forward
+    k/m and g of ``params`` (the controllers' nominal model)."""
+    g = params.gravity_m_s2
+    return np.array([outer.pos_p_per_s, outer.vel_p_per_s, outer.max_speed_xy_m_s,
+                     outer.max_tilt_rad, params.trans_drag_n_s_m[0] / params.mass_kg,
+                     params.trans_drag_n_s_m[1] / params.mass_kg, g, outer.vel_i_per_s2,
+                     g * math.tan(outer.max_tilt_rad)])  # fmt: skip
+
+
 class Autopilot:
     """Produces U1..U4 for each way the vehicle can be flown.
 
@@ -330,7 +340,6 @@ class Autopilot:
         """The 12-vector the inner loop tracked last (published as ATTITUDE_TARGET)."""
         self.thrust_n = 0.0
         """Collective thrust asked for last (U1 after any override)."""
-        self._drag_per_kg = tuple(k / params.mass_kg for k in params.trans_drag_n_s_m)
         self.outer_array = np.zeros(OUTER_SIZE)
         """``outer`` packed for the kernels (columns ``OUTER_*``); kept in step by its setter."""
         self._controls = np.zeros(4)
@@ -346,10 +355,7 @@ class Autopilot:
     @outer.setter
     def outer(self, outer: OuterLoopGains) -> None:
         self._outer = outer
-        g = self.params.gravity_m_s2
-        self.outer_array[:] = (outer.pos_p_per_s, outer.vel_p_per_s, outer.max_speed_xy_m_s,
-                               outer.max_tilt_rad, *self._drag_per_kg[:2], g,
-                               outer.vel_i_per_s2, g * math.tan(outer.max_tilt_rad))  # fmt: skip
+        self.outer_array[:] = pack_outer(outer, self.params)
 
     @property
     def sigmas(self) -> np.ndarray:

@@ -43,9 +43,10 @@ from sitl.autopilot import (
     OUTER_MAX_SPEED,
     OUTER_POS_P,
     OuterLoopGains,
+    pack_outer,
     position_to_velocity_kernel,
     ramp_kernel,
-    velocity_to_tilt_kernel,
+    velocity_pi_to_tilt_kernel,
 )
 from sitl.dynamics import EULER, WORK_ROWS
 from sitl.mixer import mix_kernel
@@ -160,6 +161,7 @@ def _runs_kernel(
         ref = np.zeros(12)
         integrals = np.zeros(4)
         pid_state = np.zeros(PID_STATE_SIZE)
+        vel_integral = np.zeros(2)
         controls = np.zeros(4)
         prev = np.zeros(4)
         aux = np.zeros(4)
@@ -177,7 +179,8 @@ def _runs_kernel(
             z_ref, vz_ref = ramp_kernel(z_ref, HOLD_Z_M, climb, descent, dt_s)
             vx, vy = position_to_velocity_kernel(est, 0.0, 0.0, outer[OUTER_POS_P],
                                                  outer[OUTER_MAX_SPEED])  # fmt: skip
-            phi_sp, theta_sp = velocity_to_tilt_kernel(est, vx, vy, 0.0, outer)
+            phi_sp, theta_sp = velocity_pi_to_tilt_kernel(est, vx, vy, 0.0, outer, vel_integral,
+                                                          dt_s)  # fmt: skip
             ref[PHI] = phi_sp
             ref[THETA] = theta_sp
             ref[Z] = z_ref
@@ -316,17 +319,7 @@ def simulate_world_runs(
         p_true = true_params(world, nominal).as_array()[np.newaxis]
         w_rows = pack_world(world)[np.newaxis]
     outer_gains = OuterLoopGains()
-    outer = np.array(
-        [
-            outer_gains.pos_p_per_s,
-            outer_gains.vel_p_per_s,
-            outer_gains.max_speed_xy_m_s,
-            outer_gains.max_tilt_rad,
-            nominal.trans_drag_n_s_m[0] / nominal.mass_kg,
-            nominal.trans_drag_n_s_m[1] / nominal.mass_kg,
-            nominal.gravity_m_s2,
-        ]
-    )  # fmt: skip  (Autopilot.outer_array's layout)
+    outer = pack_outer(outer_gains, nominal)  # Autopilot.outer_array's layout
     limits = np.array(
         [
             nominal.max_thrust_n,

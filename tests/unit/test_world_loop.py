@@ -65,11 +65,10 @@ def test_same_seed_same_recorded_run_with_noisy_sensors_and_pid() -> None:
 def test_hover_in_constant_wind_leans_into_it_and_holds_position(controller: str) -> None:
     """Air moving north at 4 m/s. At rest the drag k w (eq. 2.26 on xi' - w) is carried by
     the tilted thrust: tan(tilt) = k w / (m g), thrust leaning south (theta < 0 in the
-    paper frame). The SITL's outer loops are P only (position K_p, velocity K_v with the
-    drag feed-forward k/m on the set-point), so the hold point moves downwind by the
-    offset where their output equals the drag acceleration:
-    x = (k w / m) / ((K_v + k/m) K_p). The vehicle must stop there (velocity < 1 cm/s)
-    within 2 cm, a tenth of the 0.12 m altitude band."""
+    paper frame). The SITL's velocity loop has PX4's integrator (MPC_XY_VEL_I_ACC), which
+    learns the drag acceleration, so the vehicle must stop (velocity < 1 cm/s) within 2 cm
+    of the set-point, a tenth of the 0.12 m altitude band; without it (the P loop) it
+    would settle (k w / m) / ((K_v + k/m) K_p) = 1.9 m downwind."""
     wind = 4.0
     world = with_constant_wind(named_world("calm"), (wind, 0.0, 0.0))
     run = simulate_world_runs(world, controller, np.array([1]), duration_s=30.0, record_run=0)
@@ -78,8 +77,9 @@ def test_hover_in_constant_wind_leans_into_it_and_holds_position(controller: str
     k, m, g = PAPER_PARAMS.trans_drag_n_s_m[0], PAPER_PARAMS.mass_kg, PAPER_PARAMS.gravity_m_s2
     assert end[THETA] == pytest.approx(-math.atan(k * wind / (m * g)), abs=2e-3)
     outer = OuterLoopGains()
-    offset = (k * wind / m) / ((outer.vel_p_per_s + k / m) * outer.pos_p_per_s)
-    assert end[X] == pytest.approx(offset, abs=0.02)
+    p_only_offset = (k * wind / m) / ((outer.vel_p_per_s + k / m) * outer.pos_p_per_s)
+    assert p_only_offset > 1.0
+    assert end[X] == pytest.approx(0.0, abs=0.02)
     assert end[Y] == pytest.approx(0.0, abs=0.02)
     assert end[Z] == pytest.approx(6.0, abs=0.02)
     assert math.hypot(end[VX], end[VY]) < 0.01
