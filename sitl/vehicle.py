@@ -11,8 +11,8 @@ Frames: the plant state is the paper's (NWU world, FLU body); every message is N
 The paper's model identifies body rates with Euler-angle rates (eq. 2.37), and so does
 the telemetry: rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'.
 
-The world (``sitl.vehicle_world``): a calm world steps the plant directly (and fast, see
-``_quiet_steps``); any other world steps it through the world's kernels, and the
+The world (``sitl.vehicle_world``): a calm world steps the plant directly; any other
+world steps it through the world's kernels (both fused in Hold, see ``_quiet_steps``); the
 controllers, the navigator and the telemetry read ``estimate`` (what the sensors and the
 estimator make of the state), never ``truth_state``. Ground contact and the land
 detector's "on the ground" are the plant's (a contact switch, not an estimate).
@@ -557,20 +557,24 @@ class Vehicle:
         steps before the next telemetry deadline, in Hold in the air or disarmed. There
         every step is the same (``_hold``; motors off), and the landing detector and the
         timers have nothing to do until the ground contact changes (the kernels stop
-        there); only the last step can emit telemetry. 1 everywhere else."""
+        there); only the last step can emit telemetry (streamed or delayed). In a world
+        that is not calm, Hold fuses the world too; disarmed there is no fused path.
+        1 everywhere else."""
         plant = self.plant
-        if not self.world.calm:
-            return 1  # the world is stepped one step at a time (``_world_step``)
+        world_on = not self.world.calm
         if self.armed:
             if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
                 return 1
+        elif world_on:
+            return 1  # disarmed in a world: one ``_world_step`` at a time
         elif not self.held:
             resting = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
             if self.landed != resting:
                 return 1  # the land detector changes its mind this step
         dt = self.dt_s
         count = self._step_count
-        earliest = self.streams.next_due_s - DUE_TOLERANCE_S
+        earliest = min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
+        earliest -= DUE_TOLERANCE_S
         n = 1
         while (count + n) * dt < earliest and (count + n) * dt + 0.5 * dt <= t_s:
             n += 1
@@ -588,9 +592,15 @@ class Vehicle:
     def _hold_in_the_air(self, n: int) -> None:
         """``n`` steps of ``step()`` in Hold in the air (see ``_quiet_steps``)."""
         up, down = self.params["MPC_TKO_SPEED"], self.config.outer.descent_speed_m_s
-        done, self._feasible, velocity_before = self.autopilot.hold_steps(
-            self.plant, self._hold_xy, self._hold_psi, self.z_ref, up, down, self.dt_s, n
-        )
+        if not self.world.calm:
+            done, self._feasible, velocity_before = self.autopilot.world_hold_steps(
+                self.plant, self.world, self.estimate, self._hold_xy, self._hold_psi,
+                self.z_ref, up, down, self.dt_s, self._step_count, n,
+            )  # fmt: skip
+        else:
+            done, self._feasible, velocity_before = self.autopilot.hold_steps(
+                self.plant, self._hold_xy, self._hold_psi, self.z_ref, up, down, self.dt_s, n
+            )
         self._finish_steps(done, velocity_before)
 
     @property

@@ -295,3 +295,44 @@ def test_calm_world_keeps_the_fast_paths() -> None:
         vehicle.step = lambda s=single, f=step: (s.append(1), f())  # type: ignore[method-assign]
         vehicle.advance_to(2.0)
         assert len(single) < 0.5 * 2000  # disarmed: mostly fused steps
+
+
+def _frames(vehicle: Vehicle) -> list[bytes]:
+    from quadlink.mavlink.codec import MavlinkCodec
+
+    codec = MavlinkCodec(1, 1)
+    return [codec.encode(out.message) for out in vehicle.drain()]
+
+
+@pytest.mark.parametrize("controller", ["hosmc", "pid"])
+def test_hold_in_a_world_runs_fused_with_the_same_result_as_step_by_step(controller: str) -> None:
+    """advance_to fuses the quiet steps of Hold in a world too (world_hold_steps_kernel);
+    one step at a time the vehicle ends in the same state, world state and frames."""
+    from dataclasses import replace
+
+    world = replace(worldlib.named_world("light_turb"), name="busy",
+                    actuators=worldlib.Actuators(tau_up_s=0.0125, tau_down_s=0.025),
+                    mismatch=worldlib.Mismatch(payload_kg=0.05),
+                    sensors=worldlib.Sensors(enabled=True),
+                    latency=worldlib.Latency(setpoint_s=0.02, telemetry_s=0.03))  # fmt: skip
+    config = VehicleConfig(world=world, world_seed=9, controller=controller)
+    fused, single = Client(Vehicle(config)), Client(Vehicle(config))
+    for c in (fused, single):
+        assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        assert c.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+        c.vehicle.drain()
+    one_by_one: list[int] = []
+    step = fused.vehicle.step
+    fused.vehicle.step = lambda: (one_by_one.append(1), step())  # type: ignore[method-assign]
+    fused.vehicle.advance_to(8.0)
+    while single.vehicle.now_s + 0.5e-3 <= 8.0:
+        single.vehicle.step()
+    assert fused.vehicle.mode is modes.AUTO_LOITER and not fused.vehicle.landed
+    assert len(one_by_one) < 0.7 * 8000  # Hold mostly ran fused
+    a, b = fused.vehicle, single.vehicle
+    assert a.now_s == b.now_s
+    assert a.truth_state.tobytes() == b.truth_state.tobytes()
+    assert a.estimate.tobytes() == b.estimate.tobytes()
+    assert a.world.state.tobytes() == b.world.state.tobytes()
+    assert a.plant.rotor_speeds_rad_s.tobytes() == b.plant.rotor_speeds_rad_s.tobytes()
+    assert _frames(a) == _frames(b)
