@@ -336,3 +336,36 @@ def test_hold_in_a_world_runs_fused_with_the_same_result_as_step_by_step(control
     assert a.world.state.tobytes() == b.world.state.tobytes()
     assert a.plant.rotor_speeds_rad_s.tobytes() == b.plant.rotor_speeds_rad_s.tobytes()
     assert _frames(a) == _frames(b)
+
+
+@pytest.mark.parametrize(("world", "controller"), [("mod_turb_gust", "hosmc"),
+                                                   ("noisy_sensors", "pid"),
+                                                   ("motor2_80", "hosmc")])  # fmt: skip
+def test_the_sitl_hold_step_flies_the_batch_loop_run_to_the_bit(world: str, controller: str
+                                                                ) -> None:  # fmt: skip
+    """The in-process robust loop (``simulate_world_runs``: hold (0, 0, 6 m) from eq. 3.17)
+    and the SITL's compiled Hold step in the same world with the same seed, closed loop:
+    the same truth and the same estimate at every step."""
+    from quadlink.control.hosmc import actuator_limited_gains
+    from quadlink.control.pid import CONTROLLER_NAMES
+    from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
+    from sitl.vehicle_world import VehicleWorld
+    from sitl.world import simulate_world_runs
+
+    n, seed = 6000, 21
+    w = worldlib.named_world(world)
+    run = simulate_world_runs(w, controller, np.array([seed]), duration_s=n * DT, record_run=0)
+    assert run.trajectory is not None
+    outer = OuterLoopGains()
+    autopilot = Autopilot(QUAD, actuator_limited_gains(QUAD), outer,
+                          controller=CONTROLLER_NAMES[controller])  # fmt: skip
+    plant = Quadrotor(QUAD, state=PAPER_INITIAL_STATE)
+    vworld = VehicleWorld(w, seed, QUAD, DT)
+    estimate = plant.state if vworld.ideal_sensors else vworld.estimate
+    z_ref = ZReference(6.0)
+    for k in range(n):
+        autopilot.world_hold_steps(plant, vworld, estimate, (0.0, 0.0), 0.0, z_ref,
+                                   outer.climb_speed_m_s, outer.descent_speed_m_s, DT, k, 1)
+        assert plant.state.tobytes() == run.trajectory.state[k].tobytes(), k
+        if not vworld.ideal_sensors:
+            assert estimate.tobytes() == run.trajectory.estimate[k].tobytes(), k
