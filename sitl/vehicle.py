@@ -631,6 +631,7 @@ class Vehicle:
         for mode in (modes.AUTO_TAKEOFF, modes.MANUAL):  # fused hold step, plain track
             scratch.request_mode(mode)
             scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
+        scratch._hold_in_the_air(2)  # Hold's fused steps (in a world: with the world)
         scratch.autopilot.tilt_for_acceleration(0.0, 0.0, 0.0)
 
     def take_lockstep_request_s(self) -> float:
