@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -38,21 +37,7 @@ from quadlink.control.pid import (
 from quadlink.frames import wrap_angle, wrap_angle_kernel
 from quadlink.jit import kernel
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, QuadParams, X, Y, Z
-from sitl.mixer import mix_kernel
 from sitl.plant import Quadrotor, mix_and_step
-from sitl.world.pack import WS_ROTOR
-from sitl.world.plant import world_plant_step
-from sitl.world.sensors import world_measure
-
-
-class VehicleWorldLike(Protocol):
-    """What ``world_hold_steps`` reads of ``sitl.vehicle_world.VehicleWorld``."""
-
-    ideal_sensors: bool
-    true_params: np.ndarray
-    params: np.ndarray
-    state: np.ndarray
-    rotor_command: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)
@@ -329,51 +314,6 @@ def pack_outer(outer: OuterLoopGains, params: QuadParams) -> np.ndarray:
                      g * math.tan(outer.max_tilt_rad)])  # fmt: skip
 
 
-@kernel
-def world_hold_steps_kernel(
-    state: np.ndarray, estimate: np.ndarray, sensors_on: bool, reference: np.ndarray,
-    integrals: np.ndarray, gains: np.ndarray, controls: np.ndarray, sigmas: np.ndarray,
-    out: np.ndarray, outer: np.ndarray, vel_integral: np.ndarray, controller: int,
-    pid_state: np.ndarray, pid_gains: np.ndarray, p_nominal: np.ndarray, p_true: np.ndarray,
-    w: np.ndarray, ws: np.ndarray, rotor_cmd: np.ndarray, speeds: np.ndarray,
-    work: np.ndarray, hold_x: float, hold_y: float, psi: float, z_m: float,
-    z_target_m: float, up_m_s: float, down_m_s: float, thrust_ff_n: float, dt_s: float,
-    step_count: int, integrator: int, literal: bool, saturate: bool, ground: bool,
-    n_steps: int,
-) -> tuple[int, float, float, float, bool, bool, float, float, float]:  # fmt: skip
-    """``hold_steps_kernel`` in a world, the vehicle's ``_world_step`` in Hold fused:
-    per step (time ``(step_count + i) dt``) ``world_measure`` into ``estimate`` when the
-    sensors are on (else ``estimate`` is ``state`` itself), ``hold_control_kernel`` on the
-    estimate, the nominal mixer, ``world_plant_step``; the motors' actual speeds into
-    ``speeds``. Stops after a step that ends on the ground. Returns what
-    ``hold_steps_kernel`` does, the velocity being the estimate's before the last step's
-    sample."""
-    vz = thrust = 0.0
-    feasible = True
-    on_ground = False
-    prev_vx, prev_vy, prev_vz = estimate[VX], estimate[VY], estimate[VZ]
-    done = 0
-    while done < n_steps:
-        t_s = (step_count + done) * dt_s
-        prev_vx, prev_vy, prev_vz = estimate[VX], estimate[VY], estimate[VZ]
-        if sensors_on:
-            world_measure(state, w, ws, t_s, dt_s, estimate)
-        z_m, vz, thrust = hold_control_kernel(
-            estimate, reference, integrals, gains, controls, sigmas, out, outer, vel_integral,
-            controller, pid_state, pid_gains, hold_x, hold_y, psi, z_m, z_target_m, up_m_s,
-            down_m_s, thrust_ff_n, dt_s,
-        )  # fmt: skip
-        feasible = mix_kernel(out, p_nominal, saturate, rotor_cmd)
-        on_ground = world_plant_step(state, rotor_cmd, p_true, w, ws, t_s, dt_s, integrator,
-                                     literal, ground, work)  # fmt: skip
-        for i in range(4):
-            speeds[i] = ws[WS_ROTOR + i]
-        done += 1
-        if on_ground:
-            break
-    return done, z_m, vz, thrust, feasible, on_ground, prev_vx, prev_vy, prev_vz
-
-
 class Autopilot:
     """Produces U1..U4 for each way the vehicle can be flown.
 
@@ -530,28 +470,12 @@ class Autopilot:
         )  # fmt: skip
         return done, feasible, [pvx, pvy, pvz]
 
-    def world_hold_steps(
-        self, plant: Quadrotor, world: VehicleWorldLike, estimate: np.ndarray,
-        hold_xy: tuple[float, float], psi_rad: float, z_ref: ZReference, up_m_s: float,
-        down_m_s: float, dt_s: float, step_count: int, n_steps: int,
-    ) -> tuple[int, bool, list[float]]:  # fmt: skip
-        """``hold_steps`` in a world (``world_hold_steps_kernel``): the controllers on
-        ``estimate``, the plant stepped through the world from step ``step_count`` on."""
-        hosmc = self.hosmc
-        options = plant.options
+    @property
+    def controls_out(self) -> np.ndarray:
+        """The U1..U4 array the kernels write (for callers fusing the loops in a kernel);
+        using it marks the loops as running."""
         self._stopped = False
-        (done, z_ref.z_m, z_ref.vz_m_s, self.thrust_n, feasible, plant.on_ground, pvx, pvy,
-         pvz) = world_hold_steps_kernel(
-            plant.state, estimate, not world.ideal_sensors, self.reference, hosmc.integrals,
-            hosmc.gain_matrix, hosmc.controls, hosmc.sigmas, self._controls, self.outer_array,
-            self.vel_integral, self.controller, self.pid_state, self.pid_gain_array,
-            plant.param_array, world.true_params, world.params, world.state,
-            world.rotor_command, plant.rotor_speeds_rad_s, plant.work, hold_xy[0], hold_xy[1],
-            psi_rad, z_ref.z_m, z_ref.target_m, up_m_s, down_m_s, hosmc.thrust_ff_n, dt_s,
-            step_count, plant.integrator_code, options.literal_equations,
-            options.rotor_saturation, options.ground_plane, n_steps,
-        )  # fmt: skip
-        return done, feasible, [pvx, pvy, pvz]
+        return self._controls
 
     def idle(self) -> np.ndarray:
         """Rotors spinning at idle on the ground, no torque; the loops forget their past."""

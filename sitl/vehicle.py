@@ -593,8 +593,8 @@ class Vehicle:
         """``n`` steps of ``step()`` in Hold in the air (see ``_quiet_steps``)."""
         up, down = self.params["MPC_TKO_SPEED"], self.config.outer.descent_speed_m_s
         if not self.world.calm:
-            done, self._feasible, velocity_before = self.autopilot.world_hold_steps(
-                self.plant, self.world, self.estimate, self._hold_xy, self._hold_psi,
+            done, self._feasible, velocity_before = self.world.hold_steps(
+                self.autopilot, self.plant, self.estimate, self._hold_xy, self._hold_psi,
                 self.z_ref, up, down, self.dt_s, self._step_count, n,
             )  # fmt: skip
         else:

@@ -26,9 +26,11 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
+from quadlink.jit import kernel
 from quadlink.mavlink.codec import mavlink2 as M
-from quadlink.model import QuadParams
+from quadlink.model import VX, VY, VZ, QuadParams
 from sitl import world as worldlib
+from sitl.autopilot import Autopilot, ZReference, hold_control_kernel
 from sitl.mixer import mix_kernel
 from sitl.plant import Quadrotor
 from sitl.world.pack import (
@@ -38,6 +40,8 @@ from sitl.world.pack import (
     WS_ROTOR,
     refresh_rotor_model,
 )  # fmt: skip
+from sitl.world.plant import world_plant_step
+from sitl.world.sensors import world_measure
 
 T = TypeVar("T")
 
@@ -100,6 +104,51 @@ def motor_failure_request(
     return M.MAV_RESULT_ACCEPTED, rotors, (0.0 if failure_type == FAILURE_TYPE_OFF else 1.0)
 
 
+@kernel
+def world_hold_steps_kernel(
+    state: np.ndarray, estimate: np.ndarray, sensors_on: bool, reference: np.ndarray,
+    integrals: np.ndarray, gains: np.ndarray, controls: np.ndarray, sigmas: np.ndarray,
+    out: np.ndarray, outer: np.ndarray, vel_integral: np.ndarray, controller: int,
+    pid_state: np.ndarray, pid_gains: np.ndarray, p_nominal: np.ndarray, p_true: np.ndarray,
+    w: np.ndarray, ws: np.ndarray, rotor_cmd: np.ndarray, speeds: np.ndarray,
+    work: np.ndarray, hold_x: float, hold_y: float, psi: float, z_m: float,
+    z_target_m: float, up_m_s: float, down_m_s: float, thrust_ff_n: float, dt_s: float,
+    step_count: int, integrator: int, literal: bool, saturate: bool, ground: bool,
+    n_steps: int,
+) -> tuple[int, float, float, float, bool, bool, float, float, float]:  # fmt: skip
+    """``hold_steps_kernel`` in a world, the vehicle's ``_world_step`` in Hold fused:
+    per step (time ``(step_count + i) dt``) ``world_measure`` into ``estimate`` when the
+    sensors are on (else ``estimate`` is ``state`` itself), ``hold_control_kernel`` on the
+    estimate, the nominal mixer, ``world_plant_step``; the motors' actual speeds into
+    ``speeds``. Stops after a step that ends on the ground. Returns what
+    ``hold_steps_kernel`` does, the velocity being the estimate's before the last step's
+    sample."""
+    vz = thrust = 0.0
+    feasible = True
+    on_ground = False
+    prev_vx, prev_vy, prev_vz = estimate[VX], estimate[VY], estimate[VZ]
+    done = 0
+    while done < n_steps:
+        t_s = (step_count + done) * dt_s
+        prev_vx, prev_vy, prev_vz = estimate[VX], estimate[VY], estimate[VZ]
+        if sensors_on:
+            world_measure(state, w, ws, t_s, dt_s, estimate)
+        z_m, vz, thrust = hold_control_kernel(
+            estimate, reference, integrals, gains, controls, sigmas, out, outer, vel_integral,
+            controller, pid_state, pid_gains, hold_x, hold_y, psi, z_m, z_target_m, up_m_s,
+            down_m_s, thrust_ff_n, dt_s,
+        )  # fmt: skip
+        feasible = mix_kernel(out, p_nominal, saturate, rotor_cmd)
+        on_ground = world_plant_step(state, rotor_cmd, p_true, w, ws, t_s, dt_s, integrator,
+                                     literal, ground, work)  # fmt: skip
+        for i in range(4):
+            speeds[i] = ws[WS_ROTOR + i]
+        done += 1
+        if on_ground:
+            break
+    return done, z_m, vz, thrust, feasible, on_ground, prev_vx, prev_vy, prev_vz
+
+
 class VehicleWorld:
     """One vehicle's world: packed parameters, evolving state, the estimate it measures.
 
@@ -153,6 +202,30 @@ class VehicleWorld:
             plant.work,
         ))  # fmt: skip
         plant.rotor_speeds_rad_s[:] = self.state[WS_ROTOR:WS_ROTOR + ROTOR_COUNT]
+
+    def hold_steps(
+        self, autopilot: Autopilot, plant: Quadrotor, estimate: np.ndarray,
+        hold_xy: tuple[float, float], psi_rad: float, z_ref: ZReference, up_m_s: float,
+        down_m_s: float, dt_s: float, step_count: int, n_steps: int,
+    ) -> tuple[int, bool, list[float]]:  # fmt: skip
+        """``Autopilot.hold_steps`` in this world (``world_hold_steps_kernel``): the
+        controllers on ``estimate``, the plant stepped through the world from step
+        ``step_count`` on. Returns (steps run, last U realisable, velocity before)."""
+        hosmc = autopilot.hosmc
+        options = plant.options
+        (done, z_ref.z_m, z_ref.vz_m_s, autopilot.thrust_n, feasible, plant.on_ground, pvx,
+         pvy, pvz) = world_hold_steps_kernel(
+            plant.state, estimate, not self.ideal_sensors, autopilot.reference,
+            hosmc.integrals, hosmc.gain_matrix, hosmc.controls, hosmc.sigmas,
+            autopilot.controls_out, autopilot.outer_array, autopilot.vel_integral,
+            autopilot.controller, autopilot.pid_state, autopilot.pid_gain_array,
+            plant.param_array, self.true_params, self.params, self.state, self.rotor_command,
+            plant.rotor_speeds_rad_s, plant.work, hold_xy[0], hold_xy[1], psi_rad, z_ref.z_m,
+            z_ref.target_m, up_m_s, down_m_s, hosmc.thrust_ff_n, dt_s, step_count,
+            plant.integrator_code, options.literal_equations, options.rotor_saturation,
+            options.ground_plane, n_steps,
+        )  # fmt: skip
+        return done, bool(feasible), [pvx, pvy, pvz]
 
     def set_motor_scale(self, rotors: tuple[int, ...], scale: float) -> None:
         """Injected failure from now on: the thrust and reaction torque of ``rotors``

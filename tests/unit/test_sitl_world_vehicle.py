@@ -364,8 +364,8 @@ def test_the_sitl_hold_step_flies_the_batch_loop_run_to_the_bit(world: str, cont
     estimate = plant.state if vworld.ideal_sensors else vworld.estimate
     z_ref = ZReference(6.0)
     for k in range(n):
-        autopilot.world_hold_steps(plant, vworld, estimate, (0.0, 0.0), 0.0, z_ref,
-                                   outer.climb_speed_m_s, outer.descent_speed_m_s, DT, k, 1)
+        vworld.hold_steps(autopilot, plant, estimate, (0.0, 0.0), 0.0, z_ref,
+                          outer.climb_speed_m_s, outer.descent_speed_m_s, DT, k, 1)
         assert plant.state.tobytes() == run.trajectory.state[k].tobytes(), k
         if not vworld.ideal_sensors:
             assert estimate.tobytes() == run.trajectory.estimate[k].tobytes(), k
