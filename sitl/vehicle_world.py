@@ -7,7 +7,9 @@ definition of each equation for the SITL and the batch loop. The plant steps wit
 world's true parameters; the controllers keep the nominal ``VehicleConfig.quad`` and see
 ``estimate``, never the truth, when the sensors are noisy. A calm world (the default) is
 not stepped at all: the vehicle then flies its fused calm kernels, bit for bit as before
-the world existed.
+the world existed. Hold in any other world runs fused here (``world_hold_steps_kernel``,
+kept out of ``sitl.autopilot`` so that the world's batch loop, which imports the
+autopilot's kernels, and the autopilot do not import each other).
 
 ``DelayLine`` is the pure FIFO of the telemetry latency: messages go in with the
 simulated time they were built, come out once the latency has passed. No clocks. (The
