@@ -12,7 +12,11 @@ import math
 
 import numpy as np
 import pytest
-from test_sitl_vehicle import Client
+
+try:  # main keeps the in-process GCS client in tests/vehicle_client.py
+    from vehicle_client import Client
+except ImportError:  # before that move: in the vehicle's own test module
+    from test_sitl_vehicle import Client
 
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import mavlink2 as M
