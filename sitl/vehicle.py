@@ -491,7 +491,7 @@ class Vehicle:
 
     @property
     def world_active(self) -> bool:
-        """The world is not calm: the plant steps through it, one step at a time."""
+        """The world is not calm: the plant steps through the world's kernels."""
         return not self.world.calm
 
     def step(self) -> None:
