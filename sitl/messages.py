@@ -16,12 +16,15 @@ import math
 from collections.abc import Callable
 from typing import Protocol
 
+import numpy as np
+
 from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, QuadParams, R, X, Y, Z
 from sitl.autopilot import Autopilot
 from sitl.plant import Quadrotor
+from sitl.vehicle_world import VehicleWorld
 
 M = mavlink2
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius; flat-earth offsets around home
@@ -102,6 +105,12 @@ class VehicleView(Protocol):
     def home_ned_m(self) -> tuple[float, float, float]: ...
     @property
     def accel_nwu_m_s2(self) -> tuple[float, float, float]: ...
+    @property
+    def estimate(self) -> np.ndarray:
+        """The state the telemetry reports: the world's estimate (the truth when the
+        sensors are ideal)."""
+    @property
+    def world(self) -> VehicleWorld: ...
     def prearm_failure(self) -> str | None: ...
 
 
@@ -147,19 +156,27 @@ class TelemetryBuilder:
         return int(round(self.v.now_s * 1e6))
 
     def attitude_ned(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[PHI]), float(-s[THETA]), wrap_angle(float(-s[PSI]))
 
     def body_rates_frd(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[P]), float(-s[Q]), float(-s[R])
 
+    def _gyro_frd(self) -> tuple[float, float, float]:
+        """What the gyro says: the body rates, or with noisy sensors its last raw sample."""
+        world = self.v.world
+        if world.ideal_sensors:
+            return self.body_rates_frd()
+        g = world.imu_samples[0]
+        return float(g[0]), float(-g[1]), float(-g[2])
+
     def position_ned(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[X]), float(-s[Y]), float(-s[Z])
 
     def velocity_ned(self) -> tuple[float, float, float]:
-        s = self.v.plant.state
+        s = self.v.estimate
         return float(s[VX]), float(-s[VY]), float(-s[VZ])
 
     def _latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
@@ -275,7 +292,7 @@ class TelemetryBuilder:
 
     def _msg_highres_imu(self) -> MavlinkMessage:
         """Specific force and rates in body FRD (≈ [0, 0, -g] at rest), field, baro."""
-        s = self.v.plant.state
+        s = self.v.estimate
         g = self.v.config.quad.gravity_m_s2
         ax, ay, az = self.v.accel_nwu_m_s2
         f_world = (ax, ay, az + g)  # NWU: specific force = a - g_vec, g_vec = (0, 0, -g)
@@ -283,7 +300,7 @@ class TelemetryBuilder:
         fb = _world_to_body(f_world, phi, theta, psi)  # FLU
         mag_nwu = (MAG_FIELD_NED_GAUSS[0], -MAG_FIELD_NED_GAUSS[1], -MAG_FIELD_NED_GAUSS[2])
         mb = _world_to_body(mag_nwu, phi, theta, psi)
-        p, q, r = self.body_rates_frd()
+        p, q, r = self._gyro_frd()
         alt = self.v.config.home_alt_m + float(s[Z])
         pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
         return M.MAVLink_highres_imu_message(
@@ -336,7 +353,7 @@ class TelemetryBuilder:
         3.15) of the inner loop, paper frame, as NAMED_VALUE_FLOAT (the GCS plots them)."""
         channel = self._sigma_turn
         self._sigma_turn = (channel + 1) % len(SLIDING_VARIABLE_NAMES)
-        sigma = float(self.v.autopilot.hosmc.sigmas[channel])
+        sigma = float(self.v.autopilot.sigmas[channel])
         return M.MAVLink_named_value_float_message(
             self.time_boot_ms, SLIDING_VARIABLE_NAMES[channel], sigma
         )
