@@ -476,6 +476,9 @@ def test_keys_disarm_mode_hold_tabs_and_quit(fast_rig: Rig) -> None:
             for key, tab in (("2", "plots"), ("3", "link"), ("4", "msgs"), ("1", "dash")):
                 await press(pilot, key)
                 await until(pilot, lambda t=tab: tabs.active == t, 5, f"tab {tab}")
+                # the switch posts messages of its own (tabs, content switcher): let them
+                # land before the next key, as a person's next key stroke would
+                await pilot.pause()  # type: ignore[attr-defined]
             await press(pilot, "a", "y")
             await until(pilot, lambda: app.current_vehicle().armed, 5, "armed")
             await press(pilot, "d")
