@@ -4,6 +4,9 @@ returns (``quadlink.apps.bench``, ``gcs.bench``)."""
 from __future__ import annotations
 
 import math
+import statistics
+import time
+from collections.abc import Callable
 from typing import Any
 
 Figure = dict[str, Any]
@@ -16,3 +19,14 @@ def figure(value: float, unit: str, baseline: float, note: str) -> Figure:
     there is no finite, non-zero baseline."""
     ratio = value / baseline if baseline and math.isfinite(baseline) else math.nan
     return {"value": value, "unit": unit, "baseline": baseline, "ratio": ratio, "note": note}
+
+
+def median_time(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall seconds of ``repeats`` calls of ``fn`` (the median: one stall of a
+    shared machine must not move a figure)."""
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - started)
+    return statistics.median(times)

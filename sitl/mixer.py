@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from quadlink.jit import kernel
+from quadlink.jit import inline_kernel, kernel
 from quadlink.model import PARAM_ARM, PARAM_B, PARAM_D, PARAM_WMAX, QuadParams
 
 #: Relative slack before a clamped rotor counts as infeasible (float round-off only).
@@ -83,11 +83,20 @@ def rotor_controls(speeds: np.ndarray, p: np.ndarray) -> tuple[float, float, flo
 
     A negative speed is a reversed rotor: its thrust is b w|w|, negative.
     """
+    return scaled_rotor_controls(speeds, p, 1.0, 1.0, 1.0, 1.0)
+
+
+@inline_kernel
+def scaled_rotor_controls(
+    speeds: np.ndarray, p: np.ndarray, k1: float, k2: float, k3: float, k4: float
+) -> tuple[float, float, float, float, float]:
+    """``rotor_controls`` with rotor i's thrust and reaction torque scaled by k_i (a weak
+    or failed motor, ``sitl.world``); 1.0 is the nominal rotor, to the bit (x * 1.0 = x)."""
     b = p[PARAM_B]
-    s1 = speeds[0] * abs(speeds[0])
-    s2 = speeds[1] * abs(speeds[1])
-    s3 = speeds[2] * abs(speeds[2])
-    s4 = speeds[3] * abs(speeds[3])
+    s1 = k1 * speeds[0] * abs(speeds[0])
+    s2 = k2 * speeds[1] * abs(speeds[1])
+    s3 = k3 * speeds[2] * abs(speeds[2])
+    s4 = k4 * speeds[3] * abs(speeds[3])
     return (
         b * (s1 + s2 + s3 + s4),
         p[PARAM_ARM] * b * (s4 - s2),

@@ -14,7 +14,6 @@ import os
 import re
 import select
 import socket
-import statistics
 import subprocess
 import sys
 import time
@@ -25,18 +24,9 @@ from typing import Any
 
 from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.io.process import free_udp_port
-from quadlink.measure import Figure, figure
+from quadlink.measure import Figure, figure, median_time
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _median_time(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - started)
-    return statistics.median(times)
 
 
 # --- 1. in-process closed loop ------------------------------------------------------
@@ -100,7 +90,7 @@ def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
 
     steps = 20_000 if quick else 150_000
     baseline_steps = 5_000 if quick else 30_000
-    py_s = _median_time(lambda: pure_python_closed_loop(baseline_steps), repeats)
+    py_s = median_time(lambda: pure_python_closed_loop(baseline_steps), repeats)
     py_rate = baseline_steps / py_s
     out: dict[str, Figure] = {}
     for integrator in ("euler", "rk4"):
@@ -111,7 +101,7 @@ def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
         def run(v: PaperVariant = variant) -> None:
             run_variant(v, duration_s=steps / 1000.0)
 
-        wall = _median_time(run, repeats)
+        wall = median_time(run, repeats)
         rate = steps / wall
         out[f"closed_loop_{integrator}_steps_per_s"] = figure(
             rate, "steps/s", py_rate, "plant + HOSMC at 1 kHz vs a pure-Python loop (Euler)"
@@ -146,7 +136,7 @@ def bench_batch(quick: bool, repeats: int) -> dict[str, Figure]:
                            n_steps=k)  # fmt: skip
 
         run(2)
-        rate = n * steps / _median_time(run, repeats)
+        rate = n * steps / median_time(run, repeats)
         if n == 1:
             single_rate = rate
         target = 10e6 if n == 10_000 else single_rate
@@ -194,10 +184,10 @@ def _codec_times(codec_type: Any, dialect: Any, msg: Any, n: int, repeats: int
     parser = dialect.MAVLink(None)
     frame = codec.encode(msg)
     return (
-        _median_time(lambda: [codec.encode(msg) for _ in range(n)], repeats) / n,
-        _median_time(lambda: [msg.pack(raw) for _ in range(n)], repeats) / n,
-        _median_time(lambda: [codec.decode(frame) for _ in range(n)], repeats) / n,
-        _median_time(lambda: [parser.parse_buffer(frame) for _ in range(n)], repeats) / n,
+        median_time(lambda: [codec.encode(msg) for _ in range(n)], repeats) / n,
+        median_time(lambda: [msg.pack(raw) for _ in range(n)], repeats) / n,
+        median_time(lambda: [codec.decode(frame) for _ in range(n)], repeats) / n,
+        median_time(lambda: [parser.parse_buffer(frame) for _ in range(n)], repeats) / n,
     )
 
 

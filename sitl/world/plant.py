@@ -15,9 +15,9 @@ import math
 import numpy as np
 
 from quadlink.jit import inline_kernel
-from quadlink.model import PARAM_ARM, PARAM_B, PARAM_D, VX, VY, VZ
+from quadlink.model import VX, VY, VZ
 from sitl.dynamics import advance
-from sitl.mixer import rotor_controls
+from sitl.mixer import rotor_controls, scaled_rotor_controls
 from sitl.world.pack import (
     W_FAULT_ROTOR,
     W_FAULT_SCALE,
@@ -112,18 +112,8 @@ def world_rotor_controls(speeds: np.ndarray, p: np.ndarray, w: np.ndarray, t_s: 
     (``sitl.mixer.rotor_controls``) when no rotor is scaled."""
     if w[W_ROTOR_MODEL] == 0.0:
         return rotor_controls(speeds, p)
-    b = p[PARAM_B]
-    s1 = rotor_scale(w, 0, t_s) * speeds[0] * abs(speeds[0])
-    s2 = rotor_scale(w, 1, t_s) * speeds[1] * abs(speeds[1])
-    s3 = rotor_scale(w, 2, t_s) * speeds[2] * abs(speeds[2])
-    s4 = rotor_scale(w, 3, t_s) * speeds[3] * abs(speeds[3])
-    return (
-        b * (s1 + s2 + s3 + s4),
-        p[PARAM_ARM] * b * (s4 - s2),
-        p[PARAM_ARM] * b * (s3 - s1),
-        p[PARAM_D] * (s1 - s2 + s3 - s4),
-        speeds[0] - speeds[1] + speeds[2] - speeds[3],
-    )
+    return scaled_rotor_controls(speeds, p, rotor_scale(w, 0, t_s), rotor_scale(w, 1, t_s),
+                                 rotor_scale(w, 2, t_s), rotor_scale(w, 3, t_s))  # fmt: skip
 
 
 @inline_kernel

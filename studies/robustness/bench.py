@@ -14,26 +14,16 @@ timing (warm-up runs not counted).
 from __future__ import annotations
 
 import statistics
-import time
 from collections.abc import Callable
 from functools import partial
 from typing import Any
 
 import numpy as np
 
-from quadlink.measure import Figure, figure
+from quadlink.measure import Figure, figure, median_time
 
 #: Issue 13: "the world may cost at most 3x" the calm batch.
 MAX_SLOWDOWN = 3.0
-
-
-def _median_time(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - started)
-    return statistics.median(times)
 
 
 def bench_robustness(quick: bool) -> dict[str, Figure]:
@@ -73,7 +63,7 @@ def bench_robustness(quick: bool) -> dict[str, Figure]:
     jobs.update({key: partial(world_loop, w, c) for key, (w, c) in cases.items()})
     for _ in range(repeats):
         for key, job in jobs.items():
-            times[key].append(_median_time(job, 1))
+            times[key].append(median_time(job, 1))
     seconds = {key: statistics.median(t) for key, t in times.items()}
     calm_s = seconds["calm"]
     steps = runs * n_steps

@@ -61,6 +61,21 @@ def _start(marker: str, *args: str) -> subprocess.Popen[str]:
                             env=dict(os.environ, PYTHONUNBUFFERED="1", **{key: value}))  # fmt: skip
 
 
+def _until_flying(proc: subprocess.Popen[str]) -> str:
+    """The demo's output up to its first offboard flight (its line on stdout)."""
+    assert proc.stdout is not None
+    deadline = time.monotonic() + 90
+    seen = ""
+    while "OFFBOARD: flying paper" not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
+        if ready:
+            line = proc.stdout.readline()
+            assert line, "demo exited before flying"
+            seen += line
+    assert "OFFBOARD: flying paper" in seen, seen
+    return seen
+
+
 def test_headless_demo_passes_and_leaves_log_plots_summary(demo) -> None:  # type: ignore[no-untyped-def]
     marker, out, started = demo
     proc = _start(marker, "--headless", "--out", str(out))
@@ -89,16 +104,7 @@ def test_ctrl_c_stops_everything(demo) -> None:  # type: ignore[no-untyped-def]
     marker, out, started = demo
     proc = _start(marker, "--headless", "--out", str(out))
     started.append(proc)
-    assert proc.stdout is not None
-    deadline = time.monotonic() + 90
-    seen = ""
-    while "OFFBOARD: flying paper" not in seen and time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
-        if ready:
-            line = proc.stdout.readline()
-            assert line, "demo exited before flying"
-            seen += line
-    assert "OFFBOARD: flying paper" in seen, seen
+    _until_flying(proc)
     assert len(_marked(marker)) >= 3  # the demo, the SITL, the offboard flight
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=30)
@@ -114,15 +120,7 @@ def test_a_demo_that_dies_takes_its_children_with_it(demo, sig: signal.Signals) 
     marker, out, started = demo
     proc = _start(marker, "--headless", "--out", str(out))
     started.append(proc)
-    assert proc.stdout is not None
-    deadline = time.monotonic() + 90
-    seen = ""
-    while "OFFBOARD: flying paper" not in seen and time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
-        if ready:
-            line = proc.stdout.readline()
-            assert line, "demo exited before flying"
-            seen += line
+    seen = _until_flying(proc)
     assert len(_marked(marker)) >= 3, seen  # the demo, the SITL, the offboard flight
     proc.send_signal(sig)
     proc.communicate(timeout=30)
