@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.app import GcsConfig, make_app
-from quadlink.io.process import free_udp_port
+from quadlink.io.process import die_with_parent, free_udp_port
 from quadlink.measure import Figure, figure
 
 REPO = Path(__file__).resolve().parent.parent
@@ -79,7 +79,8 @@ def _loadgen(port: int, rate_hz: float, duration_s: float) -> subprocess.Popen[s
     proc = subprocess.Popen([sys.executable, "-m", "gcs.loadgen", "--to",
                              f"udpout:127.0.0.1:{port}", "--rate-hz", str(rate_hz),
                              "--duration-s", str(duration_s)],
-                            cwd=REPO, stdout=subprocess.PIPE, text=True)  # fmt: skip
+                            cwd=REPO, stdout=subprocess.PIPE, text=True,
+                            preexec_fn=die_with_parent)  # fmt: skip
     assert proc.stdout is not None
     if not proc.stdout.readline().startswith("READY"):
         proc.kill()

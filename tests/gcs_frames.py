@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MAVLINK20", "1")
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from quadlink.mavlink.dialect import mavlink2
 
 
 def _codec(sysid: int = 1, compid: int = 1) -> mavlink2.MAVLink:

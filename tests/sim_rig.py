@@ -13,20 +13,15 @@ the control loop, not the host's scheduler.
 
 from __future__ import annotations
 
-import os
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
 
-os.environ.setdefault("MAVLINK20", "1")
-
-from collections import deque  # noqa: E402
-from collections.abc import Callable, Iterable  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-from typing import Any  # noqa: E402
-
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from quadlink.io.faults import FaultyChannel, LinkFaults  # noqa: E402
-from quadlink.mavlink.codec import MavlinkCodec, decode_single_frame  # noqa: E402
-from sitl.vehicle import Vehicle, VehicleConfig  # noqa: E402
+from quadlink.io.faults import FaultyChannel, LinkFaults
+from quadlink.mavlink.codec import MavlinkCodec, decode_whole_frames
+from quadlink.mavlink.dialect import mavlink2
+from sitl.vehicle import Vehicle, VehicleConfig
 
 #: Parameters every rig vehicle starts with (as the process tests pass --param): no
 #: auto-disarm before the program arms it.
@@ -173,8 +168,8 @@ class SimLink:
                     observer.messages.append((now, out.message))
         mav = self.mav
         for data in self.down.pop_due(now):
-            single = decode_single_frame(mav, data) if mav.buf_len() == 0 else None
-            for message in [single] if single is not None else (mav.parse_buffer(data) or []):
+            whole = decode_whole_frames(mav, data) if mav.buf_len() == 0 else None
+            for message in whole if whole is not None else (mav.parse_buffer(data) or []):
                 if message.get_type() != "BAD_DATA":
                     self._pending.append(message)
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from quadlink.cliutil import ArgumentParser, run_main
-from quadlink.io.process import free_udp_port
+from quadlink.io.process import die_with_parent, free_udp_port
 from quadlink.measure import Figure, figure, median_time
 
 REPO = Path(__file__).resolve().parents[2]
@@ -196,7 +196,8 @@ def _codec_times(codec_type: Any, dialect: Any, msg: Any, n: int, repeats: int
 
 def _start(args: list[str]) -> tuple[subprocess.Popen[str], str]:
     proc = subprocess.Popen([sys.executable, "-m", "quadlink.cli", *args], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=die_with_parent)  # fmt: skip
     assert proc.stdout is not None
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
@@ -348,7 +349,8 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
         port_file = os.path.join(tmp, "port")
         child = subprocess.Popen([sys.executable, "-c",
                                   f"from quadlink.apps.bench import _pingpong_server; "
-                                  f"_pingpong_server({port_file!r})"], cwd=REPO)  # fmt: skip
+                                  f"_pingpong_server({port_file!r})"], cwd=REPO,
+                                 preexec_fn=die_with_parent)  # fmt: skip
         try:
             deadline = time.monotonic() + 30
             while not os.path.exists(port_file) or not Path(port_file).read_text():

@@ -8,49 +8,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from offboard_plant import PHYSICS_DT, STEPS_PER_SETPOINT, fly
 
-from quadlink.control.hosmc import PAPER_GAINS, Hosmc
-from quadlink.frames import euler_ned_to_nwu, euler_nwu_to_ned, vector_nwu_to_ned
-from quadlink.model import PAPER_PARAMS, PHI, PSI, THETA, initial_state
+from quadlink.frames import euler_nwu_to_ned, vector_nwu_to_ned
+from quadlink.model import PAPER_PARAMS, PHI, PSI, THETA
 from quadlink.offboard import scenarios
 from quadlink.offboard.controller import Estimate, OffboardController, VehicleModel
-from sitl.plant import Quadrotor
-
-PHYSICS_DT = 0.001
-STEPS_PER_SETPOINT = 10  # 100 Hz setpoints over 1 kHz physics, as over MAVLink
-
-
-def _estimate(state: np.ndarray) -> Estimate:
-    n, e, d = vector_nwu_to_ned(state[0], state[2], state[4])
-    vn, ve, vd = vector_nwu_to_ned(state[1], state[3], state[5])
-    roll, pitch, yaw = euler_nwu_to_ned(state[PHI], state[THETA], state[PSI])
-    return Estimate(n, e, d, vn, ve, vd, roll, pitch, yaw)
-
-
-def _fly(scenario: scenarios.Scenario, seconds: float, ctrl: OffboardController,
-         start: tuple[float, ...] | None = None) -> list[np.ndarray]:  # fmt: skip
-    """What the SITL does in OFFBOARD: the inner HOSMC tracks the attitude setpoint and
-    the normalised thrust sets U1."""
-    quad = Quadrotor(state=initial_state(start))
-    inner = Hosmc(PAPER_GAINS)
-    reference = np.zeros(12)
-    trace = []
-    dt = PHYSICS_DT * STEPS_PER_SETPOINT
-    for k in range(int(seconds / dt)):
-        sp = ctrl.update(_estimate(quad.state), scenario.target(k * dt), dt)
-        reference[PHI], reference[THETA], reference[PSI] = euler_ned_to_nwu(
-            sp.roll_rad, sp.pitch_rad, sp.yaw_rad
-        )
-        for _ in range(STEPS_PER_SETPOINT):
-            controls = inner.update(quad.state, reference, PHYSICS_DT)
-            controls[0] = sp.thrust_norm * PAPER_PARAMS.max_thrust_n
-            quad.apply_controls(controls, PHYSICS_DT)
-        trace.append(quad.state.copy())
-    return trace
 
 
 def test_hover_takes_off_and_holds_altitude() -> None:
-    trace = _fly(scenarios.hover(2.5), 30.0, OffboardController())
+    trace = fly(scenarios.hover(2.5), 30.0, OffboardController())[0]
     heights = np.array([s[4] for s in trace])
     settled = heights[len(heights) // 3 :]
     assert np.all(np.abs(settled - 2.5) < 0.05)
@@ -62,7 +29,7 @@ def test_moves_to_a_waypoint_and_turns_to_its_heading(tmp_path: Path) -> None:
     path.write_text(json.dumps([{"north_m": 3.0, "east_m": -2.0, "altitude_m": 3.0,
                                  "yaw_deg": 90.0, "hold_s": 10.0}]))  # fmt: skip
     scenario = scenarios.waypoints(scenarios.load_waypoints(path))
-    trace = _fly(scenario, 18.0, OffboardController(), start=(0, 0, 0, 0, 3.0) + (0,) * 7)
+    trace = fly(scenario, 18.0, OffboardController(), start=(0, 0, 0, 0, 3.0) + (0,) * 7)[0]
     end = trace[-1]
     north, east, down = vector_nwu_to_ned(end[0], end[2], end[4])
     assert (north, east, -down) == pytest.approx((3.0, -2.0, 3.0), abs=0.1)
@@ -117,7 +84,7 @@ def test_sampled_z_loop_holds_hover_thrust_without_chattering() -> None:
         return sp
 
     ctrl.update = recording  # type: ignore[method-assign]
-    _fly(scenarios.hover(2.5), 15.0, ctrl)
+    fly(scenarios.hover(2.5), 15.0, ctrl)
     settled = np.asarray(thrusts[-500:])
     hover = PAPER_PARAMS.hover_thrust_n / PAPER_PARAMS.max_thrust_n
     assert np.all(np.abs(settled - hover) < 0.01)

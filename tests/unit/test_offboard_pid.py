@@ -5,53 +5,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from offboard_plant import fly
 
-from quadlink.control.hosmc import PAPER_GAINS, Hosmc
 from quadlink.control.pid import S_Z_INT
-from quadlink.frames import euler_ned_to_nwu, euler_nwu_to_ned, vector_nwu_to_ned
-from quadlink.model import PAPER_PARAMS, PHI, PSI, THETA, Z, initial_state
+from quadlink.model import PAPER_PARAMS, Z
 from quadlink.offboard import cli, scenarios
 from quadlink.offboard.controller import Estimate, OffboardController, VehicleModel
-from sitl.plant import Quadrotor
-
-PHYSICS_DT = 0.001
-STEPS_PER_SETPOINT = 10  # 100 Hz setpoints over 1 kHz physics, as over MAVLink
-
-
-def _estimate(state: np.ndarray) -> Estimate:
-    n, e, d = vector_nwu_to_ned(state[0], state[2], state[4])
-    vn, ve, vd = vector_nwu_to_ned(state[1], state[3], state[5])
-    roll, pitch, yaw = euler_nwu_to_ned(state[PHI], state[THETA], state[PSI])
-    return Estimate(n, e, d, vn, ve, vd, roll, pitch, yaw)
-
-
-def _fly(scenario: scenarios.Scenario, seconds: float, ctrl: OffboardController
-         ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """As the SITL flies OFFBOARD: its inner loop tracks the attitude setpoint and the
-    normalised thrust times the vehicle's maximum thrust is U1. Returns (states, thrusts)."""
-    quad = Quadrotor(state=initial_state())
-    inner = Hosmc(PAPER_GAINS)
-    reference = np.zeros(12)
-    states, thrusts = [], []
-    dt = PHYSICS_DT * STEPS_PER_SETPOINT
-    for k in range(int(round(seconds / dt))):
-        sp = ctrl.update(_estimate(quad.state), scenario.target(k * dt), dt)
-        reference[PHI], reference[THETA], reference[PSI] = euler_ned_to_nwu(
-            sp.roll_rad, sp.pitch_rad, sp.yaw_rad
-        )
-        for _ in range(STEPS_PER_SETPOINT):
-            controls = inner.update(quad.state, reference, PHYSICS_DT)
-            controls[0] = sp.thrust_norm * PAPER_PARAMS.max_thrust_n
-            quad.apply_controls(controls, PHYSICS_DT)
-        states.append(quad.state.copy())
-        thrusts.append(sp.thrust_norm)
-    return np.array(states), np.array(thrusts)
 
 
 def test_pid_takes_off_and_holds_altitude_at_hover_thrust() -> None:
     # PX4's vertical loop: slowest linear pole -0.53 /s (tests/unit/test_pid.py), so a
     # 2.5 m climb is within 2 cm well before 20 s; at rest the thrust is m g / T_max.
-    states, thrusts = _fly(scenarios.hover(2.5), 30.0, OffboardController(controller="pid"))
+    states, thrusts = fly(scenarios.hover(2.5), 30.0, OffboardController(controller="pid"))
     settled = states[2000:]  # from 20 s
     assert np.max(np.abs(settled[:, Z] - 2.5)) < 0.02
     hover = PAPER_PARAMS.hover_thrust_n / PAPER_PARAMS.max_thrust_n
@@ -63,7 +28,7 @@ def test_pid_absorbs_a_wrong_mass_in_its_integrator() -> None:
     # The program believes 0.4 kg; the vehicle is 0.5 kg. MPC_THR_HOVER is then 0.8 of
     # the truth and, at rest, T_h_est (g + I_z) / g = T_h_true gives I_z = g / 4.
     ctrl = OffboardController(VehicleModel(mass_kg=0.4), controller="pid")
-    states, _ = _fly(scenarios.hover(2.5), 40.0, ctrl)
+    states, _ = fly(scenarios.hover(2.5), 40.0, ctrl)
     assert abs(states[-1, Z] - 2.5) < 0.02
     assert ctrl.pid_state[S_Z_INT] == pytest.approx(PAPER_PARAMS.gravity_m_s2 * 0.25, rel=0.01)
 
@@ -71,7 +36,7 @@ def test_pid_absorbs_a_wrong_mass_in_its_integrator() -> None:
 def test_pid_follows_an_altitude_step_without_exceeding_px4_climb_limit() -> None:
     # The step scenario: 2.5 m, then 4 m at 10 s. Climb rate <= P_z x 1.5 m = 1.5 m/s
     # (below MPC_Z_VEL_MAX_UP) plus what the velocity loop's lag adds.
-    states, _ = _fly(scenarios.step(), 20.0, OffboardController(controller="pid"))
+    states, _ = fly(scenarios.step(), 20.0, OffboardController(controller="pid"))
     assert abs(states[-1, Z] - 4.0) < 0.02
     assert np.max(states[1000:, Z + 1]) < 1.5 * 1.1
 
