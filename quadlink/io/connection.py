@@ -12,6 +12,7 @@ import contextlib
 import os
 import select
 import socket
+import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -20,6 +21,8 @@ from typing import Any
 
 from quadlink.mavlink.codec import decode_whole_frames
 from quadlink.mavlink.dialect import mavlink2, mavutil
+from quadlink.mavlink.fastpack import FramePacker
+from quadlink.mavlink.fastunpack import FrameUnpacker
 from quadlink.mavlink.endpoints import Endpoint
 from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed
 from quadlink.mavlink.tlog import TlogWriter
@@ -91,6 +94,30 @@ class MavConnection:
                 self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
         """UDP: read whole datagrams off the socket ourselves (see ``_recv_datagram``)."""
         self._pending: deque[mavlink2.MAVLink_message] = deque()
+        self._unpacker = FrameUnpacker(mavlink2)
+        self._packer = FramePacker(mavlink2)
+        self._pymavlink_send = self.mav.send
+        dialect = sys.modules[type(self.mav).__module__]
+        self._v2 = float(getattr(dialect, "WIRE_PROTOCOL_VERSION", "1.0")) == 2.0
+        self.mav.send = self._send_fast  # type: ignore[method-assign]
+
+    def _send_fast(self, mavmsg: mavlink2.MAVLink_message, force_mavlink1: bool = False) -> None:
+        """``MAVLink.send`` with the frame built by ``FramePacker`` (the same bytes, in half
+        the time) when it can: unsigned MAVLink 2. Every ``mav.*_send`` comes here."""
+        mav = self.mav
+        buf = None
+        if self._v2 and not force_mavlink1 and not mav.signing.sign_outgoing:
+            buf = self._packer.frame(mavmsg, mav)
+        if buf is None:
+            self._pymavlink_send(mavmsg, force_mavlink1=force_mavlink1)
+            return
+        mav.file.write(buf)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+        if mav.send_callback is not None and mav.send_callback_args is not None and (
+                mav.send_callback_kwargs is not None):  # fmt: skip
+            mav.send_callback(mavmsg, *mav.send_callback_args, **mav.send_callback_kwargs)
 
     def enable_signing(self, key: SigningKey, *, link_id: int = 0) -> None:
         """Sign from now on and accept only signed frames (PX4's unsigned allowlist aside);
@@ -157,7 +184,7 @@ class MavConnection:
         if conn.first_byte:
             conn.auto_mavlink_version(data)
         mav = conn.mav
-        whole = decode_whole_frames(mav, data) if mav.buf_len() == 0 else None
+        whole = decode_whole_frames(mav, data, self._unpacker) if mav.buf_len() == 0 else None
         messages = whole if whole is not None else (mav.parse_buffer(data) or [])
         for msg in messages:
             conn.post_message(msg)

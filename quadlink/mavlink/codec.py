@@ -15,6 +15,7 @@ from typing import Any
 from quadlink.mavlink.dialect import MavlinkMessage as MavlinkMessage  # re-exported
 from quadlink.mavlink.dialect import mavlink2 as mavlink2  # re-exported
 from quadlink.mavlink.fastpack import FramePacker
+from quadlink.mavlink.fastunpack import FrameUnpacker
 from quadlink.mavlink.signing import SigningSession
 
 #: Distinct drop reasons kept in ``CodecCounters.reasons`` (the rest count as "other").
@@ -56,7 +57,9 @@ def decode_single_frame(mav: mavlink2.MAVLink, datagram: bytes) -> MavlinkMessag
     return msg
 
 
-def decode_whole_frames(mav: mavlink2.MAVLink, datagram: bytes) -> list[MavlinkMessage] | None:
+def decode_whole_frames(
+    mav: mavlink2.MAVLink, datagram: bytes, unpacker: FrameUnpacker | None = None
+) -> list[MavlinkMessage] | None:
     """The messages of a datagram that is one or more whole unsigned MAVLink 2 frames back
     to back (what a packing sender such as ``quadlink sitl`` sends), else None.
 
@@ -64,7 +67,8 @@ def decode_whole_frames(mav: mavlink2.MAVLink, datagram: bytes) -> list[MavlinkM
     datagram is cut at the frame boundaries and every frame decoded in one ``mav.decode``
     call. None, as there, means "not that simple case" (a bad CRC, a signed or partial
     frame, garbage, an unknown id): the caller parses the whole datagram the general way,
-    and nothing has been counted yet.
+    and nothing has been counted yet. ``unpacker`` (the caller's, one per parser): decode
+    each frame with it, and with ``mav.decode`` only where it declines.
     """
     if mav.signing.secret_key is not None or mav.callback is not None:
         return None
@@ -76,10 +80,13 @@ def decode_whole_frames(mav: mavlink2.MAVLink, datagram: bytes) -> list[MavlinkM
         end = i + datagram[i + 1] + _V2_OVERHEAD
         if end > n:
             return None
-        try:
-            msg = mav.decode(bytearray(datagram[i:end]))
-        except Exception:  # noqa: BLE001 - MAVError, struct.error: leave it to the full parser
-            return None
+        frame = datagram[i:end]
+        msg = None if unpacker is None else unpacker.decode(mav, frame)
+        if msg is None:
+            try:
+                msg = mav.decode(bytearray(frame))
+            except Exception:  # noqa: BLE001 - MAVError, struct.error: for the full parser
+                return None
         if msg.get_type().startswith("UNKNOWN_"):
             return None
         out.append(msg)
@@ -160,6 +167,7 @@ class MavlinkCodec:
         self._mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._mav.robust_parsing = True
         self._packer = FramePacker(mavlink2)
+        self._unpacker = FrameUnpacker(mavlink2)
         self.accept_mavlink1 = accept_mavlink1
         self.counters = CodecCounters()
         self.signing: SigningSession | None = None
@@ -209,7 +217,7 @@ class MavlinkCodec:
         c.datagrams += 1
         mav = self._mav
         out: list[MavlinkMessage] = []
-        whole = decode_whole_frames(mav, datagram)
+        whole = decode_whole_frames(mav, datagram, self._unpacker)
         if whole is not None:
             c.messages += len(whole)
             return whole
