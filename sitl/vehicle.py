@@ -51,6 +51,7 @@ from sitl.messages import TelemetryBuilder
 from sitl.parameters import INT32, ParameterTable, ParamSpec, gain_param_names
 from sitl.plant import ModelOptions, Quadrotor
 from sitl.telemetry import DEFAULT_RATES_HZ, DUE_TOLERANCE_S, StreamScheduler
+from sitl.offboard_steps import track_steps
 from sitl.vehicle_world import DelayLine, VehicleWorld, motor_failure_request
 
 M = mavlink2
@@ -491,6 +492,8 @@ class Vehicle:
             n = self._quiet_steps(t_s)
             if n <= 1:
                 self.step()
+            elif self.mode is modes.OFFBOARD:
+                self._offboard_in_the_air(n)
             elif self.armed:
                 self._hold_in_the_air(n)
             else:
@@ -575,7 +578,11 @@ class Vehicle:
         1 everywhere else."""
         plant = self.plant
         world_on = not self.world.calm
-        if self.armed:
+        if self.armed and self.mode is modes.OFFBOARD:
+            if (world_on or self.held or self.landed or plant.on_ground
+                    or self._offboard_angles() is None):  # fmt: skip
+                return 1
+        elif self.armed:
             if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
                 return 1
         elif world_on:
@@ -591,6 +598,13 @@ class Vehicle:
         n = 1
         while (count + n) * dt < earliest and (count + n) * dt + 0.5 * dt <= t_s:
             n += 1
+        if self.armed and self.mode is modes.OFFBOARD and n > 1:
+            # The timers must have nothing to do before the last step: the GCS and
+            # offboard-loss deadlines stay ahead of it (both only ever come closer).
+            end = (count + n) * dt
+            if end > self._gcs_deadline_s or (
+                    end - self.last_offboard_setpoint_s > self.params["COM_OF_LOSS_T"]):  # fmt: skip
+                return 1
         return n
 
     def _rest(self, n: int) -> None:
@@ -614,6 +628,31 @@ class Vehicle:
             done, self._feasible, velocity_before = self.autopilot.hold_steps(
                 self.plant, self._hold_xy, self._hold_psi, self.z_ref, up, down, self.dt_s, n
             )
+        self._finish_steps(done, velocity_before)
+
+    def _offboard_angles(self) -> tuple[float, float, float] | None:
+        """The attitude OFFBOARD flies when it is a fixed one for every step (an attitude
+        setpoint with angles, flown last); None otherwise (position, rates only)."""
+        att = self.offboard_attitude
+        if att is None or att.angles_rad is None or (
+                self.offboard_position is not None and self._offboard_kind == "position"):  # fmt: skip
+            return None
+        return att.angles_rad
+
+    def _offboard_in_the_air(self, n: int) -> None:
+        """``n`` steps of ``step()`` in OFFBOARD on an attitude setpoint (see
+        ``_quiet_steps``): ``_control_offboard`` and the plant in one compiled call."""
+        att = self.offboard_attitude
+        angles = self._offboard_angles()
+        assert att is not None and angles is not None
+        phi, theta, psi = angles
+        self._offboard_ref_angles = angles
+        rates = att.rates_rad_s
+        rate_ff = (rates[0] or 0.0, rates[1] or 0.0, rates[2] or 0.0)
+        thrust = self._offboard_thrust_fraction * self._max_thrust_n
+        done, self._feasible, velocity_before = track_steps(
+            self.autopilot, self.plant, (phi, theta, wrap_angle(psi)), rate_ff, thrust,
+            self.dt_s, n)  # fmt: skip
         self._finish_steps(done, velocity_before)
 
     @property
@@ -645,6 +684,8 @@ class Vehicle:
             scratch.request_mode(mode)
             scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
         scratch._hold_in_the_air(2)  # Hold's fused steps (in a world: with the world)
+        track_steps(scratch.autopilot, scratch.plant, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
+                    scratch.dt_s, 2)  # OFFBOARD's fused attitude steps  # fmt: skip
         scratch.autopilot.tilt_for_acceleration(0.0, 0.0, 0.0)
 
     def take_lockstep_request_s(self) -> float:
@@ -1407,25 +1448,29 @@ def decode_attitude_target(msg: MavlinkMessage) -> AttitudeSetpoint | None:
     malformed: a NaN anywhere used, or a quaternion whose norm is off 1 by more than
     ``QUATERNION_NORM_TOLERANCE`` (a sender's bug, not rounding: float32 is good to 1e-7).
     """
+    # Written out (no generators, no loop over the rates): it runs once per lockstep step.
     mask = msg.type_mask
     angles = None
     if not mask & _IGN_ATTITUDE:
-        q = [float(v) for v in msg.q]
-        norm = math.sqrt(sum(v * v for v in q))
+        q0, q1, q2, q3 = msg.q
+        w, x, y, z = float(q0), float(q1), float(q2), float(q3)
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
         if not (math.isfinite(norm) and abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE):
             return None
-        w, x, y, z = (v / norm for v in q)
-        angles = euler_ned_to_nwu(*quaternion_to_euler(w, x, y, z))
-    rates: list[float | None] = []
-    for bit, value, sign in ((_IGN_ROLL_RATE, msg.body_roll_rate, 1.0),
-                             (_IGN_PITCH_RATE, msg.body_pitch_rate, -1.0),
-                             (_IGN_YAW_RATE, msg.body_yaw_rate, -1.0)):  # fmt: skip
-        if mask & bit:
-            rates.append(None)
-        elif not math.isfinite(value):
+        angles = euler_ned_to_nwu(*quaternion_to_euler(w / norm, x / norm, y / norm, z / norm))
+    roll_rate = pitch_rate = yaw_rate = None
+    if not mask & _IGN_ROLL_RATE:
+        roll_rate = float(msg.body_roll_rate)
+        if not math.isfinite(roll_rate):
             return None
-        else:
-            rates.append(sign * value)
+    if not mask & _IGN_PITCH_RATE:
+        pitch_rate = -float(msg.body_pitch_rate)
+        if not math.isfinite(pitch_rate):
+            return None
+    if not mask & _IGN_YAW_RATE:
+        yaw_rate = -float(msg.body_yaw_rate)
+        if not math.isfinite(yaw_rate):
+            return None
     thrust: float | None
     if mask & _IGN_THROTTLE:
         thrust = None
@@ -1438,4 +1483,4 @@ def decode_attitude_target(msg: MavlinkMessage) -> AttitudeSetpoint | None:
         if not math.isfinite(thrust):
             return None
         thrust = max(0.0, min(1.0, thrust))
-    return AttitudeSetpoint(angles, (rates[0], rates[1], rates[2]), thrust)
+    return AttitudeSetpoint(angles, (roll_rate, pitch_rate, yaw_rate), thrust)

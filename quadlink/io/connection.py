@@ -152,10 +152,12 @@ class MavConnection:
         """UDP's receive path without ``recv_match``: one non-blocking read per datagram,
         a ``select`` only when nothing is waiting, and a one-frame datagram decoded in one
         go. mavutil's receive loop (a select and a time check per message, the parser fed
-        byte runs) cost most of a lockstep client's time. Everything mavutil does per
-        datagram and per message is still done through its own methods (peer learning,
-        version switch, ``post_message`` bookkeeping), so the connection's state is the
-        same; and recv(0) now reads what is already waiting instead of returning at once."""
+        byte runs) cost most of a lockstep client's time. What mavutil does per datagram is
+        still done through its own methods (peer learning, version switch); per message
+        only what a reader of the message sees (``_posted``, ``_timestamp``): mavutil's
+        ``post_message`` tables (latest message per type, loss counts, a parameter cache)
+        cost as much as decoding and nothing reads them here. recv(0) reads what is
+        already waiting instead of returning at once."""
         conn = self._conn
         pending = self._pending
         deadline = spin_until = 0.0
@@ -179,6 +181,7 @@ class MavConnection:
         return pending.popleft()
 
     def _parse_datagram(self, data: bytes) -> None:
+        """The messages of one datagram onto ``_pending``."""
         conn = self._conn
         conn.pre_message()
         if conn.first_byte:
@@ -186,10 +189,14 @@ class MavConnection:
         mav = conn.mav
         whole = decode_whole_frames(mav, data, self._unpacker) if mav.buf_len() == 0 else None
         messages = whole if whole is not None else (mav.parse_buffer(data) or [])
+        now = time.time()
+        pending = self._pending
+        signing = self.signing
         for msg in messages:
-            conn.post_message(msg)
-            if msg.get_type() != "BAD_DATA" and not self._refused_v1(msg):
-                self._pending.append(msg)
+            msg._posted = True
+            msg._timestamp = now
+            if msg.get_type() != "BAD_DATA" and (signing is None or not self._refused_v1(msg)):
+                pending.append(msg)
 
     def send(self, message: mavlink2.MAVLink_message) -> None:
         self._conn.mav.send(message)

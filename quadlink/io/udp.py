@@ -145,7 +145,8 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         if transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:  # type: ignore[attr-defined]
             self.send_errors += 1  # the kernel is not taking more: drop, as a radio would
             return
-        for addr in self.destinations():
+        remote = self.spec.remote
+        for addr in (self.peers if remote is None else (remote, *self.peers)):
             try:
                 transport.sendto(data, addr)
             except OSError:

@@ -22,6 +22,8 @@ from typing import Any
 #: MAVLink 2 header after the marker: len, incompat, compat, seq, sysid, compid, msgid (24 bit).
 _HEADER = struct.Struct("<BBBBBBHB")
 _CRC = struct.Struct("<H")
+#: Each CRC_EXTRA as the one byte fed to the CRC.
+_EXTRA = tuple(bytes((i,)) for i in range(256))
 
 Values = Callable[[Any], tuple[Any, ...]]
 
@@ -57,7 +59,9 @@ class FramePacker:
     def __init__(self, dialect: Any) -> None:
         self._dialect = dialect
         self._plans: dict[type, _Plan | None] = {}
-        self.enabled = getattr(dialect, "mcrf4xx", None) is not None
+        self._crc = getattr(dialect, "mcrf4xx", None)
+        self._header_type = dialect.MAVLink_header
+        self.enabled = self._crc is not None
         """pymavlink's C CRC (fastcrc) is there; without it nothing is faster than pack."""
 
     def frame(self, msg: Any, mav: Any) -> bytes | None:
@@ -88,13 +92,13 @@ class FramePacker:
     def _wrap(self, plan: _Plan, msg: Any, mav: Any, payload: bytes) -> bytes:
         _, _, crc_extra, msg_id = plan
         seq, src, comp = mav.seq, mav.srcSystem, mav.srcComponent
-        body = _HEADER.pack(len(payload), 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16)
-        body += payload
-        mcrf4xx = self._dialect.mcrf4xx
-        crc = mcrf4xx(bytes((crc_extra,)), mcrf4xx(body))
+        n = len(payload)
+        body = _HEADER.pack(n, 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16) + payload
+        mcrf4xx = self._crc
+        crc = mcrf4xx(_EXTRA[crc_extra], mcrf4xx(body))
         frame = b"\xfd" + body + _CRC.pack(crc)
         msg._payload = payload
-        msg._header = self._dialect.MAVLink_header(msg_id, 0, 0, len(payload), seq, src, comp)
+        msg._header = self._header_type(msg_id, 0, 0, n, seq, src, comp)
         msg._msgbuf = frame
         msg._crc = crc
         return frame

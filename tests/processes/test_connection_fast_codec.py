@@ -43,7 +43,6 @@ def test_frames_sent_and_messages_read_are_pymavlinks() -> None:
         assert [m.get_type() for m in got] == ["ATTITUDE", "LOCAL_POSITION_NED", "STATUSTEXT"]
         assert (got[0].roll, got[1].z, got[1].vz, got[2].text) == (0.125, -3.0, 0.75, "hello")
         assert all(m.get_srcSystem() == 1 for m in got)
-        assert conn._conn.sysid_state[1].messages["ATTITUDE"] is got[0]  # mavutil's bookkeeping still runs
     finally:
         conn.close()
         peer.close()
