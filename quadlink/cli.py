@@ -14,8 +14,8 @@ from collections.abc import Sequence
 
 #: name -> (module path, one-line help). The module must define ``main(argv) -> int``.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "paper": ("sitl.paper", "reproduce the paper's Section IV regulation results"),
-    "sweep": ("sitl.sweep", "Monte Carlo of the paper's task over initial states and gains"),
+    "paper": ("studies.paper.paper", "reproduce the paper's Section IV regulation results"),
+    "sweep": ("studies.paper.sweep", "Monte Carlo of the paper's task over start states, gains"),
     "robustness": ("studies.robustness.cli", "Monte Carlo over worlds x controllers (or on Dask)"),
     "sitl": ("sitl.cli", "run the simulated PX4-style vehicle over MAVLink/UDP"),
     "bridge": ("quadlink.bridge.cli", "join a MAVLink link to a Zenoh session"),

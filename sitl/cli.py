@@ -26,7 +26,7 @@ from quadlink.cliutil import (
 from quadlink.io.udp import UdpEndpointSpec, parse_host_port
 from quadlink.mavlink.tlog import TlogWriter
 from quadlink.model import PAPER_INITIAL_STATE
-from sitl.plant import ModelOptions
+from sitl.plant.quadrotor import ModelOptions
 
 #: PX4 SITL ports (docs/en/simulation/index.md): remote GCS 14550 from local 18570,
 #: remote offboard API 14540 from local 14580.
@@ -236,8 +236,8 @@ def _fixed_link(
 
 
 def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, params, tlog)
+    from sitl.autopilot.config import VehicleConfig
     from sitl.runner import RunnerConfig
-    from sitl.vehicle import VehicleConfig
 
     args = build_parser().parse_args(list(argv))
     if not 0 <= args.instance <= 200:
@@ -318,9 +318,9 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
 
 
 async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int:  # noqa: ANN001
-    from sitl.parameters import SetOutcome
+    from sitl.autopilot.parameters import SetOutcome
+    from sitl.autopilot.vehicle import Vehicle
     from sitl.runner import Runner
-    from sitl.vehicle import Vehicle
 
     vehicle = Vehicle(vehicle_config)
     for name, value in params:

@@ -35,7 +35,7 @@ from quadlink.io.udp import (
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 #: Longest wall-clock sleep between wake-ups, so incoming commands never wait long for
 #: the physics to catch up and telemetry batches stay small.

@@ -11,7 +11,7 @@ from quadlink.frames import euler_ned_to_nwu, euler_nwu_to_ned, vector_nwu_to_ne
 from quadlink.model import PAPER_PARAMS, PHI, PSI, THETA, initial_state
 from quadlink.offboard import scenarios
 from quadlink.offboard.controller import Estimate, OffboardController
-from sitl.plant import Quadrotor
+from sitl.plant.quadrotor import Quadrotor
 
 PHYSICS_DT = 0.001
 STEPS_PER_SETPOINT = 10  # 100 Hz setpoints over 1 kHz physics, as over MAVLink

@@ -21,7 +21,8 @@ from typing import Any
 from quadlink.io.faults import FaultyChannel, LinkFaults
 from quadlink.mavlink.codec import MavlinkCodec, decode_whole_frames
 from quadlink.mavlink.dialect import mavlink2
-from sitl.vehicle import Vehicle, VehicleConfig
+from sitl.autopilot.config import VehicleConfig
+from sitl.autopilot.vehicle import Vehicle
 
 #: Parameters every rig vehicle starts with (as the process tests pass --param): no
 #: auto-disarm before the program arms it.

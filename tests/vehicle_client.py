@@ -7,7 +7,7 @@ import math
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 NAN = math.nan
 

@@ -86,7 +86,7 @@ def pure_python_closed_loop(n_steps: int) -> float:
 
 
 def bench_closed_loop(quick: bool, repeats: int) -> dict[str, Figure]:
-    from sitl.paper import VARIANTS, PaperVariant, run_variant
+    from studies.paper.paper import VARIANTS, PaperVariant, run_variant
 
     steps = 20_000 if quick else 150_000
     baseline_steps = 5_000 if quick else 30_000
@@ -119,8 +119,8 @@ def bench_batch(quick: bool, repeats: int) -> dict[str, Figure]:
     import numpy as np
 
     from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
-    from sitl.batch import simulate_batch
-    from sitl.paper import VARIANTS
+    from sitl.plant.batch import simulate_batch
+    from studies.paper.paper import VARIANTS
 
     v = VARIANTS["realizable"]
     x0 = np.asarray(PAPER_INITIAL_STATE)
@@ -218,7 +218,7 @@ def warm_compile_cache() -> None:
     first run in a fresh environment compiles for tens of seconds)."""
     from quadlink.offboard.controller import Estimate, OffboardController
     from quadlink.offboard.scenarios import Target
-    from sitl.vehicle import Vehicle
+    from sitl.autopilot.vehicle import Vehicle
 
     Vehicle().warm_up()
     controller = OffboardController()
@@ -461,7 +461,7 @@ def _optional_gcs() -> None:
         return
 
     def run(quick: bool, _repeats: int) -> dict[str, Figure]:
-        from sitl.telemetry import DEFAULT_RATES_HZ
+        from sitl.autopilot.telemetry import DEFAULT_RATES_HZ
 
         return bench_gcs(quick, vehicle_rate_msg_per_s=sum(DEFAULT_RATES_HZ.values()))
 

@@ -1,6 +1,6 @@
 """The bottom of PX4's horizontal cascade: a horizontal acceleration as a tilt.
 
-Shared by the SITL's position-holding modes (sitl/autopilot.py, inside its compiled
+Shared by the SITL's position-holding modes (sitl/autopilot/loops.py, inside its compiled
 step) and the offboard controller's x/y loop (quadlink/offboard/controller.py), so the
 one equation that turns "accelerate this way" into roll and pitch has one source.
 """

@@ -20,7 +20,7 @@ reference the SITL builds (z, vz, phi, theta, psi and their rates), U1..U4 out (
 
 Frames: paper frame, NWU world and FLU body; the quaternions are the body-to-world
 rotation of ``quadlink.frames.euler_to_quaternion``. Assumption: the paper's model drives
-(phi', theta', psi') with the body torques directly (eq. 2.31-2.33, sitl/dynamics.py), so
+(phi', theta', psi') with the body torques directly (eq. 2.31-2.33, sitl/plant/dynamics.py), so
 its body rates ARE the Euler rates; the gyro here is state[P], state[Q], state[R], and the
 body-frame rate setpoint of the quaternion law is applied to them unchanged.
 

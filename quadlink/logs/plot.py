@@ -2,7 +2,7 @@
 
 Curves are drawn against the vehicle's own clock (time_boot_ms / time_usec), so a log of
 a lockstep flight, recorded ten times faster than real time, still reads in flight
-seconds. The style is ``sitl/paper_plots.py``'s.
+seconds. The style is ``studies/paper/plots.py``'s.
 
 CSV (``--csv FILE``): one row per message of the log, at full rate, in file order:
 ``stamp_s`` (the record stamp, s since the epoch), ``vehicle_time_s`` (empty if the

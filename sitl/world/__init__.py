@@ -16,8 +16,9 @@ Public API (stable; see docs/world.md):
   (NED) ``ws[WS_WIND:WS_WIND+3]``;
 - ``DelayLine(delay_s)``: the telemetry delay (``world.latency.telemetry_s``) for the
   SITL's transport layer (push(now_s, item), pop_due(now_s));
-- the in-process robust loop: ``simulate_world_runs`` (``sitl.world.loop``; imported on
-  first use, since it pulls in the controllers and the SITL's outer loops).
+The in-process robust loop over many seeded runs, which closes the loop through the
+controllers and the autopilot's outer loops, is ``sitl.world_runs`` (beside this package,
+not in it: the autopilot builds on the world).
 """
 
 from sitl.world.latency import DelayLine
@@ -59,11 +60,3 @@ __all__ = [
     "with_constant_wind", "world_from_arg", "world_measure", "world_plant_step",
 ]  # fmt: skip
 
-
-def __getattr__(name: str) -> object:
-    """``sitl.world.simulate_world_runs`` and friends, imported on first use (PEP 562)."""
-    if name in ("simulate_world_runs", "WorldRunResult", "WorldTrajectory", "METRICS"):
-        from sitl.world import loop
-
-        return getattr(loop, name)
-    raise AttributeError(f"module 'sitl.world' has no attribute {name!r}")

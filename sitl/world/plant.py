@@ -1,5 +1,5 @@
 """The world's plant step: setpoint latency, rotor lag, motor fault, wind and the probe
-around the paper's equations (``sitl.dynamics.step_in_air``). One definition, called by
+around the paper's equations (``sitl.plant.dynamics.step_in_air``). One definition, called by
 the SITL and by the in-process robust loop.
 
 The per-step kernels are inlined into their compiled callers (``inline_kernel``): a call
@@ -16,8 +16,8 @@ import numpy as np
 
 from quadlink.jit import inline_kernel
 from quadlink.model import VX, VY, VZ
-from sitl.dynamics import advance
-from sitl.mixer import rotor_controls, scaled_rotor_controls
+from sitl.plant.dynamics import advance
+from sitl.plant.mixer import rotor_controls, scaled_rotor_controls
 from sitl.world.pack import (
     W_FAULT_ROTOR,
     W_FAULT_SCALE,
@@ -109,7 +109,7 @@ def world_rotor_controls(speeds: np.ndarray, p: np.ndarray, w: np.ndarray, t_s: 
                          ) -> tuple[float, float, float, float, float]:  # fmt: skip
     """U1..U4 and Omega_r that the motors give (eq. 2.21-2.24, 2.17) with each rotor's
     thrust and reaction torque scaled (``rotor_scale``); the plant's own mixer sums
-    (``sitl.mixer.rotor_controls``) when no rotor is scaled."""
+    (``sitl.plant.mixer.rotor_controls``) when no rotor is scaled."""
     if w[W_ROTOR_MODEL] == 0.0:
         return rotor_controls(speeds, p)
     return scaled_rotor_controls(speeds, p, rotor_scale(w, 0, t_s), rotor_scale(w, 1, t_s),
@@ -130,7 +130,7 @@ def world_plant_step(
     (``wind_at``, NED, turned to NWU for the paper's drag on xi' - w) and the probe adds
     D sin(omega t) to z''. ``p_true`` is the true plant's (mismatched) parameter array;
     the motors' speeds are left in ``ws[WS_ROTOR:+4]`` and the air velocity in
-    ``ws[WS_WIND:+3]``. In the calm world this is ``sitl.dynamics.step`` bit for bit.
+    ``ws[WS_WIND:+3]``. In the calm world this is ``sitl.plant.dynamics.step`` bit for bit.
     """
     actuate(rotor_cmd, w, ws, dt_s)
     speeds = ws[WS_ROTOR : WS_ROTOR + 4]

@@ -1,11 +1,11 @@
 """Throughput of the robustness study: the full world against the calm batch, same run.
 
 ``bench_robustness(quick)`` returns ``quadlink bench`` figures (value, unit, baseline,
-ratio, note). The value is the world loop (``sitl.world.simulate_world_runs``) with
+ratio, note). The value is the world loop (``sitl.world_runs.simulate_world_runs``) with
 ``sitl.world.full_world()``: every part on at once (Dryden moderate + mean wind +
 1-cosine gust, noisy sensors with the estimator, rotor lag, motor fault, payload, 50 ms
 latency, probe), flown by the HOSMC and by the PID; and the same loop in ``calm``. The
-baseline of every figure is ``sitl.batch.simulate_batch`` (the calm paper loop, no
+baseline of every figure is ``sitl.plant.batch.simulate_batch`` (the calm paper loop, no
 world) on the same number of vehicles and steps, timed in the same process. Issue 13's
 target: the world costs at most 3x, i.e. a ratio >= 0.33. Everything is compiled before
 timing (warm-up runs not counted).
@@ -30,9 +30,9 @@ def bench_robustness(quick: bool) -> dict[str, Figure]:
     """Runs/s and vehicle-steps/s of the full world vs the calm batch (see the module)."""
     from quadlink.control.hosmc import PAPER_GAINS
     from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
-    from sitl.batch import simulate_batch
+    from sitl.plant.batch import simulate_batch
     from sitl.world import full_world, named_world
-    from sitl.world.loop import simulate_world_runs
+    from sitl.world_runs import simulate_world_runs
     from studies.robustness.seeds import run_seeds
 
     runs, duration_s, dt_s, repeats = (16, 3.0, 0.001, 3) if quick else (64, 10.0, 0.001, 7)
@@ -68,7 +68,7 @@ def bench_robustness(quick: bool) -> dict[str, Figure]:
     calm_s = seconds["calm"]
     steps = runs * n_steps
     note = (f"{runs} runs x {duration_s:g} s at {dt_s * 1e3:g} ms; baseline: the calm batch "
-            f"(sitl.batch, HOSMC) on as many vehicle-steps; target ratio >= "
+            f"(sitl.plant.batch, HOSMC) on as many vehicle-steps; target ratio >= "
             f"{1 / MAX_SLOWDOWN:.2f} (the world costs at most {MAX_SLOWDOWN:g}x)")
     out: dict[str, Figure] = {}
     for key in ("robustness_full_world_hosmc", "robustness_full_world_pid"):

@@ -67,8 +67,8 @@ def _tail(case: ChatterCase, duration_s: float, tail_s: float) -> tuple[np.ndarr
     -> ``world_plant_step`` (calm world; rotor lag ``case.lag_s`` up and down), stepped
     here one kernel call at a time (a few 10 000 steps: no compiled loop needed)."""
     from quadlink.control.hosmc import hosmc_step
-    from sitl.dynamics import EULER, WORK_ROWS
-    from sitl.mixer import mix_kernel
+    from sitl.plant.dynamics import EULER, WORK_ROWS
+    from sitl.plant.mixer import mix_kernel
     from sitl.world import (
         Actuators,
         named_world,

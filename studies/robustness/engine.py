@@ -25,7 +25,7 @@ from studies.robustness.seeds import run_seeds
 #: ``WORLD_NAMES``, ``WorldError``, ``world_from_arg``) and the one with their loop
 #: (``simulate_world_runs``; separate because it pulls in the controllers).
 WORLD_MODULE = "sitl.world"
-LOOP_MODULE = "sitl.world.loop"
+LOOP_MODULE = "sitl.world_runs"
 
 #: Per-run arrays the study reads from ``simulate_world_runs`` (contract §2).
 RUN_FIELDS = (

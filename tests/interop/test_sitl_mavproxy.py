@@ -23,7 +23,7 @@ import pytest
 from interop_peers import require
 from sitl_harness import SitlProcess, free_udp_port, start_sitl
 
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 require("MAVProxy", "pip install --no-deps MAVProxy==1.8.75")
 require("serial", "pip install pyserial (MAVProxy's one runtime need besides pymavlink)")

@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from quadlink.apps.bench import pure_python_closed_loop
-from sitl.paper import VARIANTS, run_variant
+from studies.paper.paper import VARIANTS, run_variant
 
 
 def test_pure_python_baseline_is_the_literal_variant() -> None:

@@ -24,7 +24,7 @@ from sitl_harness import command, connect, free_udp_port, start_sitl, wait_for
 
 from quadlink.mavlink.codec import MAX_REASONS, MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 SCALE = max(1, int(os.environ.get("QUADLINK_FUZZ_SCALE", "1")))
 DIRECT_INPUTS = 20_000 * SCALE

@@ -21,7 +21,7 @@ from sitl_harness import (
 )
 
 from quadlink.mavlink.px4_modes import mode_from_custom_mode
-from sitl.paper import VARIANTS, run_variant
+from studies.paper.paper import VARIANTS, run_variant
 
 LOCKSTEP_RATE_HZ = "250"  # the SITL's default 4 ms lockstep period
 

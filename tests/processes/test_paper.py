@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.paper import VARIANTS, run_variant
+from studies.paper.paper import VARIANTS, run_variant
 
 CHANNELS = ("z", "phi", "theta", "psi")
 #: What the paper reports (Section IV, Fig. 4-11), written from the paper itself: the

@@ -11,7 +11,7 @@ from vehicle_client import Client
 
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import mavlink2 as M
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 
 @pytest.fixture

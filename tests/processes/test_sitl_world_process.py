@@ -18,7 +18,7 @@ from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.mavlink.params import encode_param_value
 from quadlink.model import PAPER_PARAMS
-from sitl.parameters import INT32
+from sitl.autopilot.parameters import INT32
 
 pytestmark = pytest.mark.timeout(180)
 SPEEDUP = "4"

@@ -11,10 +11,10 @@ import pytest
 
 from quadlink.analysis import settling_time
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
-from sitl.batch import simulate_batch
-from sitl.closed_loop import simulate
-from sitl.paper import FIXED_BAND, VARIANTS, initial_integrals
-from sitl.sweep import draw
+from sitl.plant.batch import simulate_batch
+from sitl.plant.closed_loop import simulate
+from studies.paper.paper import FIXED_BAND, VARIANTS, initial_integrals
+from studies.paper.sweep import draw
 
 STEPS = 6000
 DT = 0.001

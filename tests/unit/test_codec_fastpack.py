@@ -9,7 +9,7 @@ import pytest
 
 from quadlink.mavlink.codec import MavlinkCodec, mavlink2
 from quadlink.mavlink.fastpack import FramePacker
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 M = mavlink2
 

@@ -16,7 +16,7 @@ from quadlink.control.supertwisting import (
     lambda_bound,
 )
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, PHI, PSI, THETA, Z, initial_state
-from sitl.plant import ModelOptions, Quadrotor
+from sitl.plant.quadrotor import ModelOptions, Quadrotor
 
 DT = 0.001
 

@@ -15,8 +15,9 @@ from sim_rig import SimLink, make_vehicle
 
 from quadlink.offboard import scenarios
 from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig
-from sitl.parameters import ParameterTable
-from sitl.vehicle import Vehicle, VehicleConfig
+from sitl.autopilot.config import VehicleConfig
+from sitl.autopilot.parameters import ParameterTable
+from sitl.autopilot.vehicle import Vehicle
 
 
 def _connected(vehicle: Vehicle, **config: Any) -> tuple[OffboardProgram, SimLink, list[str]]:

@@ -34,8 +34,8 @@ from quadlink.control.pid import (
 )
 from quadlink.control.select import CONTROLLER_HOSMC, CONTROLLER_NAMES, CONTROLLER_PID
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, PHI, PSI, THETA, Z, initial_state
-from sitl import dynamics
-from sitl.mixer import mix_kernel
+from sitl.plant import dynamics
+from sitl.plant.mixer import mix_kernel
 
 DT = 0.001
 P = PAPER_PARAMS

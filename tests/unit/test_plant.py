@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from quadlink.model import PAPER_PARAMS, PHI, PSI, THETA, VX, VZ, P, Q, R, Z, initial_state
-from sitl import dynamics
-from sitl.mixer import controls_from_rotor_speeds, mix
-from sitl.plant import ModelOptions, Quadrotor
+from sitl.plant import dynamics
+from sitl.plant.mixer import controls_from_rotor_speeds, mix
+from sitl.plant.quadrotor import ModelOptions, Quadrotor
 
 DT = 0.001
 NO_GROUND = ModelOptions(ground_plane=False)

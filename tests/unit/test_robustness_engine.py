@@ -6,7 +6,7 @@ import numpy as np
 
 from quadlink.model import Z
 from sitl.world import named_world
-from sitl.world.loop import HOLD_Z_M, simulate_world_runs
+from sitl.world_runs import HOLD_Z_M, simulate_world_runs
 from studies.robustness.engine import LATE_Z_FIELD, RUN_FIELDS, make_chunks, run_chunk
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
+from sitl.autopilot.vehicle import Vehicle
 from sitl.runner import Runner, RunnerConfig
-from sitl.vehicle import Vehicle
 
 
 @pytest.mark.parametrize("speedup", [1.0, 4.0, 50.0])

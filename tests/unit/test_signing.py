@@ -24,7 +24,7 @@ from quadlink.mavlink.signing import (
     signing_timestamp,
 )
 from quadlink.mavlink.tlog import TlogWriter
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 KEY = SigningKey.from_passphrase("correct horse battery staple")
 OTHER_KEY = SigningKey.from_passphrase("wrong")

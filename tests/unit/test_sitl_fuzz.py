@@ -16,7 +16,8 @@ import pytest
 
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
-from sitl.vehicle import MAV_CMD_LOCKSTEP_STEP, Vehicle, VehicleConfig
+from sitl.autopilot.config import MAV_CMD_LOCKSTEP_STEP, VehicleConfig
+from sitl.autopilot.vehicle import Vehicle
 
 HANDLED = [
     "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ",

@@ -17,8 +17,9 @@ from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.mavlink.params import decode_param_value as decode_value
 from quadlink.mavlink.params import encode_param_value as encode_value
 from quadlink.model import PAPER_INITIAL_STATE, Z
-from sitl.parameters import INT32
-from sitl.vehicle import MAV_CMD_LOCKSTEP_STEP, Vehicle, VehicleConfig
+from sitl.autopilot.config import MAV_CMD_LOCKSTEP_STEP, VehicleConfig
+from sitl.autopilot.parameters import INT32
+from sitl.autopilot.vehicle import Vehicle
 
 NAN = math.nan
 
@@ -338,8 +339,8 @@ def test_the_core_stays_sans_io() -> None:
 
     root = Path(__file__).resolve().parents[2]
     forbidden = {"socket", "asyncio", "threading", "time", "select", "selectors", "signal"}
-    for rel in ("sitl/vehicle.py", "sitl/messages.py", "sitl/autopilot.py", "sitl/parameters.py",
-                "sitl/telemetry.py", "quadlink/mavlink/codec.py",
+    autopilot = sorted(str(p.relative_to(root)) for p in (root / "sitl/autopilot").glob("*.py"))
+    for rel in (*autopilot, "quadlink/mavlink/codec.py",
                 "quadlink/mavlink/px4_modes.py"):  # fmt: skip
         tree = ast.parse((root / rel).read_text())
         for node in ast.walk(tree):
@@ -392,11 +393,11 @@ def test_manual_control_sticks_fly_posctl(client: Client) -> None:
         client.advance(0.05)
     lpos = client.take("LOCAL_POSITION_NED")[-1]
     assert lpos.vx > 2.0 and abs(lpos.vy) < 0.2
-    assert -lpos.z == pytest.approx(v.z_ref.z_m, abs=0.3)
+    assert -lpos.z == pytest.approx(v.navigator.z_ref.z_m, abs=0.3)
 
 
 def test_malformed_attitude_setpoints_are_dropped_and_thrust_is_clamped() -> None:
-    from sitl.vehicle import decode_attitude_target
+    from sitl.autopilot.setpoints import decode_attitude_target
 
     nan = math.nan
     for q in ((nan, 0, 0, 0), (0, 0, 0, 0), (2.0, 0, 0, 0), (0.9, 0, 0, 0),
@@ -414,7 +415,7 @@ def test_malformed_attitude_setpoints_are_dropped_and_thrust_is_clamped() -> Non
     codec = MavlinkCodec(255, 190)
     for msg in MavlinkCodec(1, 1).decode(codec.encode(attitude_target(0.5, (3.0, 0, 0, 0)))):
         vehicle.receive(msg, "api")
-    assert vehicle.counters["bad_setpoint"] == 1 and vehicle.offboard_attitude is None
+    assert vehicle.counters["bad_setpoint"] == 1 and vehicle.navigator.offboard_attitude is None
 
 
 def _frames(vehicle: Vehicle) -> list[bytes]:
@@ -458,7 +459,8 @@ def test_hold_steps_stop_when_the_plant_touches_the_ground() -> None:
     plant = v.plant
     plant.state[Z] = 0.0015
     plant.state[Z + 1] = -2.0  # falling: on the ground within the first step
-    done, _, _ = v.autopilot.hold_steps(plant, (0.0, 0.0), 0.0, v.z_ref, 1.0, 1.0, v.dt_s, 50)
+    z_ref = v.navigator.z_ref
+    done, _, _ = v.autopilot.hold_steps(plant, (0.0, 0.0), 0.0, z_ref, 1.0, 1.0, v.dt_s, 50)
     assert done == 1 and plant.on_ground and plant.state[Z] == 0.0
 
 

@@ -1,4 +1,4 @@
-"""The SITL vehicle in a world (sitl/vehicle_world.py): wind, sensors, latency, motor
+"""The SITL vehicle in a world (sitl/autopilot/world_vehicle.py): wind, sensors, latency, motor
 failure injection and the PID inner loop, stepped by hand on simulated time.
 
 Expected values come from physics (a force balance, the paper's eq. 2.21-2.33 written out
@@ -23,10 +23,11 @@ from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.mavlink.params import encode_param_value as encode_value
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, PHI, PSI, THETA, VZ, P, Q, R, Z
 from sitl import world as worldlib
-from sitl.mixer import mix
-from sitl.parameters import INT32
-from sitl.plant import Quadrotor
-from sitl.vehicle import Vehicle, VehicleConfig
+from sitl.autopilot.config import VehicleConfig
+from sitl.autopilot.parameters import INT32
+from sitl.autopilot.vehicle import Vehicle
+from sitl.plant.mixer import mix
+from sitl.plant.quadrotor import Quadrotor
 
 QUAD = PAPER_PARAMS
 DT = 1e-3
@@ -56,7 +57,7 @@ def test_hovering_in_a_constant_wind_leans_into_it_and_holds_position(
     w = worldlib.with_constant_wind(base, wind) if wind is not None else base
     wn, we, _ = w.wind.mean_ned_m_s
     client = flying(VehicleConfig(world=w), hold_s=30.0)
-    hold_xy = client.vehicle._hold_xy
+    hold_xy = client.vehicle.navigator.hold_xy
     client.advance(10.0)
     # Force balance at rest in air moving at w (paper eq. 2.26 on the airspeed 0 - w):
     # the drag k w pushes downwind, the thrust's horizontal part T (-sin th cos ph, sin ph)
@@ -92,7 +93,7 @@ def test_noisy_sensors_telemetry_differs_from_the_truth_with_the_configured_stat
     truth_at: dict[int, np.ndarray] = {}
     pairs = []
     for _ in range(20_000):
-        k = vehicle._step_count
+        k = vehicle.step_count
         truth_at[k] = vehicle.truth_state.copy()
         vehicle.step()
         for msg in codec.collect():
@@ -122,7 +123,7 @@ def test_noisy_sensors_telemetry_differs_from_the_truth_with_the_configured_stat
 def test_the_pid_inner_loop_takes_off_and_holds() -> None:
     client = flying(VehicleConfig(controller="pid"), hold_s=10.0)
     vehicle = client.vehicle
-    hold = (*vehicle._hold_xy, vehicle.z_ref.target_m)
+    hold = (*vehicle.navigator.hold_xy, vehicle.navigator.z_ref.target_m)
     client.advance(5.0)
     positions = client.take("LOCAL_POSITION_NED")
     assert len(positions) >= 140
@@ -230,8 +231,8 @@ def test_the_vehicle_steps_the_same_world_as_the_world_kernels_to_the_bit() -> N
                            hold_until_armed=True)  # fmt: skip
     vehicle = Vehicle(config)
     controls = np.array([QUAD.hover_thrust_n, 1e-3, -2e-3, 1e-4])
-    vehicle._control = lambda state, dt: controls  # type: ignore[method-assign]
-    assert vehicle._arm(force=True) == M.MAV_RESULT_ACCEPTED
+    vehicle.navigator.control = lambda state, dt: controls  # type: ignore[method-assign]
+    assert vehicle.commander.arm(force=True) == M.MAV_RESULT_ACCEPTED
     plant = Quadrotor(QUAD, config.model, PAPER_INITIAL_STATE)
     w = worldlib.pack_world(world)
     ws = worldlib.new_world_state(world, seed, DT)
@@ -352,9 +353,9 @@ def test_the_sitl_hold_step_flies_the_batch_loop_run_to_the_bit(world: str, cont
     the same truth and the same estimate at every step."""
     from quadlink.control.hosmc import actuator_limited_gains
     from quadlink.control.pid import CONTROLLER_NAMES
-    from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
-    from sitl.vehicle_world import VehicleWorld
-    from sitl.world import simulate_world_runs
+    from sitl.autopilot.loops import Autopilot, OuterLoopGains, ZReference
+    from sitl.autopilot.world_vehicle import VehicleWorld
+    from sitl.world_runs import simulate_world_runs
 
     n, seed = 6000, 21
     w = worldlib.named_world(world)

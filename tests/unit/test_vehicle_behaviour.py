@@ -15,7 +15,7 @@ from vehicle_client import Client
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.model import PHI, THETA, Z
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 #: PX4's force-arm/disarm magic number in COMPONENT_ARM_DISARM param2 (MAVLink common.xml).
 FORCE = 21196.0

@@ -11,10 +11,10 @@ import pytest
 
 from quadlink.control.hosmc import actuator_limited_gains
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, THETA, VX, VY, X, Y, Z
-from sitl.autopilot import Autopilot, OuterLoopGains, ZReference
-from sitl.plant import Quadrotor
+from sitl.autopilot.loops import Autopilot, OuterLoopGains, ZReference
+from sitl.plant.quadrotor import Quadrotor
 from sitl.world import WorldError, named_world, with_constant_wind
-from sitl.world.loop import METRICS, simulate_world_runs
+from sitl.world_runs import METRICS, simulate_world_runs
 
 
 def test_calm_world_loop_is_the_sitl_hold_step_bit_for_bit() -> None:
@@ -96,18 +96,11 @@ def test_bad_arguments_are_world_errors() -> None:
         simulate_world_runs(calm, "pid", np.array([1]), record_run=3)
 
 
-def test_the_loop_is_importable_from_the_package_on_first_use() -> None:
-    import sitl.world
-    from sitl.world import simulate_world_runs as lazy
-
-    assert lazy is simulate_world_runs and "simulate_world_runs" in dir(sitl.world.loop)
-
-
 def test_mc_params_spread_is_the_reference_ranges() -> None:
     """robustness.md 5.1: mass +-20 %, I +-30 % per axis, drag x U(0.5, 1.5), k_eta +-10 %
     per rotor, tau x U(0.5, 2); uniform, so 400 draws come near both ends of each range."""
-    from sitl.world.loop import mc_sample
     from sitl.world.pack import W_ROTOR_SCALE, W_TAU_UP
+    from sitl.world_runs import mc_sample
 
     world = named_world("actuator_lag")
     draws = [mc_sample(world, PAPER_PARAMS, seed) for seed in range(400)]

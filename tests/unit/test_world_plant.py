@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from quadlink.model import PAPER_PARAMS, PHI, PSI, VZ, P, R, initial_state
-from sitl import dynamics
+from sitl.plant import dynamics
 from sitl.world import (
     WS_ROTOR,
     Actuators,

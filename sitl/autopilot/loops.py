@@ -37,7 +37,7 @@ from quadlink.control.pid import (
 from quadlink.frames import wrap_angle, wrap_angle_kernel
 from quadlink.jit import kernel
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, QuadParams, X, Y, Z
-from sitl.plant import Quadrotor, mix_and_step
+from sitl.plant.quadrotor import Quadrotor, mix_and_step
 
 
 @dataclass(frozen=True, slots=True)

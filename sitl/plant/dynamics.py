@@ -45,7 +45,7 @@ from quadlink.model import (
     VZ,
     Z,
 )
-from sitl.mixer import controls_kernel, rotor_controls
+from sitl.plant.mixer import controls_kernel, rotor_controls
 
 EULER = 0
 RK4 = 1

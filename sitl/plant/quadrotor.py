@@ -1,7 +1,7 @@
 """The quadrotor plant as a plain object: state, parameters, and a step you call.
 
 No clocks, no threads: the caller passes ``dt_s``. The equations live in
-``sitl.dynamics`` and the rotor mixing in ``sitl.mixer``; this class only holds the
+``sitl.plant.dynamics`` and the rotor mixing in ``sitl.plant.mixer``; this class only holds the
 state and the options together.
 """
 
@@ -14,8 +14,8 @@ import numpy as np
 
 from quadlink.jit import kernel
 from quadlink.model import PAPER_PARAMS, VX, VY, VZ, QuadParams, initial_state
-from sitl import dynamics
-from sitl.mixer import mix_kernel
+from sitl.plant import dynamics
+from sitl.plant.mixer import mix_kernel
 
 Integrator = Literal["euler", "rk4"]
 
@@ -25,7 +25,7 @@ class ModelOptions:
     """Which reading of the paper's model to simulate."""
 
     literal_equations: bool = False
-    """True: eq. 2.29 and 2.18 as printed (see sitl.dynamics); False: corrected."""
+    """True: eq. 2.29 and 2.18 as printed (see sitl.plant.dynamics); False: corrected."""
     rotor_saturation: bool = True
     """Clamp rotor speeds to [0, w_max]; False lets the mixer run rotors in reverse."""
     ground_plane: bool = True

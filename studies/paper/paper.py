@@ -30,9 +30,9 @@ from quadlink.control.hosmc import (
 )
 from quadlink.control.supertwisting import SaturationOn
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, QuadParams
-from sitl.closed_loop import Trajectory, simulate
-from sitl.dynamics import INTEGRATORS
-from sitl.plant import ModelOptions
+from sitl.plant.closed_loop import Trajectory, simulate
+from sitl.plant.dynamics import INTEGRATORS
+from sitl.plant.quadrotor import ModelOptions
 
 CONTROL_NAMES = ("U1", "U2", "U3", "U4")
 #: Fixed settling bands: 0.01 m for z, 0.01 rad for the angles (the issue's definition).
@@ -264,7 +264,7 @@ def _main(argv: Sequence[str] | None) -> int:
     run_variant(VARIANTS[names[0]], duration_s=0.01, dt_s=args.dt)
     results = [run_variant(VARIANTS[n], duration_s=args.duration, dt_s=args.dt) for n in names]
     if args.plots is not None:
-        from sitl.paper_plots import write_figures
+        from studies.paper.plots import write_figures
 
         try:
             written = write_figures(results, args.plots)

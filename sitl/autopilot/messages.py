@@ -22,9 +22,9 @@ from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, QuadParams, R, X, Y, Z
-from sitl.autopilot import Autopilot
-from sitl.plant import Quadrotor
-from sitl.vehicle_world import VehicleWorld
+from sitl.autopilot.loops import Autopilot
+from sitl.autopilot.world_vehicle import VehicleWorld
+from sitl.plant.quadrotor import Quadrotor
 
 M = mavlink2
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius; flat-earth offsets around home
@@ -60,7 +60,7 @@ SLIDING_VARIABLE_NAMES = (b"S_Z", b"S_PHI", b"S_THE", b"S_PSI")
 
 
 class VehicleConfigView(Protocol):
-    """The parts of ``sitl.vehicle.VehicleConfig`` the messages show."""
+    """The parts of ``sitl.autopilot.vehicle.VehicleConfig`` the messages show."""
 
     @property
     def system_id(self) -> int: ...
@@ -77,7 +77,7 @@ class VehicleConfigView(Protocol):
 
 
 class VehicleView(Protocol):
-    """What ``TelemetryBuilder`` reads of the vehicle, read-only (``sitl.vehicle.Vehicle``
+    """What ``TelemetryBuilder`` reads of the vehicle, read-only (``sitl.autopilot.vehicle.Vehicle``
     satisfies it structurally): the messages cannot change the state they report, and
     this module needs not import the state machine that owns it."""
 

@@ -8,7 +8,7 @@ world's true parameters; the controllers keep the nominal ``VehicleConfig.quad``
 ``estimate``, never the truth, when the sensors are noisy. A calm world (the default) is
 not stepped at all: the vehicle then flies its fused calm kernels, bit for bit as before
 the world existed. Hold in any other world runs fused here (``world_hold_steps_kernel``,
-kept out of ``sitl.autopilot`` so that the world's batch loop, which imports the
+kept out of ``sitl.autopilot.loops`` so that the world's batch loop, which imports the
 autopilot's kernels, and the autopilot do not import each other).
 
 ``DelayLine`` is the pure FIFO of the telemetry latency: messages go in with the
@@ -32,9 +32,9 @@ from quadlink.jit import kernel
 from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.model import VX, VY, VZ, QuadParams
 from sitl import world as worldlib
-from sitl.autopilot import Autopilot, ZReference, hold_control_kernel
-from sitl.mixer import mix_kernel
-from sitl.plant import Quadrotor
+from sitl.autopilot.loops import Autopilot, ZReference, hold_control_kernel
+from sitl.plant.mixer import mix_kernel
+from sitl.plant.quadrotor import Quadrotor
 from sitl.world.pack import (
     W_ROTOR_SCALE,
     WS_ACCEL_SAMPLE,
@@ -48,7 +48,7 @@ from sitl.world.sensors import world_measure
 T = TypeVar("T")
 
 #: An item is due once ``now + DUE_TOLERANCE_S`` reaches its time: 1 ms float steps
-#: must not hold a 50 ms delay back by a step now and then (as ``sitl.telemetry``).
+#: must not hold a 50 ms delay back by a step now and then (as ``sitl.autopilot.telemetry``).
 DUE_TOLERANCE_S = 1e-9
 
 #: MAV_CMD_INJECT_FAILURE's motor unit and the two types that act here (common.xml

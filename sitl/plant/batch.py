@@ -17,8 +17,8 @@ import numpy as np
 
 from quadlink.control.hosmc import CHANNEL_STATE_INDEX, hosmc_step
 from quadlink.jit import KERNEL_OPTIONS
-from sitl.dynamics import WORK_ROWS, step
-from sitl.mixer import mix_kernel
+from sitl.plant.dynamics import WORK_ROWS, step
+from sitl.plant.mixer import mix_kernel
 
 
 @dataclass(frozen=True, slots=True)

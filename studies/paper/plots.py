@@ -1,6 +1,6 @@
 """PNG figures in the layout of the paper's Fig. 4-11 (responses, then control signals).
 
-Kept apart from ``sitl.paper`` so matplotlib is imported only when figures are asked for.
+Kept apart from ``studies.paper.paper`` so matplotlib is imported only when figures are asked for.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Protocol
 
 from quadlink.analysis import decimate_min_max
-from sitl.closed_loop import Trajectory
+from sitl.plant.closed_loop import Trajectory
 
 
 class _Named(Protocol):
@@ -19,7 +19,7 @@ class _Named(Protocol):
 
 
 class PlottedRun(Protocol):
-    """What a figure needs of one run (``sitl.paper.VariantResult`` is one): its
+    """What a figure needs of one run (``studies.paper.paper.VariantResult`` is one): its
     reading's name and its trajectory. A protocol, so this module needs not import the
     one that calls it."""
 

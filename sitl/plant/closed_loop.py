@@ -12,8 +12,8 @@ import numpy as np
 
 from quadlink.control.hosmc import hosmc_step
 from quadlink.jit import kernel
-from sitl.dynamics import WORK_ROWS, step
-from sitl.mixer import controls_kernel, mix_kernel
+from sitl.plant.dynamics import WORK_ROWS, step
+from sitl.plant.mixer import controls_kernel, mix_kernel
 
 
 @dataclass(frozen=True, slots=True)

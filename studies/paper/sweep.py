@@ -2,7 +2,7 @@
 
 Each run draws an initial state around eq. 3.17 and scales the Table I gains, then
 regulates z, phi, theta, psi to zero with one of ``quadlink paper``'s readings; all runs
-go through ``sitl.batch`` at once. The report gives the distribution of settling times
+go through ``sitl.plant.batch`` at once. The report gives the distribution of settling times
 and peak controls, and where the controller converges (the fraction that settles, by
 initial tilt and by gain scale).
 """
@@ -22,9 +22,9 @@ import numpy as np
 from quadlink.cliutil import OneLineArgumentParser, run_main
 from quadlink.control.hosmc import CHANNEL_NAMES, GAIN_ALPHA, GAIN_LAM
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
-from sitl.batch import BatchResult, simulate_batch
-from sitl.dynamics import INTEGRATORS
-from sitl.paper import CONTROL_NAMES, FIXED_BAND, VARIANTS, PaperVariant, initial_integrals
+from sitl.plant.batch import BatchResult, simulate_batch
+from sitl.plant.dynamics import INTEGRATORS
+from studies.paper.paper import CONTROL_NAMES, FIXED_BAND, VARIANTS, PaperVariant, initial_integrals
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,10 +1,10 @@
 """The in-process robust closed loop: many seeded runs of "hold hover at the paper's
-altitude" in a world, compiled and spread over the cores (numba prange, as sitl/batch.py).
+altitude" in a world, compiled and spread over the cores (numba prange, as sitl/plant/batch.py).
 
 Each run starts from the paper's eq. 3.17 state (z 6 m rising at 1 m/s, 10 deg on every
 angle) with the hold set-point (0, 0, 6 m, yaw 0), and every physics step runs
 
-    world_measure -> the SITL's outer position loop (sitl/autopilot.py kernels) on the
+    world_measure -> the SITL's outer position loop (sitl/autopilot/loops.py kernels) on the
     estimate -> inner_step(controller) -> the mixer (nominal parameters: the flight
     controller's allocation) -> world_plant_step (latency, rotor lag, faults, wind,
     the true, mismatched plant).
@@ -39,7 +39,7 @@ from quadlink.model import (
     Y,
     Z,
 )
-from sitl.autopilot import (
+from sitl.autopilot.loops import (
     OUTER_MAX_SPEED,
     OUTER_POS_P,
     OuterLoopGains,
@@ -48,8 +48,8 @@ from sitl.autopilot import (
     ramp_kernel,
     velocity_pi_to_tilt_kernel,
 )
-from sitl.dynamics import EULER, WORK_ROWS
-from sitl.mixer import mix_kernel
+from sitl.plant.dynamics import EULER, WORK_ROWS
+from sitl.plant.mixer import mix_kernel
 from sitl.world.model import World, WorldError
 from sitl.world.pack import (
     W_ROTOR_SCALE,
