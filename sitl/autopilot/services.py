@@ -7,6 +7,7 @@ the vehicle's outbox; targets are checked with the vehicle's own ids.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from quadlink.mavlink.codec import MavlinkMessage
@@ -29,7 +30,8 @@ class Services:
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
 
-    def handlers(self) -> dict[str, object]:
+    def handlers(self) -> dict[str, Callable[[MavlinkMessage, str], None]]:
+        """Message type -> handler, merged into the vehicle's dispatch table."""
         return {
             "PARAM_REQUEST_LIST": self.on_param_request_list,
             "PARAM_REQUEST_READ": self.on_param_request_read,

@@ -134,7 +134,7 @@ class Vehicle:
             "COMMAND_LONG": self.commands.on_command_long,
             "COMMAND_INT": self.commands.on_command_int,
             "SET_MODE": self.commands.on_set_mode,
-            **self.services.handlers(),  # type: ignore[dict-item]
+            **self.services.handlers(),
             "SET_ATTITUDE_TARGET": self._on_set_attitude_target,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_set_position_target_local_ned,
             "MANUAL_CONTROL": self._on_manual_control,
