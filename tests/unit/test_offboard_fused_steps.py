@@ -13,7 +13,8 @@ from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.model import Z
-from sitl.vehicle import Vehicle, VehicleConfig
+from sitl.autopilot.config import VehicleConfig
+from sitl.autopilot.vehicle import Vehicle
 
 PERIOD_S = 0.004
 IGNORE_RATES = 0b111

@@ -37,7 +37,7 @@ from quadlink.control.pid import (
 from quadlink.frames import wrap_angle, wrap_angle_kernel
 from quadlink.jit import kernel
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, QuadParams, X, Y, Z
-from sitl.plant import Quadrotor, mix_and_step
+from sitl.plant.quadrotor import Quadrotor, mix_and_step
 
 
 @dataclass(frozen=True, slots=True)
@@ -304,6 +304,42 @@ def hold_steps_kernel(
     return done, z_m, vz, thrust, feasible, on_ground, prev_vx, prev_vy, prev_vz
 
 
+@kernel
+def track_steps_kernel(
+    state: np.ndarray, reference: np.ndarray, phi: float, theta: float, psi: float,
+    phi_rate: float, theta_rate: float, psi_rate: float, controller: int,
+    integrals: np.ndarray, gains: np.ndarray, pid_state: np.ndarray, pid_gains: np.ndarray,
+    thrust_ff_n: float, dt_s: float, thrust_n: float, controls: np.ndarray,
+    sigmas: np.ndarray, out: np.ndarray, p: np.ndarray, speeds: np.ndarray, work: np.ndarray,
+    integrator: int, literal: bool, saturate: bool, ground: bool, n_steps: int,
+    on_ground: bool,
+) -> tuple[int, float, bool, bool, float, float, float]:  # fmt: skip
+    """OFFBOARD's attitude setpoint for ``n_steps`` physics steps in one compiled call:
+    ``track_inner_kernel`` (z from the state, the collective thrust overridden) then
+    ``mix_and_step``, exactly as ``Autopilot.track`` and ``Quadrotor.apply_controls`` one
+    step at a time, stopping after a step whose ground contact differs from ``on_ground``.
+    Returns (steps run, U1, feasible, on ground) of the last step and the velocity before
+    it. A lockstep setpoint is four such steps; as four ``Vehicle.step`` calls the Python
+    around the kernels cost several times their arithmetic."""
+    before = on_ground
+    prev_vx, prev_vy, prev_vz = state[VX], state[VY], state[VZ]
+    thrust = 0.0
+    feasible = True
+    done = 0
+    while done < n_steps:
+        prev_vx, prev_vy, prev_vz = state[VX], state[VY], state[VZ]
+        thrust = track_inner_kernel(state, reference, phi, theta, psi, phi_rate, theta_rate,
+                                    psi_rate, state[Z], state[VZ], controller, integrals, gains,
+                                    pid_state, pid_gains, thrust_ff_n, dt_s, True, thrust_n,
+                                    controls, sigmas, out)  # fmt: skip
+        feasible, on_ground = mix_and_step(out, p, saturate, speeds, state, dt_s, integrator,
+                                           literal, ground, work)  # fmt: skip
+        done += 1
+        if on_ground != before:
+            break
+    return done, thrust, feasible, on_ground, prev_vx, prev_vy, prev_vz
+
+
 def pack_outer(outer: OuterLoopGains, params: QuadParams) -> np.ndarray:
     """``outer`` packed for the kernels (columns ``OUTER_*``), with the drag feed-forward
     k/m and g of ``params`` (the controllers' nominal model)."""
@@ -467,6 +503,28 @@ class Autopilot:
             plant.work, hold_xy[0], hold_xy[1], psi_rad, z_ref.z_m, z_ref.target_m, up_m_s,
             down_m_s, hosmc.thrust_ff_n, dt_s, plant.integrator_code, options.literal_equations,
             options.rotor_saturation, options.ground_plane, n_steps,
+        )  # fmt: skip
+        return done, feasible, [pvx, pvy, pvz]
+
+    def track_steps(
+        self, plant: Quadrotor, angles_rad: tuple[float, float, float],
+        rates_rad_s: tuple[float, float, float], thrust_n: float, dt_s: float, n_steps: int,
+    ) -> tuple[int, bool, list[float]]:  # fmt: skip
+        """``track(plant.state, *angles_rad, dt_s, thrust_n=..., rates_rad_s=...)`` and
+        ``plant.apply_controls`` ``n_steps`` times in one compiled call (``angles_rad[2]``
+        already wrapped), or until the ground contact changes. Returns (steps run,
+        whether the last U was realisable, the velocity before the last step)."""
+        hosmc = self.hosmc
+        options = plant.options
+        phi, theta, psi = angles_rad
+        self._stopped = False
+        done, self.thrust_n, feasible, plant.on_ground, pvx, pvy, pvz = track_steps_kernel(
+            plant.state, self.reference, phi, theta, psi, rates_rad_s[0], rates_rad_s[1],
+            rates_rad_s[2], self.controller, hosmc.integrals, hosmc.gain_matrix, self.pid_state,
+            self.pid_gain_array, hosmc.thrust_ff_n, dt_s, thrust_n, hosmc.controls, hosmc.sigmas,
+            self._controls, plant.param_array, plant.rotor_speeds_rad_s, plant.work,
+            plant.integrator_code, options.literal_equations, options.rotor_saturation,
+            options.ground_plane, n_steps, plant.on_ground,
         )  # fmt: skip
         return done, feasible, [pvx, pvy, pvz]
 
