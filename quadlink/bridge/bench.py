@@ -1,14 +1,17 @@
 """How fast and how late the bridge forwards: figures for ``quadlink bench``.
 
-One process, all loopback: a pymavlink sender stamps each TIMESYNC with
-``perf_counter_ns`` and sends it over UDP, either straight to a UDP receiver that
-decodes it (the baseline: what a GCS on the same link would see) or to a bridge running
-in a thread, whose JSON (``<prefix>/1/1/TIMESYNC``) and raw (``<prefix>/raw/out``) samples
-a Zenoh peer receives over ``tcp/127.0.0.1``. The peer subscribes to ``<prefix>/out`` as
-well, so the bridge does all its work (it skips JSON nobody subscribes to). Latency is
-arrival time minus the stamp; "added" is bridged minus direct. Throughput is a burst
-sent as fast as the sender can, counted at the receiver. Everything shares one GIL, so
-the figures are pessimistic.
+All loopback: a sender stamps each TIMESYNC with ``perf_counter_ns`` and sends it over
+UDP, either straight to a UDP receiver that decodes it (the baseline: what a GCS on the
+same link would see) or to a bridge, whose JSON (``<prefix>/1/1/TIMESYNC``) and raw
+(``<prefix>/raw/out``) samples a Zenoh peer receives over ``tcp/127.0.0.1``. The peer
+subscribes to ``<prefix>/out`` as well, so the bridge does all its work (it skips JSON
+nobody subscribes to). Latency is arrival time minus the stamp; "added" is bridged minus
+direct. Throughput is a burst sent as fast as the sender can, counted at the receiver.
+
+The bridge runs as users run it, a ``quadlink bridge`` process of its own, with the
+sender and the receiver (direct or Zenoh) in this process both times
+(``bridge_process=False``: a bridge thread in this process, every part on one GIL, which
+measured that GIL more than the bridge).
 """
 
 from __future__ import annotations
@@ -20,9 +23,12 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import zenoh
+
 from quadlink.bridge.config import ZenohOptions
 from quadlink.bridge.keys import KeySpace, mavlink2
 from quadlink.bridge.transport import Bridge, BridgeConfig, open_session
+from quadlink.io.process import Child
 from quadlink.mavlink.codec import MavlinkCodec
 
 #: The issue's budget for the bridge's added latency (p50, loopback).
@@ -172,32 +178,74 @@ def _span_s(t0_ns: int, arrivals: list[tuple[int, bytes]]) -> float:
     return (arrivals[-1][0] - t0_ns) / 1e9 if arrivals else float("nan")
 
 
-def _run_bridged(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
+class _BridgeThread:
+    """A ``Bridge`` on a thread of this process."""
+
+    def __init__(self, udp: int, endpoint: str, prefix: str) -> None:
+        self._bridge = Bridge(
+            BridgeConfig(url=f"udpin:127.0.0.1:{udp}", prefix=prefix,
+                         zenoh=ZenohOptions(mode="peer", listen=(endpoint,))),
+            log=lambda line: None,
+        )  # fmt: skip
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._bridge.run,
+                                        args=(self._stop, lambda _: self._ready.set()),
+                                        daemon=True)  # fmt: skip
+        self._thread.start()
+
+    def wait_ready(self) -> None:
+        self._ready.wait(10.0)
+
+    def stop(self) -> int | None:
+        """Stop it; the inbound samples it dropped."""
+        self._stop.set()
+        self._thread.join(2.0)
+        self._bridge.close()
+        return self._bridge.inbound_dropped
+
+
+class _BridgeProcess:
+    """``quadlink bridge`` as a child process (dies with us)."""
+
+    def __init__(self, udp: int, endpoint: str, prefix: str) -> None:
+        self._child = Child.start("bridge", ["bridge", "--url", f"udpin:127.0.0.1:{udp}",
+                                             "--prefix", prefix, "--mode", "peer",
+                                             "--zenoh-listen", endpoint])  # fmt: skip
+
+    def wait_ready(self) -> None:
+        self._child.wait_ready(30.0)
+
+    def stop(self) -> int | None:
+        self._child.stop()
+        return None  # in its summary line on stderr, not read here
+
+
+def _run_bridged(n_paced: int, rate_hz: float, n_burst: int, process: bool) -> dict[str, Any]:
     udp, tcp = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_STREAM)
     endpoint = f"tcp/127.0.0.1:{tcp}"
     keys = KeySpace("bench")
-    bridge = Bridge(
-        BridgeConfig(url=f"udpin:127.0.0.1:{udp}", prefix=keys.prefix,
-                     zenoh=ZenohOptions(mode="peer", listen=(endpoint,))),
-        log=lambda line: None,
-    )  # fmt: skip
-    stop = threading.Event()
-    ready = threading.Event()
-    thread = threading.Thread(target=bridge.run, args=(stop, lambda _: ready.set()), daemon=True)
-    thread.start()
-    session = open_session(ZenohOptions(mode="peer", connect=(endpoint,), listen=()))
+    bridge = (_BridgeProcess if process else _BridgeThread)(udp, endpoint, keys.prefix)
+    try:
+        bridge.wait_ready()  # listening: the peer below connects to it
+        session = open_session(ZenohOptions(mode="peer", connect=(endpoint,), listen=()))
+    except BaseException:
+        bridge.stop()
+        raise
     raw = _Arrivals(max(n_paced, n_burst))
     js = _Arrivals(max(n_paced, n_burst))
-    everything = _Arrivals(0)  # on <prefix>/out too, so both JSON publications are made
     subs = [
-        session.declare_subscriber(keys.out, lambda s: everything.add(b"")),
+        # On <prefix>/out too, so both JSON publications are made; into a ring of one that
+        # nobody reads: Zenoh drops them without calling Python (a callback here would
+        # take this process's GIL from the sender once per message).
+        session.declare_subscriber(keys.out, zenoh.handlers.RingChannel(1)),
         session.declare_subscriber(keys.raw_out, lambda s: raw.add(s.payload.to_bytes())),
         session.declare_subscriber(keys.message(1, 1, "TIMESYNC"),
                                    lambda s: js.add(s.payload.to_bytes())),
     ]  # fmt: skip
     sender = _Sender(udp)
+    inbound_dropped = None
     try:
-        ready.wait(10.0)
         _wait_routes(sender, raw, js)
         raw.reset(n_paced)
         js.reset(n_paced)
@@ -216,9 +264,7 @@ def _run_bridged(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
         for sub in subs:
             sub.undeclare()
         session.close()
-        stop.set()
-        thread.join(2.0)
-        bridge.close()
+        inbound_dropped = bridge.stop()
         sender.close()
     paced_json_ms = _latencies_ms(paced_json, _json_stamp)
     return {
@@ -229,7 +275,7 @@ def _run_bridged(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
         "burst_raw_s": _span_s(t0, burst_raw),
         "burst_json_n": len(_latencies_ms(burst_json, _json_stamp)),
         "burst_json_s": _span_s(t0, burst_json),
-        "inbound_dropped": bridge.inbound_dropped,
+        "inbound_dropped": inbound_dropped,
     }  # fmt: skip
 
 
@@ -252,7 +298,8 @@ def _figure(value: float, unit: str, baseline: float) -> dict[str, float | str]:
 
 
 def bench_bridge(
-    *, rate_hz: float = 1000.0, duration_s: float = 2.0, burst: int = 4000
+    *, rate_hz: float = 1000.0, duration_s: float = 2.0, burst: int = 4000,
+    bridge_process: bool = True,
 ) -> dict[str, Any]:
     """Throughput and latency of the bridge against a direct UDP link, on loopback.
 
@@ -263,7 +310,7 @@ def bench_bridge(
     """
     n_paced = int(rate_hz * duration_s)
     direct = _run_direct(n_paced, rate_hz, burst)
-    bridged = _run_bridged(n_paced, rate_hz, burst)
+    bridged = _run_bridged(n_paced, rate_hz, burst, bridge_process)
     d50, d99 = _pct(direct["paced"], 0.5), _pct(direct["paced"], 0.99)
     j50, j99 = _pct(bridged["paced_json"], 0.5), _pct(bridged["paced_json"], 0.99)
     r50, r99 = _pct(bridged["paced_raw"], 0.5), _pct(bridged["paced_raw"], 0.99)
@@ -288,7 +335,9 @@ def bench_bridge(
         "burst_delivered_raw": bridged["burst_raw_n"],
         "burst_delivered_direct": direct["burst_n"],
         "direct_latency_p50_ms": round(d50, 4),
-        "setup": "one process, loopback: UDP sender -> bridge thread -> Zenoh peer over TCP",
+        "setup": "loopback: UDP sender -> " + ("a quadlink bridge process" if bridge_process
+                                               else "a bridge thread") +
+                 " -> Zenoh peer over TCP (sender and peer in one process)",
     }
     return {"figures": figures, "notes": notes}
 

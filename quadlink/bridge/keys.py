@@ -130,6 +130,8 @@ class JsonMapper:
 
     def __init__(self, dialect: Any = mavlink2) -> None:
         self._dialect = dialect
+        self._encoder = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+        """One encoder for every ``dumps`` (``json.dumps`` with options builds one a call)."""
         self._fields: dict[type[Any], tuple[_Field, ...]] = {}
         self._by_name: dict[str, type[Any]] = {}
         for cls in dialect.mavlink_map.values():
@@ -180,7 +182,7 @@ class JsonMapper:
 
     def dumps(self, msg: MavlinkMessage) -> bytes:
         """``to_json`` as compact UTF-8 bytes (strict JSON: no NaN literals)."""
-        return json.dumps(self.to_json(msg), separators=(",", ":"), allow_nan=False).encode()
+        return self._encoder.encode(self.to_json(msg)).encode()
 
     def _out_value(self, f: _Field, msg: MavlinkMessage) -> Any:
         if f.wire_type == "char":

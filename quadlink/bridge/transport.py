@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections
 import re
+import select
 import socket
 import sys
 import threading
@@ -135,6 +136,7 @@ class UdpLink:
             self._sock.close()
             raise BridgeError(f"cannot open {endpoint}: {exc.strerror or exc}") from None
         self._fixed = self._peers
+        self._sock.setblocking(False)  # ``recv`` waits in select, ``send`` never blocks long
         self._codec = MavlinkCodec(255, 190)  # decode only: the ids are never sent
         self.send_errors = 0
 
@@ -167,11 +169,20 @@ class UdpLink:
 
     def recv(self, timeout_s: float) -> bytes | None:
         """One datagram, or None after ``timeout_s``."""
-        self._sock.settimeout(timeout_s)
+        # Read first, wait only when nothing is there: a socket timeout would poll before
+        # every read, and setting one is a system call too (twice per datagram in a burst).
+        sock = self._sock
         try:
-            data, addr = self._sock.recvfrom(_UDP_MAX)
-        except (TimeoutError, BlockingIOError):
-            return None
+            data, addr = sock.recvfrom(_UDP_MAX)
+        except BlockingIOError:
+            try:
+                if not select.select((sock,), (), (), timeout_s)[0]:
+                    return None
+                data, addr = sock.recvfrom(_UDP_MAX)
+            except (BlockingIOError, InterruptedError, ValueError):
+                return None  # ValueError: closed meanwhile (select on fd -1)
+            except OSError:
+                return None  # e.g. ICMP port unreachable surfacing on Linux
         except OSError:
             return None  # e.g. ICMP port unreachable surfacing on Linux
         if addr not in self._peers:
@@ -347,6 +358,10 @@ class Bridge:
             raise
         self._tokens: dict[int, Any] = {}
         self._pubs: dict[str, Any] = {}
+        self._matching: dict[str, list[bool]] = {}
+        """Per publisher key: [anyone subscribes], set by its matching listener."""
+        self._listeners: list[Any] = []
+        self._message_keys: dict[tuple[int, int, str], str] = {}
         self._subs: list[Any] = []
 
     @property
@@ -373,6 +388,12 @@ class Bridge:
                 key, congestion_control=zenoh.CongestionControl.DROP
             )
             self._pubs[key] = pub
+            # Whether anyone subscribes, kept current by Zenoh's matching listener: asking
+            # ``matching_status`` costs a call into Zenoh, twice per message on the uplink.
+            flag = [pub.matching_status.matching]
+            self._listeners.append(pub.declare_matching_listener(
+                lambda status, flag=flag: flag.__setitem__(0, status.matching)))  # fmt: skip
+            self._matching[key] = flag
         return pub
 
     def run(self, stop: threading.Event, on_ready: Callable[[str], None] | None = None) -> None:
@@ -420,11 +441,17 @@ class Bridge:
 
     def _publish_decoded(self, out_pub: Any, msg: MavlinkMessage, now: float) -> None:
         self.counters.messages_up += 1
-        key = self.keys.message(msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
+        ids = (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
+        key = self._message_keys.get(ids)
+        if key is None:
+            key = self.keys.message(*ids)
+            if len(self._message_keys) < 4096:
+                self._message_keys[ids] = key
         own = self._publisher(key)
         # JSON costs as much as decoding; skip it when nobody subscribes (raw-only clients).
-        to_out = out_pub.matching_status.matching
-        to_own = own is None or own.matching_status.matching
+        matching = self._matching
+        to_out = matching[self.keys.out][0]
+        to_own = own is None or matching[key][0]
         if to_out or to_own:
             payload = self._mapper.dumps(msg)
             if to_out:
@@ -482,6 +509,8 @@ class Bridge:
 
     def close(self) -> None:
         """Undeclare everything and close both sides (tokens vanish for the subscribers)."""
+        for listener in self._listeners:
+            listener.undeclare()
         for sub in self._subs:
             sub.undeclare()
         for token in self._tokens.values():
