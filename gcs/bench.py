@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import asyncio
 import math
+import re
 import resource
+import socket
 import statistics
 import subprocess
 import sys
@@ -29,9 +31,9 @@ REPO = Path(__file__).resolve().parent.parent
 #: Offered rates, msg/s (half of them ATTITUDE, see gcs.loadgen); the ladder stops at the
 #: first rung the GCS fails, and the figure is the rung below (a lower bound if it
 #: passes them all).
-#: gcs.loadgen itself sends 50 000 msg/s on this project's machine.
+#: gcs.loadgen's own ceiling is measured in the same run (``loadgen_max_rate``).
 RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0, 15000.0, 20000.0, 30000.0, 40000.0, 50000.0)
-QUICK_RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0)
+QUICK_RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0, 15000.0, 20000.0)
 #: Keeping up: received at least this share of what was offered (the window's edges
 #: cut bursts of the sender's 1 ms pacing) ...
 MIN_RECEIVED_SHARE = 0.95
@@ -88,6 +90,25 @@ def _loadgen(port: int, rate_hz: float, duration_s: float) -> subprocess.Popen[s
     return proc
 
 
+def loadgen_max_rate(duration_s: float = 1.0) -> float:
+    """Messages per second ``gcs.loadgen`` sends flat out (``--rate-hz inf``) to a bound
+    socket nobody reads: its own ceiling, to compare with the GCS's figure."""
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    try:
+        out = subprocess.run([sys.executable, "-m", "gcs.loadgen", "--to",
+                              f"udpout:127.0.0.1:{sink.getsockname()[1]}", "--rate-hz", "inf",
+                              "--duration-s", str(duration_s)],
+                             cwd=REPO, capture_output=True, text=True, timeout=60,
+                             preexec_fn=die_with_parent).stdout  # fmt: skip
+    finally:
+        sink.close()
+    match = re.search(r"SENT (\d+) in ([\d.]+) s", out)
+    if match is None:
+        raise RuntimeError(f"gcs.loadgen did not report: {out[-200:]!r}")
+    return int(match.group(1)) / float(match.group(2))
+
+
 def _rung(rate: float, rx: int, lost: int, cpu_s: float, dt: float,
           samples: Sequence[tuple[float, int, float]]) -> Rung:  # fmt: skip
     """A rung from a window's counters and screen samples (refresh time, ATTITUDE stamp)."""
@@ -137,13 +158,14 @@ def bench_gcs(quick: bool, vehicle_rate_msg_per_s: float = math.nan) -> dict[str
     """Figures of the ladder; ``vehicle_rate_msg_per_s`` (one SITL vehicle's default
     telemetry) is the baseline of the top rate, so its ratio counts vehicles."""
     rates = QUICK_RATES_HZ if quick else RATES_HZ
+    generator_max = loadgen_max_rate()
     rungs = asyncio.run(_ladder(rates, 1.0, 2.0 if quick else 4.0))
     kept = [r for r in rungs if r.kept_up]
     if not kept:
         raise RuntimeError(f"the GCS did not keep up with {rates[0]:g} msg/s: {rungs[0]}")
     top = kept[-1]
     failed = rungs[-1] if not rungs[-1].kept_up else None
-    beyond = ("the whole ladder" if failed is None else
+    beyond = ("the whole ladder (a lower bound)" if failed is None else
               f"not {failed.offered_hz:g} (lost {failed.lost}, received "
               f"{failed.received_hz:.0f}/s, age max {failed.age_max_ms:.0f} ms)")  # fmt: skip
     return {
@@ -155,6 +177,10 @@ def bench_gcs(quick: bool, vehicle_rate_msg_per_s: float = math.nan) -> dict[str
             top.received_hz, "msg/s", top.offered_hz, "received / offered at that rate"),
         "gcs_cpu_at_max_percent": figure(
             top.cpu_pct, "% of a core", math.nan, "GCS process (reader thread + UI)"),
+        "gcs_loadgen_max_msg_per_s": figure(
+            generator_max, "msg/s", top.offered_hz,
+            "gcs.loadgen flat out (frames packed as quadlink sitl packs them) to a socket "
+            "nobody reads, same run; ratio > 1: the generator was not the GCS figure's limit"),
         "gcs_sample_age_at_max_ms": figure(
             top.age_mean_ms, "ms", math.nan,
             f"newest sample on screen, mean (max {top.age_max_ms:.0f} ms)"),

@@ -31,6 +31,10 @@ COMMAND_RETRY_S = 1.0
 COMMAND_TRIES = 3
 #: Longest the reader blocks in recv, which bounds how late a queued send goes out.
 RECV_TIMEOUT_S = 0.02
+#: Housekeeping (heartbeat, command retries, link checks, rates) at most this often while
+#: messages stream in, and at once for a request from the UI: once per message it was
+#: most of the reader's time at 10 000 msg/s, taken from the UI thread under the GIL.
+HOUSEKEEPING_S = 0.01
 #: After the parameter stream has been quiet this long, re-request missing indices (MAVProxy).
 PARAM_QUIET_S = 1.0
 
@@ -129,9 +133,13 @@ class Reader:
 
     def _run(self) -> None:
         try:
+            next_housekeeping_s = -math.inf
+            requests = self._requests
             while not self._stop.is_set():
                 now_s = self.clock()
-                self._housekeeping(now_s)
+                if now_s >= next_housekeeping_s or not requests.empty():
+                    next_housekeeping_s = now_s + HOUSEKEEPING_S
+                    self._housekeeping(now_s)
                 msg = self.connection.recv(RECV_TIMEOUT_S)
                 if msg is None:
                     continue
