@@ -380,29 +380,39 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
 
 
 def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
+    """The lockstep loop as users run it: ``quadlink sitl --lockstep`` with both its links
+    (the GCS link's port bound by a socket that reads nothing: a sender pays the same
+    whoever listens) and ``quadlink offboard`` with no flags (it reads QL_LOCKSTEP_US and
+    flies one setpoint per step), beside a bare two-process UDP ping-pong in the same run."""
     warm_compile_cache()
     api = free_udp_port()
-    sitl, _ = _start(["sitl", "--lockstep", "--api", f"127.0.0.1:{api}", "--gcs", "none",
-                      "--api-local-port", "0", "--bind", "127.0.0.1"])  # fmt: skip
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    sitl, _ = _start(["sitl", "--lockstep", "--api", f"127.0.0.1:{api}", "--gcs",
+                      f"127.0.0.1:{gcs.getsockname()[1]}", "--api-local-port", "0",
+                      "--gcs-local-port", "0", "--bind", "127.0.0.1"])  # fmt: skip
     try:
         proc = subprocess.run(
             [sys.executable, "-m", "quadlink.cli", "offboard", "--url", f"udpin:127.0.0.1:{api}",
-             "--scenario", "hover", "--duration", "20" if quick else "60", "--lockstep",
-             "--rate", "250", "--json"],
-            cwd=REPO, capture_output=True, text=True, timeout=600,
+             "--scenario", "hover", "--duration", "20" if quick else "60", "--json"],
+            cwd=REPO, capture_output=True, text=True, timeout=600, preexec_fn=die_with_parent,
         )  # fmt: skip
     finally:
         sitl.terminate()
         sitl.communicate(timeout=10)
+        gcs.close()
     if proc.returncode != 0:
         raise RuntimeError(proc.stderr.strip().splitlines()[-1])
+    if "vehicle runs lockstep" not in proc.stderr:
+        raise RuntimeError("offboard did not find the vehicle's lockstep (QL_LOCKSTEP_US)")
     flight = json.loads(proc.stdout)
     floor_rate, floor_p50, floor_p99 = bench_udp_floor(5_000 if quick else 20_000)
     loop = flight["loop_interval_us"]
     return {
         "lockstep_steps_per_s": figure(flight["steps_per_s"], "steps/s", floor_rate,
-                                       "SITL + offboard over UDP vs bare UDP ping-pong; "
-                                       "target >= 5000 and ratio >= 0.5"),
+                                       "quadlink sitl --lockstep (both links) + quadlink "
+                                       "offboard (no flags) vs a bare UDP ping-pong, same run; "
+                                       "issue 17's target: ratio >= 0.25"),
         "lockstep_round_trip_p50_us": figure(loop["p50"], "us", floor_p50, "setpoint to setpoint"),
         "lockstep_round_trip_p99_us": figure(loop["p99"], "us", floor_p99, "setpoint to setpoint"),
         "lockstep_real_time_factor": figure(flight["real_time_factor"], "x", math.nan,
