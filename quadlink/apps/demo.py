@@ -185,6 +185,36 @@ def hold_error(records: Sequence[Any], altitude_m: float, flight_index: int = 2
             "horizontal_m": max(h for _, _, h in window)}  # fmt: skip
 
 
+def delivered_thrust_peaks(records: Sequence[Any], params: Any = None) -> list[float]:
+    """Peak collective thrust the rotors delivered (N) in each OFFBOARD stretch of the log,
+    in order: U1 of the rotor speeds the vehicle reports (ACTUATOR_OUTPUT_STATUS, 10 Hz,
+    after the mixer's saturation) through ``sitl.plant.mixer.rotor_controls``, the one
+    definition of eq. 2.21. ``params``: the vehicle's ``QuadParams`` (the SITL's default)."""
+    import numpy as np
+
+    from quadlink.mavlink.px4_modes import Px4MainMode, decode_custom_mode
+    from quadlink.model import PAPER_PARAMS
+    from sitl.plant.mixer import rotor_controls
+
+    p = (PAPER_PARAMS if params is None else params).as_array()
+    peaks: list[float] = []
+    in_offboard = False
+    for rec in records:
+        msg = rec.msg
+        if msg.get_srcComponent() != 1:
+            continue
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            now = decode_custom_mode(msg.custom_mode)[0] == Px4MainMode.OFFBOARD
+            if now and not in_offboard:
+                peaks.append(0.0)
+            in_offboard = now
+        elif kind == "ACTUATOR_OUTPUT_STATUS" and in_offboard:
+            speeds = np.array(msg.actuator[:4], dtype=np.float64)
+            peaks[-1] = max(peaks[-1], float(rotor_controls(speeds, p)[0]))
+    return peaks
+
+
 def judge(session: Session, hold: dict[str, float] | None) -> list[tuple[str, str, str, bool]]:
     """(what, measured, target, met) for the summary table."""
     rows: list[tuple[str, str, str, bool]] = []
@@ -203,12 +233,12 @@ def judge(session: Session, hold: dict[str, float] | None) -> list[tuple[str, st
                 all(s[k] is not None and s[k] < 5.0 for k in ("phi", "theta", "psi")),
             )
         )
-        rows.append(("paper: peak thrust U1", f"{paper['peak_abs']['U1']:.2f} N", "", True))
+        rows += _thrust_rows("paper", paper)
         rows.append(("paper: handback", str(paper["handback"]), "AUTO.LAND",
                      paper["handback"] == "AUTO.LAND"))  # fmt: skip
     wp = session.flights.get("waypoints")
     if wp is not None:
-        rows.append(("waypoints: peak thrust U1", f"{wp['peak_abs']['U1']:.2f} N", "", True))
+        rows += _thrust_rows("waypoints", wp)
         if hold is not None:
             rows.append(
                 (
@@ -230,6 +260,23 @@ def judge(session: Session, hold: dict[str, float] | None) -> list[tuple[str, st
             rows.append(("waypoints: hold error", "no samples", "", False))
         rows.append(("waypoints: handback", str(wp["handback"]), "AUTO.LOITER",
                      wp["handback"] == "AUTO.LOITER"))  # fmt: skip
+    return rows
+
+
+def _thrust_rows(label: str, flight: dict[str, Any]) -> list[tuple[str, str, str, bool]]:
+    """Peak thrust commanded (the controller's U1, unclamped) and delivered (the rotors'),
+    apart: a command far above what the rotors give is what the chattering law does, and
+    the table must not read as if the vehicle produced it."""
+    thrust = flight.get("thrust_n", {})
+    commanded = thrust.get("commanded_peak", flight["peak_abs"]["U1"])
+    rows = [(f"{label}: peak thrust U1 commanded", f"{commanded:.2f} N", "", True)]
+    delivered = thrust.get("delivered_peak")
+    top = thrust.get("vehicle_max", math.nan)
+    shown = "no ACTUATOR_OUTPUT_STATUS" if delivered is None else f"{delivered:.2f} N"
+    # Physics, not a tolerance: rotors at most at full speed give at most their maximum.
+    within = delivered is not None and delivered <= top * (1.0 + 1e-6)
+    rows.append((f"{label}: peak thrust U1 delivered", shown, f"<= {top:.2f} N (rotors' max)",
+                 within))  # fmt: skip
     return rows
 
 
@@ -354,6 +401,10 @@ def _report(session: Session, out: Path, errors: list[str], wall_s: float) -> in
         records = read_tlog(tlog)
         files = [tlog, *write_plots(records, out)]
         hold = hold_error(records, session.config.altitude_m)
+        for label, peak in zip(("paper", "waypoints"), delivered_thrust_peaks(records),
+                               strict=False):  # fmt: skip
+            if label in session.flights:
+                session.flights[label].setdefault("thrust_n", {})["delivered_peak"] = peak
     except TlogError as exc:
         errors.append(str(exc))
     plan = out / "waypoints.json"

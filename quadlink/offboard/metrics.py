@@ -50,6 +50,9 @@ class FlightLog:
     psi: array[float] = field(default_factory=_samples)
     target_alt_m: array[float] = field(default_factory=_samples)
     thrust_n: array[float] = field(default_factory=_samples)
+    """The collective thrust the controller commanded (U1, before any limit)."""
+    thrust_norm: array[float] = field(default_factory=_samples)
+    """What the setpoint carried: U1 / max thrust, clamped to the 0..1 a vehicle accepts."""
     send_wall_s: array[float] = field(default_factory=_samples)
     controller_s: array[float] = field(default_factory=_samples)
     """Telemetry arrival -> setpoint sent, inside this program."""
@@ -58,6 +61,8 @@ class FlightLog:
     round trip), on the vehicle's clock via TIMESYNC; stamps are whole milliseconds."""
     wall_s: float = 0.0
     handback: str | None = None
+    max_thrust_n: float = math.nan
+    """The vehicle's thrust at a normalised 1.0 (QL_THR_MAX_N), set by the program."""
 
     def record(self, t_s: float, est: Estimate, target: Target, sp: Setpoint, sent_s: float,
                arrived_s: float, stamp_ms: int, offset_ns: float | None,
@@ -70,6 +75,7 @@ class FlightLog:
         self.psi.append(wrap_angle(psi + target.yaw_rad))  # error from the target heading
         self.target_alt_m.append(target.altitude_m)
         self.thrust_n.append(sp.thrust_n)
+        self.thrust_norm.append(sp.thrust_norm)
         self.send_wall_s.append(sent_s)
         self.controller_s.append(sent_s - arrived_s)
         if offset_ns is not None:
@@ -95,7 +101,16 @@ class FlightLog:
         out["settle_band_s"] = {k: settling_time(t, y, ref, FIXED_BAND) for k, (y, ref) in
                                 series.items()}  # fmt: skip
         thrust = np.asarray(self.thrust_n)
-        out["peak_abs"] = {"U1": float(np.abs(thrust).max())}
+        out["peak_abs"] = {"U1": float(np.abs(thrust).max())}  # commanded, as thrust_n says
+        # Commanded and sent are not delivered: the vehicle clamps the setpoint to its
+        # rotors (a normalised 0..1) and its mixer may give up thrust for roll and pitch;
+        # only the vehicle knows what its rotors delivered (``quadlink demo`` reads it
+        # from the rotor speeds in its log).
+        out["thrust_n"] = {
+            "commanded_peak": float(np.abs(thrust).max()),
+            "sent_peak": float(np.max(np.asarray(self.thrust_norm)) * self.max_thrust_n),
+            "vehicle_max": self.max_thrust_n,
+        }
         out["chatter_tv_per_s"] = {"U1": total_variation_rate(t, thrust, out["settle_2pct_s"]["z"])}
         window = t >= t[-1] - HOLD_WINDOW_S
         err = np.abs(np.asarray(self.z_m) - np.asarray(self.target_alt_m))[window]

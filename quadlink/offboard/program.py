@@ -340,8 +340,10 @@ class OffboardProgram:
         for message_id in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
             self.request_interval(message_id, self.config.rate_hz)
         self.request_interval(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0)
+        model = self._vehicle_model()
+        self.flight.max_thrust_n = model.max_thrust_n
         self.controller = OffboardController(
-            self._vehicle_model(),
+            model,
             z_start=self.config.z_start,
             sample_period_s=1.0 / self.config.rate_hz,
             controller=self.config.controller,

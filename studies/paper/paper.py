@@ -197,7 +197,12 @@ def format_table(results: Sequence[VariantResult]) -> str:
     for u in CONTROL_NAMES:
         rep = REPORTED["peak_abs"].get(u)
         paper = _fmt(rep) if rep is not None else ("0..50 N" if u == "U1" else "")
-        rows.append((f"peak |{u}|", [_fmt(r.metrics["peak_abs"][u]) for r in results], paper))
+        rows.append((f"peak |{u}| commanded", [_fmt(r.metrics["peak_abs"][u]) for r in results],
+                     paper))  # fmt: skip
+        # What the rotors produced (after the mixer's saturation; the literal variant runs
+        # rotors backwards and so delivers the command).
+        rows.append((f"peak |{u}| delivered",
+                     [_fmt(r.metrics["peak_abs_applied"][u]) for r in results], ""))  # fmt: skip
     for u in CONTROL_NAMES:
         cells = [_fmt(r.metrics["chatter_tv_per_s"][u]) for r in results]
         rows.append((f"chatter TV/s {u}", cells, ""))

@@ -95,7 +95,7 @@ def summarise(outcomes: Sequence[ChunkOutcome], *, seed: int, engine: str, runs:
 def format_table(summary: dict[str, Any]) -> str:
     """The terminal table: one row per world x controller, P50/P95 of each metric."""
     short = {"settle_z_s": "settle z s", "rms_z_m": "rms z m", "rms_attitude_rad": "rms att rad",
-             "peak_thrust_n": "peak U1 N", "chatter_tv_per_s": "TV(U)/s",
+             "peak_thrust_n": "peak U1 cmd N", "chatter_tv_per_s": "TV(U)/s",
              "saturation_fraction": "sat frac", "max_tilt_rad": "max tilt rad",
              "final_pos_err_m": "final err m", LATE_Z_FIELD: "max|ez| t>10"}  # fmt: skip
 
