@@ -27,6 +27,8 @@ from quadlink.io.process import die_with_parent, free_udp_port
 from quadlink.measure import Figure, figure, median_time
 
 REPO = Path(__file__).resolve().parents[2]
+#: Issue 17 item 4: the demo's own wall time on this project's 2-core machine, at most.
+DEMO_TARGET_S = 40.0
 
 
 # --- 1. in-process closed loop ------------------------------------------------------
@@ -431,6 +433,25 @@ def bench_bridge(quick: bool) -> dict[str, Figure]:
             for name, fig in result["figures"].items()}  # fmt: skip
 
 
+def bench_demo(quick: bool) -> dict[str, Figure]:
+    """``quadlink demo --headless`` as a user runs it (the SITL in lockstep, the paper and
+    the waypoint flights, the log, the plots, the summary): its own wall time."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run([sys.executable, "-m", "quadlink.cli", "demo", "--headless",
+                               "--out", os.path.join(tmp, "demo")], cwd=REPO,
+                              capture_output=True, text=True, timeout=600,
+                              preexec_fn=die_with_parent)  # fmt: skip
+    match = re.search(r"demo (PASSED|FAILED) in ([\d.]+) s wall", proc.stdout)
+    if match is None or match.group(1) != "PASSED":
+        last = (proc.stderr.strip().splitlines() or ["no verdict"])[-1]
+        raise RuntimeError(f"the demo did not pass: {last}")
+    return {"demo_wall_s": figure(float(match.group(2)), "s", DEMO_TARGET_S,
+                                  "quadlink demo --headless, the time it prints; issue 17's "
+                                  "target: at most 40 s (ratio <= 1)")}  # fmt: skip
+
+
 SECTIONS: dict[str, Callable[[bool, int], dict[str, Figure]]] = {
     "closed_loop": bench_closed_loop,
     "batch": bench_batch,
@@ -440,6 +461,7 @@ SECTIONS: dict[str, Callable[[bool, int], dict[str, Figure]]] = {
     "bridge": lambda quick, _repeats: bench_bridge(quick),
     "robustness": lambda quick, _repeats: _bench_robustness(quick),
     "sitl_users": lambda quick, _repeats: bench_sitl_as_users_run_it(quick),
+    "demo": lambda quick, _repeats: bench_demo(quick),
 }
 
 

@@ -187,7 +187,7 @@ class Vehicle:
             n = self._quiet_steps(t_s)
             if n <= 1:
                 self.step()
-            elif self.mode is modes.OFFBOARD:
+            elif self.armed and self.mode is modes.OFFBOARD:
                 self._offboard_in_the_air(n)
             elif self.armed:
                 self._hold_in_the_air(n)

@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from vehicle_client import Client
 
 from quadlink.frames import euler_to_quaternion
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
-from quadlink.model import Z
+from quadlink.model import PAPER_INITIAL_STATE, Z
 from sitl.autopilot.config import VehicleConfig
 from sitl.autopilot.vehicle import Vehicle
 
@@ -31,8 +32,14 @@ def _frames(vehicle: Vehicle) -> list[bytes]:
     return [codec.encode(out.message) for out in vehicle.drain()]
 
 
-def test_offboard_attitude_steps_fused_equal_single_steps() -> None:
-    config = VehicleConfig(lockstep_period_s=PERIOD_S)
+@pytest.mark.parametrize("initial", ["ground", "paper"])
+def test_offboard_attitude_steps_fused_equal_single_steps(initial: str) -> None:
+    """From the ground, and from eq. 3.17 held until armed with OFFBOARD entered before
+    arming (as ``quadlink offboard`` does): the steps while disarmed stay the vehicle's
+    disarmed ones (held, motors off), those in the air fused."""
+    paper = initial == "paper"
+    config = VehicleConfig(lockstep_period_s=PERIOD_S, hold_until_armed=paper,
+                           initial_state=PAPER_INITIAL_STATE if paper else None)  # fmt: skip
     fused, single = Vehicle(config), Vehicle(config)
     decoders = {id(v): MavlinkCodec(1, 1) for v in (fused, single)}
     one_by_one = []
@@ -56,9 +63,14 @@ def test_offboard_attitude_steps_fused_equal_single_steps() -> None:
     for _ in range(50):  # setpoints stream before OFFBOARD is accepted
         fly(_setpoint(0.0))
     for v in (fused, single):
-        client = Client(v)
-        assert client.set_mode(modes.OFFBOARD) == M.MAV_RESULT_ACCEPTED
-        assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        assert Client(v).set_mode(modes.OFFBOARD) == M.MAV_RESULT_ACCEPTED
+        v.drain()
+    held_z = fused.plant.state[Z]
+    for _ in range(50):  # in OFFBOARD, not armed yet: held (paper) or resting, motors off
+        fly(_setpoint(0.9))
+    assert fused.plant.state[Z] == held_z and not fused.armed
+    for v in (fused, single):
+        assert Client(v).command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         v.drain()
     hover = fused.config.quad.hover_thrust_n / fused.config.quad.max_thrust_n
     steps = 0
@@ -68,7 +80,8 @@ def test_offboard_attitude_steps_fused_equal_single_steps() -> None:
             fly(_setpoint(thrust, roll, 0.5 * roll, 0.2))
             steps += round(PERIOD_S / fused.dt_s)
     assert fused.mode is modes.OFFBOARD and fused.armed
-    assert fused.has_taken_off and fused.plant.state[Z] == 0.0  # up, and back on the ground
+    assert fused.plant.state[Z] == 0.0  # back on the ground
+    assert fused.has_taken_off or paper  # (from 6 m there is no take-off to see)
     assert len(one_by_one) < 0.7 * steps  # in the air, most steps ran fused
 
 
