@@ -194,9 +194,11 @@ class GcsApp(App[None]):
             pass  # the main screen is still being built, or already torn down
 
     def _refresh_views(self) -> None:
-        now_s = time.monotonic()
         active = self.main.query_one(TabbedContent).active
         with self.lock:
+            # Now: the model is frozen from here to the end of the drawing (the reader
+            # waits for the lock), so no sample on screen is newer than ``now_s``.
+            now_s = time.monotonic()
             vehicle = self.current_vehicle()
             self._draw_topbar(vehicle, now_s)
             if active == "dash":

@@ -17,6 +17,7 @@ import socket
 import sys
 import time
 from collections.abc import Sequence
+from typing import Any
 
 from quadlink.io.udp import PACKED_DATAGRAM_BYTES, pack_datagrams
 from quadlink.mavlink.codec import MavlinkCodec
@@ -41,7 +42,7 @@ def _address(url: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def _message(k: int, t: float, t0: float) -> M.MAVLink_message:
+def _message(k: int, t: float, t0: float) -> Any:
     """The k-th kind of the cycle (ATTITUDE, GLOBAL_POSITION_INT, ATTITUDE,
     LOCAL_POSITION_NED) at time ``t``, with values that move (a slow circle with a
     wobble), so every view redraws."""

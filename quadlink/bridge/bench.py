@@ -234,7 +234,7 @@ def _run_bridged(n_paced: int, rate_hz: float, n_burst: int, process: bool) -> d
         raise
     raw = _Arrivals(max(n_paced, n_burst))
     js = _Arrivals(max(n_paced, n_burst))
-    subs = [
+    subs: list[Any] = [
         # On <prefix>/out too, so both JSON publications are made; into a ring of one that
         # nobody reads: Zenoh drops them without calling Python (a callback here would
         # take this process's GIL from the sender once per message).

@@ -390,9 +390,13 @@ class Bridge:
             self._pubs[key] = pub
             # Whether anyone subscribes, kept current by Zenoh's matching listener: asking
             # ``matching_status`` costs a call into Zenoh, twice per message on the uplink.
-            flag = [pub.matching_status.matching]
-            self._listeners.append(pub.declare_matching_listener(
-                lambda status, flag=flag: flag.__setitem__(0, status.matching)))  # fmt: skip
+            status: Any = pub.matching_status
+            flag = [bool(status.matching)]
+
+            def update(new: Any, flag: list[bool] = flag) -> None:
+                flag[0] = bool(new.matching)  # only a store: no Zenoh call in a callback
+
+            self._listeners.append(pub.declare_matching_listener(update))
             self._matching[key] = flag
         return pub
 

@@ -99,7 +99,7 @@ class MavConnection:
         self._pymavlink_send = self.mav.send
         dialect = sys.modules[type(self.mav).__module__]
         self._v2 = float(getattr(dialect, "WIRE_PROTOCOL_VERSION", "1.0")) == 2.0
-        self.mav.send = self._send_fast  # type: ignore[method-assign]
+        self.mav.send = self._send_fast
 
     def _send_fast(self, mavmsg: mavlink2.MAVLink_message, force_mavlink1: bool = False) -> None:
         """``MAVLink.send`` with the frame built by ``FramePacker`` (the same bytes, in half

@@ -59,7 +59,7 @@ class FramePacker:
     def __init__(self, dialect: Any) -> None:
         self._dialect = dialect
         self._plans: dict[type, _Plan | None] = {}
-        self._crc = getattr(dialect, "mcrf4xx", None)
+        self._crc: Any = getattr(dialect, "mcrf4xx", None)
         self._header_type = dialect.MAVLink_header
         self.enabled = self._crc is not None
         """pymavlink's C CRC (fastcrc) is there; without it nothing is faster than pack."""

@@ -107,7 +107,7 @@ class FrameUnpacker:
 
     def __init__(self, dialect: Any) -> None:
         self._dialect = dialect
-        self._map: dict[int, type] = dialect.mavlink_map
+        self._map: dict[int, Any] = dialect.mavlink_map
         self._plans: dict[int, _Plan | None] = {}
         self._crc: Any = getattr(dialect, "mcrf4xx", None)
         self.enabled = self._crc is not None
