@@ -17,21 +17,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from quadlink.mavlink.client import NOT_VEHICLE_TYPES
 from quadlink.mavlink.codec import mavlink2
-from quadlink.mavlink.params import decode_param_value
-from quadlink.mavlink.px4_modes import mode_from_custom_mode
+from quadlink.mavlink.flavours import Flavour, flavour_of
 from quadlink.mavlink.signing import frame_is_signed
 
-#: Heartbeat types that are not vehicles (contract §1.1, as pymavlink/QGC filter them).
-NOT_VEHICLE_TYPES = frozenset(
-    {
-        mavlink2.MAV_TYPE_GCS,
-        mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
-        mavlink2.MAV_TYPE_GIMBAL,
-        mavlink2.MAV_TYPE_ADSB,
-        mavlink2.MAV_TYPE_CAMERA,
-    }
-)
 
 #: How many samples each plotted series keeps (20 s at 100 Hz; plots draw the tail).
 SERIES_LEN = 2000
@@ -184,6 +174,9 @@ class VehicleModel:
         self.last_outage_s = math.nan
         """How long the last loss lasted, heartbeat to heartbeat."""
         self.mode = "—"
+        self.flavour = Flavour.PX4
+        """Whose conventions it speaks (modes, commands, parameter encoding): from its
+        heartbeat's autopilot; PX4's until one says otherwise."""
         self.armed = False
         self.system_status = "—"
         self.landed_state = "—"
@@ -317,10 +310,12 @@ class VehicleModel:
         self.heartbeat_s = now_s
         self.signs = frame_is_signed(msg.get_msgbuf())
         self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
-        mode = None
-        if msg.autopilot == mavlink2.MAV_AUTOPILOT_PX4:
-            mode = mode_from_custom_mode(msg.custom_mode)
-        self.mode = mode.name if mode is not None else f"custom {msg.custom_mode:#x}"
+        flavour = flavour_of(msg.autopilot)
+        if flavour is None:
+            self.mode = f"custom {msg.custom_mode:#x}"
+        else:
+            self.flavour = flavour
+            self.mode = flavour.mode_name(msg.base_mode, msg.custom_mode)
         self.system_status = _enum_name("MAV_STATE", msg.system_status)
 
     def _sys_status(self, msg: Any, now_s: float) -> None:
@@ -402,7 +397,7 @@ class VehicleModel:
 
     def _param_value(self, msg: Any, now_s: float) -> None:
         name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
-        value = decode_param_value(msg.param_value, msg.param_type)
+        value = self.flavour.decode_param(msg.param_value, msg.param_type)
         self.param_count = msg.param_count
         self.params_version += 1
         param = self.params.get(name)

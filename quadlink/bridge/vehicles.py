@@ -8,11 +8,7 @@ onboard computer). It becomes alive on its first heartbeat and dead after
 from __future__ import annotations
 
 from quadlink.bridge.keys import MavlinkMessage, mavlink2
-
-_NOT_VEHICLES = frozenset({
-    mavlink2.MAV_TYPE_GCS, mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_TYPE_GIMBAL,
-    mavlink2.MAV_TYPE_ADSB, mavlink2.MAV_TYPE_CAMERA,
-})  # fmt: skip
+from quadlink.mavlink.client import NOT_VEHICLE_TYPES
 
 
 class VehicleTracker:
@@ -32,7 +28,7 @@ class VehicleTracker:
         """Note a message; the sysid if it is a heartbeat that made a vehicle alive."""
         if msg.get_type() != "HEARTBEAT":
             return None
-        if msg.type in _NOT_VEHICLES or msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
+        if msg.type in NOT_VEHICLE_TYPES or msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
             return None
         sysid = msg.get_srcSystem()
         new = sysid not in self._last

@@ -1,7 +1,12 @@
-"""The offboard program: connect, hand-shake as PX4 expects, fly a scenario, hand back.
+"""The offboard program: connect, hand-shake as the vehicle's flavour expects, fly a
+scenario, hand back.
 
-This is the I/O shell around ``OffboardController``: it owns the MAVLink connection and
-the wall clock, nothing else. The loop is telemetry-driven: each fresh pair of ATTITUDE
+This is the I/O shell around ``OffboardController`` and the sans-I/O client core
+(``quadlink.mavlink.client``: heartbeats, commands with retries, parameters, modes): it
+owns the MAVLink connection and the clock, nothing else. PX4: setpoints first, OFFBOARD,
+arm, hand back in AUTO.LOITER (AUTO.LAND on the ground). ArduCopter: GUID_OPTIONS bit 3
+set (thrust as thrust, restored at the end), GUIDED_NOGPS (GUIDED if refused), arm, hand
+back in LOITER (LAND on the ground); the flavour comes from the heartbeat. The loop is telemetry-driven: each fresh pair of ATTITUDE
 and LOCAL_POSITION_NED (requested at the loop rate) yields one SET_ATTITUDE_TARGET, so
 the same code runs in real time and against a lockstep vehicle, where every setpoint
 advances the simulation by one period and the run is deterministic.
@@ -13,13 +18,15 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
-from quadlink.io.connection import LinkError, MavConnection
-from quadlink.mavlink import px4_modes
+from quadlink.io.connection import LinkError
+from quadlink.links import Link
+from quadlink.mavlink.ardupilot_modes import GUID_OPTIONS_THRUST_AS_THRUST
+from quadlink.mavlink.client import DEFAULT_POLICY, Command, MavClient, ParamRequest, ParamValue
 from quadlink.mavlink.dialect import mavlink2
-from quadlink.mavlink.params import decode_param_value
+from quadlink.mavlink.flavours import Flavour
 from quadlink.offboard.controller import Estimate, OffboardController, Setpoint, VehicleModel
 from quadlink.offboard.metrics import FlightLog
 from quadlink.offboard.scenarios import Scenario
@@ -31,9 +38,9 @@ IGNORE_BODY_RATES = (
     | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
     | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
 )
-#: MAVSDK's command defaults (mavlink_command_sender.h): 0.5 s per try, 3 retries.
-COMMAND_TIMEOUT_S = 0.5
-COMMAND_RETRIES = 3
+#: The client core's one retry policy (MAVSDK's: 0.5 s per try, 3 retries).
+COMMAND_TIMEOUT_S = DEFAULT_POLICY.timeout_s
+COMMAND_RETRIES = DEFAULT_POLICY.retries
 #: PX4 wants setpoints streaming before OFFBOARD is accepted (> 2 Hz; docs "Offboard
 #: mode"); we stream this long first.
 PRE_STREAM_S = 0.5
@@ -111,10 +118,8 @@ class Telemetry:
     timesync_offset_ns: float | None = None
     """vehicle clock - our clock at the shortest TIMESYNC round trip yet."""
     timesync_rtt_ns: float = math.inf
-    acks: dict[int, int] = field(default_factory=dict)
-    params: dict[str, float] = field(default_factory=dict)
-    param_errors: set[str] = field(default_factory=set)
-    """Names the vehicle answered with PARAM_ERROR (e.g. DOES_NOT_EXIST)."""
+    flavour: Flavour = Flavour.PX4
+    """Whose mode numbers the heartbeat carries (set from it by ``connect``)."""
 
     @property
     def armed(self) -> bool:
@@ -124,7 +129,7 @@ class Telemetry:
     @property
     def mode(self) -> str:
         hb = self.heartbeat
-        mode = None if hb is None else px4_modes.mode_from_custom_mode(hb.custom_mode)
+        mode = None if hb is None else self.flavour.decode_mode(hb.base_mode, hb.custom_mode)
         return "?" if mode is None else mode.name
 
     def estimate(self) -> Estimate:
@@ -146,7 +151,7 @@ class OffboardProgram:
 
     def __init__(
         self,
-        conn: MavConnection,
+        conn: Link,
         config: ProgramConfig,
         *,
         log: Callable[[str], None] = lambda line: print(line, file=sys.stderr),
@@ -174,6 +179,13 @@ class OffboardProgram:
         after it is ours."""
         self._failsafe_since: float | None = None
         self._next_reentry_s = 0.0
+        self.client = MavClient(own_system=conn.mav.srcSystem, system_id=config.target_system)
+        """Commands, retries, parameters and modes; fed every message ``pump`` reads."""
+        self.flavour = Flavour.PX4
+        self._offboard_mode = self.flavour.offboard_mode.name
+        """The mode the scenario is flown in (ArduCopter: GUIDED_NOGPS, or GUIDED)."""
+        self._restore_guid_options: ParamValue | None = None
+        """ArduCopter's GUID_OPTIONS before we set thrust-as-thrust: put back at the end."""
         self.link_losses: list[dict[str, float]] = []
         """Each loss: scenario time it began and wall seconds it lasted."""
         self.offboard_reentries = 0
@@ -193,11 +205,12 @@ class OffboardProgram:
         return got
 
     def _apply(self, msg: Any) -> None:
+        now = self.clock()
+        self.client.on_message(msg, now)
         if msg.get_srcSystem() != self.conn.target_system:
             return
         kind = msg.get_type()
         tm = self.tm
-        now = self.clock()
         if kind == "ATTITUDE":
             tm.attitude, tm.arrived_s = msg, now
         elif kind == "LOCAL_POSITION_NED":
@@ -206,12 +219,6 @@ class OffboardProgram:
             tm.heartbeat = msg
         elif kind == "EXTENDED_SYS_STATE":
             tm.landed_state = msg.landed_state
-        elif kind == "COMMAND_ACK":
-            tm.acks[msg.command] = msg.result
-        elif kind == "PARAM_VALUE":
-            tm.params[msg.param_id] = decode_param_value(msg.param_value, msg.param_type)
-        elif kind == "PARAM_ERROR":
-            tm.param_errors.add(msg.param_id)
         elif kind == "TIMESYNC" and msg.tc1 != 0:
             ours = int(self.clock() * 1e9)
             rtt = ours - msg.ts1
@@ -223,28 +230,32 @@ class OffboardProgram:
 
     # --- commands ----------------------------------------------------------------
 
+    def _run(self, item: Command | ParamRequest, keep_streaming: bool) -> None:
+        """Drive one conversation of the client core to its end: send what it asks
+        (first try and retries), keep the setpoints flowing, read the answers."""
+        while True:
+            for msg in self.client.poll(self.clock()):
+                self.conn.send(msg)
+            if item.done:
+                return
+            if keep_streaming:
+                self._keep_alive()
+            self.pump(0.02)
+
     def command(self, command: int, *params: float, keep_streaming: bool = False) -> int:
-        """COMMAND_LONG with MAVSDK's retries; returns the ACK result (FlightError if none)."""
-        values = [*params, *([math.nan] * (7 - len(params)))]
-        for attempt in range(COMMAND_RETRIES + 1):
-            self.tm.acks.pop(command, None)
-            self.conn.mav.command_long_send(self.conn.target_system, self.conn.target_component,
-                                            command, attempt, *values)  # fmt: skip
-            deadline = self.clock() + COMMAND_TIMEOUT_S
-            while self.clock() < deadline:
-                if keep_streaming:
-                    self._keep_alive()
-                self.pump(0.02)
-                if command in self.tm.acks:
-                    return self.tm.acks[command]
-        raise FlightError(f"no COMMAND_ACK for command {command} after {COMMAND_RETRIES + 1} tries")
+        """COMMAND_LONG with the core's retries; the ACK result (FlightError if none)."""
+        return self._result(self.client.command(command, *params), keep_streaming)
+
+    def _result(self, cmd: Command, keep_streaming: bool) -> int:
+        self._run(cmd, keep_streaming)
+        if cmd.result is None:
+            raise FlightError(f"no COMMAND_ACK for {cmd.label} after {cmd.tries} tries")
+        return cmd.result
 
     def set_mode(self, mode: str, *, keep_streaming: bool = False) -> None:
-        """DO_SET_MODE to a PX4 mode, confirmed by the ACK and then the heartbeat."""
-        px4 = px4_modes.mode_by_name(mode)
-        assert px4 is not None, mode
-        result = self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                              px4.main, px4.sub, keep_streaming=keep_streaming)  # fmt: skip
+        """DO_SET_MODE to a mode of the vehicle's flavour, confirmed by the ACK and then
+        the heartbeat."""
+        result = self._result(self.client.set_mode(mode), keep_streaming)
         if result != M.MAV_RESULT_ACCEPTED:
             raise FlightError(f"vehicle refused mode {mode} (result {result})")
         self._await(lambda: self.tm.mode == mode, f"mode {mode}", keep_streaming)
@@ -252,7 +263,7 @@ class OffboardProgram:
     def arm(self) -> None:
         """Arm, confirmed by the ACK (as MAVSDK's action.arm); the heartbeat that shows
         it is checked by the flight loop, which must not wait for it."""
-        result = self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, keep_streaming=True)
+        result = self._result(self.client.arm(), keep_streaming=True)
         if result != M.MAV_RESULT_ACCEPTED:
             raise FlightError(f"vehicle refused to arm (result {result})")
 
@@ -267,26 +278,27 @@ class OffboardProgram:
         raise FlightError(f"vehicle acknowledged but never reported {what}")
 
     def request_interval(self, message_id: int, rate_hz: float) -> None:
-        result = self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate_hz)
+        result = self._result(self.client.message_interval(message_id, rate_hz), False)
         if result != M.MAV_RESULT_ACCEPTED:
             self.say(f"warning: vehicle refused {rate_hz:g} Hz for message {message_id}")
 
-    def read_param(self, name: str, timeout_s: float = 1.0, tries: int = 1) -> float | None:
+    def read_param(self, name: str) -> float | None:
         """The parameter's value, or None if the vehicle has no such parameter (a
-        PARAM_ERROR) or never answered ``tries`` requests of ``timeout_s`` each."""
-        tm = self.tm
-        tm.params.pop(name, None)
-        tm.param_errors.discard(name)
-        conn = self.conn
-        for _ in range(tries):
-            conn.mav.param_request_read_send(conn.target_system, conn.target_component,
-                                             name.encode(), -1)  # fmt: skip
-            deadline = self.clock() + timeout_s
-            while self.clock() < deadline and name not in tm.params and name not in tm.param_errors:
-                self.pump(0.05)
-            if name in tm.params or name in tm.param_errors:
-                break
-        return tm.params.get(name)
+        PARAM_ERROR) or never answered the core's retried requests."""
+        found = self._read_param(name)
+        return None if found is None else found.value
+
+    def _read_param(self, name: str) -> ParamValue | None:
+        req = self.client.read_param(name)
+        self._run(req, keep_streaming=False)
+        return req.value if req.outcome == "done" else None
+
+    def _set_param(self, name: str, value: float, param_type: int) -> None:
+        req = self.client.set_param(name, value, param_type)
+        self._run(req, keep_streaming=False)
+        if req.outcome != "done":
+            kept = f" (kept {req.value.value:g})" if req.value is not None else ""
+            raise FlightError(f"vehicle did not take {name} = {value:g}: {req.outcome}{kept}")
 
     # --- setpoints ----------------------------------------------------------------
 
@@ -331,8 +343,12 @@ class OffboardProgram:
         hb = self.conn.wait_vehicle(self.config.heartbeat_timeout_s,
                                     system_id=self.config.target_system,
                                     clock=self.clock)  # fmt: skip
+        self.client.system_id = self.conn.target_system
+        self.client.on_message(hb, self.clock())
+        self.flavour = self.tm.flavour = self.client.flavour_of()
+        self._offboard_mode = self.flavour.offboard_mode.name
         self.tm.heartbeat = hb
-        self.say(f"vehicle {self.conn.target_system} found: {self.tm.mode}")
+        self.say(f"vehicle {self.conn.target_system} found ({self.flavour.value}): {self.tm.mode}")
         if self.conn.vehicle_signs and self.conn.signing is None:
             self.say("warning: the vehicle signs its messages and will refuse ours: "
                      "pass --signing-key")  # fmt: skip
@@ -354,8 +370,7 @@ class OffboardProgram:
         period_us = 0.0  # not asked, not there (a real PX4), or free-running
         if cfg.lockstep is None or not cfg.rate_hz:
             # Retried as a command is: a lost answer must not turn lockstep into a stall.
-            period_us = self.read_param(LOCKSTEP_PARAM, COMMAND_TIMEOUT_S,
-                                        COMMAND_RETRIES + 1) or 0.0  # fmt: skip
+            period_us = self.read_param(LOCKSTEP_PARAM) or 0.0
         step_rate = 1e6 / period_us if period_us > 0 else 0.0
         lockstep = cfg.lockstep if cfg.lockstep is not None else step_rate > 0
         rate = cfg.rate_hz or step_rate or DEFAULT_RATE_HZ
@@ -383,18 +398,19 @@ class OffboardProgram:
         return VehicleModel(mass_kg=mass, max_thrust_n=max_thrust)
 
     def fly(self) -> dict[str, Any]:
-        """Arm, OFFBOARD, fly, hand back; returns the flight's figures."""
+        """Arm, OFFBOARD (GUIDED_NOGPS), fly, hand back; returns the flight's figures."""
         assert self.controller is not None, "connect() first"
         self._wait_estimate(5.0)
-        self._pre_stream()
-        # OFFBOARD first, then arm: the loop is in charge from the instant the motors
-        # start (and a vehicle held at its initial state is released right under it).
-        self.set_mode("OFFBOARD", keep_streaming=True)
-        self._in_offboard = True
-        if not self.tm.armed:
-            self.arm()
-        self.say("OFFBOARD: flying " + self.config.scenario.name)
         try:
+            if self.flavour is Flavour.ARDUPILOT:
+                self._thrust_as_thrust()
+            self._pre_stream()
+            # The mode first, then arm: the loop is in charge from the instant the motors
+            # start (and a vehicle held at its initial state is released right under it).
+            self._enter_offboard()
+            if not self.tm.armed:
+                self.arm()
+            self.say(f"{self._offboard_mode}: flying {self.config.scenario.name}")
             self._loop()
         finally:
             self.hand_back()
@@ -461,7 +477,7 @@ class OffboardProgram:
                 raise FlightError("vehicle acknowledged arming but never reported armed")
             if armed_seen and not tm.armed:
                 raise FlightError(f"vehicle disarmed at t = {t_s:.1f} s (in {tm.mode})")
-            if tm.mode != "OFFBOARD":
+            if tm.mode != self._offboard_mode:
                 if tm.armed and self._failsafe_of_ours(t_s):
                     self._reenter_offboard(t_s)
                     used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
@@ -558,7 +574,7 @@ class OffboardProgram:
             return
         self._next_reentry_s = now + REENTRY_INTERVAL_S
         try:
-            self.set_mode("OFFBOARD", keep_streaming=True)
+            self.set_mode(self._offboard_mode, keep_streaming=True)
         except FlightError as exc:
             self.say(f"switching back to OFFBOARD failed: {exc}; trying again")
             return
@@ -573,18 +589,54 @@ class OffboardProgram:
     def _timesync(self) -> None:
         self.conn.mav.timesync_send(0, int(self.clock() * 1e9))
 
-    def hand_back(self) -> None:
-        """Never leave the vehicle armed in OFFBOARD with setpoints stopped: Land if it is
-        on the ground (it then disarms), Hold otherwise; both confirmed, streams kept up."""
-        if not self._in_offboard:
-            return
-        on_ground = self.tm.landed_state == M.MAV_LANDED_STATE_ON_GROUND or (
-            self.tm.position is not None and -self.tm.position.z < GROUND_ALTITUDE_M)  # fmt: skip
-        mode = "AUTO.LAND" if on_ground else "AUTO.LOITER"
+    def _enter_offboard(self) -> None:
+        """The flavour's offboard mode; ArduCopter's GUIDED if GUIDED_NOGPS is refused
+        (both obey SET_ATTITUDE_TARGET, contract §10)."""
         try:
-            self.set_mode(mode, keep_streaming=True)
-            self._in_offboard = False
-            self.flight.handback = mode
-            self.say(f"handed back in {mode}")
-        except (FlightError, LinkError, OSError) as exc:
-            self.say(f"hand-back to {mode} failed: {exc}; the vehicle's failsafe takes over")
+            self.set_mode(self._offboard_mode, keep_streaming=True)
+        except FlightError as exc:
+            if self.flavour is not Flavour.ARDUPILOT or self._offboard_mode == "GUIDED":
+                raise
+            self.say(f"{exc}; trying GUIDED")
+            self._offboard_mode = "GUIDED"
+            self.set_mode(self._offboard_mode, keep_streaming=True)
+        self._in_offboard = True
+
+    def _thrust_as_thrust(self) -> None:
+        """ArduCopter reads SET_ATTITUDE_TARGET's thrust as a climb-rate demand unless
+        GUID_OPTIONS bit 3 is set (contract §10): set it, and remember the old value."""
+        found = self._read_param("GUID_OPTIONS")
+        if found is None:
+            raise FlightError("vehicle has no GUID_OPTIONS: cannot make it read thrust as "
+                              "thrust (ArduCopter 4.1 or newer needed)")  # fmt: skip
+        old = int(found.value)
+        if old & GUID_OPTIONS_THRUST_AS_THRUST:
+            return
+        self._set_param("GUID_OPTIONS", old | GUID_OPTIONS_THRUST_AS_THRUST, found.param_type)
+        self._restore_guid_options = found
+        self.say(f"GUID_OPTIONS {old} -> {old | GUID_OPTIONS_THRUST_AS_THRUST} "
+                 "(thrust as thrust; restored at the end)")  # fmt: skip
+
+    def hand_back(self) -> None:
+        """Never leave the vehicle armed in the offboard mode with setpoints stopped: Land
+        if it is on the ground (it then disarms), Hold (LOITER) otherwise; both confirmed,
+        streams kept up. Then put back what the hand-shake changed (GUID_OPTIONS)."""
+        if self._in_offboard:
+            on_ground = self.tm.landed_state == M.MAV_LANDED_STATE_ON_GROUND or (
+                self.tm.position is not None and -self.tm.position.z < GROUND_ALTITUDE_M)  # fmt: skip
+            mode = (self.flavour.land_mode if on_ground else self.flavour.hold_mode).name
+            try:
+                self.set_mode(mode, keep_streaming=True)
+                self._in_offboard = False
+                self.flight.handback = mode
+                self.say(f"handed back in {mode}")
+            except (FlightError, LinkError, OSError) as exc:
+                self.say(f"hand-back to {mode} failed: {exc}; the vehicle's failsafe takes over")
+        old = self._restore_guid_options
+        if old is not None:
+            self._restore_guid_options = None
+            try:
+                self._set_param("GUID_OPTIONS", old.value, old.param_type)
+                self.say(f"GUID_OPTIONS restored to {old.value:g}")
+            except (FlightError, LinkError, OSError) as exc:
+                self.say(f"warning: GUID_OPTIONS not restored to {old.value:g}: {exc}")
