@@ -42,7 +42,7 @@ from gcs.widgets.messages import MessagesView
 from gcs.widgets.params import ParamsView
 from gcs.widgets.plots import PlotsView, TrendsPanel
 from quadlink.links import open_connection
-from quadlink.mavlink import px4_modes
+from quadlink.mavlink.flavours import Flavour
 from quadlink.mavlink.signing import SigningKey
 
 #: Terminal size from which the dashboard uses three columns and shows trend charts.
@@ -294,31 +294,37 @@ class GcsApp(App[None]):
         if vehicle is None:
             self.notify("no vehicle to command yet", severity="warning")
             return
-        sysid = vehicle.system_id
+        sysid, flavour = vehicle.system_id, vehicle.flavour
 
         def answered(yes: bool | None) -> None:
             if yes:
-                self.reader.submit(make(sysid))
+                self.reader.submit(make(sysid, flavour))
 
         self.push_screen(ConfirmScreen(f"{question}  (system {sysid})"), answered)
 
     def action_takeoff(self) -> None:
         self._confirm("Take off? (arms if disarmed)", commands.takeoff)
 
+    def _flavour(self) -> Flavour:
+        vehicle = self.current_vehicle()
+        return vehicle.flavour if vehicle is not None else Flavour.PX4
+
     def action_land(self) -> None:
-        self._send(commands.land)
+        self._send(commands.land, self._flavour())
 
     def action_hold(self) -> None:
-        self._send(commands.hold)
+        self._send(commands.hold, self._flavour())
 
     def action_rtl(self) -> None:
-        self._send(commands.return_to_launch)
+        self._send(commands.return_to_launch, self._flavour())
 
     def action_mode(self) -> None:
-        names = [m.name for m in commands.PICKABLE_MODES]
+        """The vehicle's own modes: its flavour's (PX4's or ArduCopter's) everyday list."""
+        flavour = self._flavour()
+        names = [m.name for m in commands.pickable_modes(flavour)]
 
         def picked(name: str | None) -> None:
-            mode = px4_modes.mode_by_name(name) if name else None
+            mode = flavour.mode(name) if name else None
             if mode is not None:
                 self._send(commands.set_mode, mode)
 
@@ -401,11 +407,14 @@ class GcsApp(App[None]):
         yield from super().get_system_commands(screen)
         yield SystemCommand("Arm", "arm the vehicle (asks first)", self.action_arm)
         yield SystemCommand("Disarm", "disarm the vehicle (asks first)", self.action_disarm)
-        yield SystemCommand("Takeoff", "AUTO.TAKEOFF to MIS_TAKEOFF_ALT", self.action_takeoff)
-        yield SystemCommand("Land", "AUTO.LAND here", self.action_land)
-        yield SystemCommand("Hold", "AUTO.LOITER: hold position", self.action_hold)
-        yield SystemCommand("Return to launch", "AUTO.RTL", self.action_rtl)
-        for mode in commands.PICKABLE_MODES:
+        flavour = self._flavour()
+        yield SystemCommand("Takeoff", "PX4 AUTO.TAKEOFF to MIS_TAKEOFF_ALT; ArduCopter GUIDED, "
+                            f"arm, NAV_TAKEOFF {commands.TAKEOFF_ALTITUDE_M:g} m",
+                            self.action_takeoff)  # fmt: skip
+        yield SystemCommand("Land", f"{flavour.land_mode.name} here", self.action_land)
+        yield SystemCommand("Hold", f"{flavour.hold_mode.name}: hold position", self.action_hold)
+        yield SystemCommand("Return to launch", flavour.return_mode.name, self.action_rtl)
+        for mode in commands.pickable_modes(flavour):
             yield SystemCommand(
                 f"Mode {mode.name}", "DO_SET_MODE", lambda m=mode: self._send(commands.set_mode, m)
             )

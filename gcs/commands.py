@@ -1,77 +1,79 @@
 """The vehicle commands the GCS offers, as COMMAND_LONG requests (pure: no sending).
 
-Encodings follow docs/sitl.md and the contract §3-4 (what MAVProxy and QGC send to PX4):
-DO_SET_MODE with CUSTOM_MODE_ENABLED and PX4's (main, sub) modes, NAV_TAKEOFF with NaN
-altitude (= MIS_TAKEOFF_ALT), SET_MESSAGE_INTERVAL in microseconds (-1 stops a stream).
+Each takes the vehicle's flavour (from its heartbeat, ``VehicleModel.flavour``) and uses
+its conventions (quadlink/mavlink/flavours.py): DO_SET_MODE with CUSTOM_MODE_ENABLED and
+PX4's (main, sub) or ArduCopter's number; NAV_TAKEOFF on PX4 with NaN altitude
+(= MIS_TAKEOFF_ALT), on ArduCopter in GUIDED, armed, with the altitude in param7; hold
+is AUTO.LOITER or LOITER; unused params NaN on PX4, 0 on ArduPilot (filled by the client
+core); SET_MESSAGE_INTERVAL in microseconds (-1 stops a stream).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 from gcs.reader import CommandRequest, command_request
-from quadlink.mavlink import px4_modes
+from quadlink.mavlink.client import FORCE_MAGIC
 from quadlink.mavlink.codec import mavlink2
+from quadlink.mavlink.flavours import FlightMode, Flavour
+from quadlink.mavlink.px4_modes import Px4Mode
 
-#: Modes offered in the mode picker (what the SITL flies; docs/sitl.md "Modes").
-PICKABLE_MODES: tuple[px4_modes.Px4Mode, ...] = (
-    px4_modes.POSCTL,
-    px4_modes.ALTCTL,
-    px4_modes.STABILIZED,
-    px4_modes.MANUAL,
-    px4_modes.OFFBOARD,
-    px4_modes.AUTO_LOITER,
-    px4_modes.AUTO_TAKEOFF,
-    px4_modes.AUTO_LAND,
-    px4_modes.AUTO_RTL,
-)
+#: Take-off altitude where the vehicle wants one (ArduCopter's param7), m: PX4's
+#: MIS_TAKEOFF_ALT default, so both flavours climb to the same height.
+TAKEOFF_ALTITUDE_M = 2.5
 
-#: MAVLink "magic" force value for arm/disarm (PX4 commander, MAVProxy's force disarm).
-FORCE_MAGIC = 21196.0
+__all__ = ["FORCE_MAGIC", "TAKEOFF_ALTITUDE_M", "arm", "disarm", "hold", "land", "parse_rate",
+           "pickable_modes", "return_to_launch", "set_message_rate", "set_mode", "takeoff"]  # fmt: skip
 
 
-def arm(system_id: int, *, force: bool = False) -> CommandRequest:
-    return command_request(
-        system_id,
-        mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
-        1.0,
-        FORCE_MAGIC if force else 0.0,
-        label="ARM",
-    )
+def pickable_modes(flavour: Flavour) -> tuple[FlightMode, ...]:
+    """What the mode picker lists for a vehicle: its flavour's everyday modes."""
+    return flavour.pickable_modes
 
 
-def disarm(system_id: int, *, force: bool = False) -> CommandRequest:
-    return command_request(
-        system_id,
-        mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
-        0.0,
-        FORCE_MAGIC if force else 0.0,
-        label="DISARM",
-    )
+def arm(system_id: int, flavour: Flavour = Flavour.PX4, *, force: bool = False) -> CommandRequest:
+    return command_request(system_id, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0,
+                           FORCE_MAGIC if force else 0.0, label="ARM")  # fmt: skip
 
 
-def set_mode(system_id: int, mode: px4_modes.Px4Mode) -> CommandRequest:
-    return command_request(
-        system_id,
-        mavlink2.MAV_CMD_DO_SET_MODE,
-        float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-        float(mode.main),
-        float(mode.sub),
-        label=f"MODE {mode.name}",
-    )
+def disarm(system_id: int, flavour: Flavour = Flavour.PX4, *,
+           force: bool = False) -> CommandRequest:  # fmt: skip
+    return command_request(system_id, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0,
+                           FORCE_MAGIC if force else 0.0, label="DISARM")  # fmt: skip
 
 
-def takeoff(system_id: int) -> CommandRequest:
-    return command_request(system_id, mavlink2.MAV_CMD_NAV_TAKEOFF, label="TAKEOFF")
+def set_mode(system_id: int, mode: FlightMode | Px4Mode) -> CommandRequest:
+    """DO_SET_MODE to a mode of the vehicle's flavour (a PX4 table entry is taken as PX4's)."""
+    if isinstance(mode, Px4Mode):
+        found = Flavour.PX4.mode(mode.name)
+        assert found is not None, mode
+        mode = found
+    return command_request(system_id, mavlink2.MAV_CMD_DO_SET_MODE, *mode.set_mode_params(),
+                           label=f"MODE {mode.name}")  # fmt: skip
 
 
-def land(system_id: int) -> CommandRequest:
+def takeoff(system_id: int, flavour: Flavour = Flavour.PX4) -> CommandRequest:
+    """PX4: NAV_TAKEOFF (it arms and climbs to MIS_TAKEOFF_ALT). ArduCopter takes off
+    only armed in GUIDED: GUIDED, then arm, then NAV_TAKEOFF to TAKEOFF_ALTITUDE_M, each
+    once the one before is ACCEPTED (MAVProxy's `mode GUIDED`, `arm throttle`, `takeoff`)."""
+    params = flavour.takeoff_params(None if flavour is Flavour.PX4 else TAKEOFF_ALTITUDE_M)
+    if flavour is Flavour.PX4:
+        return command_request(system_id, mavlink2.MAV_CMD_NAV_TAKEOFF, label="TAKEOFF")
+    go = command_request(system_id, mavlink2.MAV_CMD_NAV_TAKEOFF, *params,
+                         label=f"TAKEOFF {TAKEOFF_ALTITUDE_M:g} m")  # fmt: skip
+    guided = set_mode(system_id, flavour.takeoff_mode)
+    return dataclasses.replace(guided, then=(arm(system_id, flavour), go))
+
+
+def land(system_id: int, flavour: Flavour = Flavour.PX4) -> CommandRequest:
     return command_request(system_id, mavlink2.MAV_CMD_NAV_LAND, label="LAND")
 
 
-def hold(system_id: int) -> CommandRequest:
-    return set_mode(system_id, px4_modes.AUTO_LOITER)
+def hold(system_id: int, flavour: Flavour = Flavour.PX4) -> CommandRequest:
+    return set_mode(system_id, flavour.hold_mode)
 
 
-def return_to_launch(system_id: int) -> CommandRequest:
+def return_to_launch(system_id: int, flavour: Flavour = Flavour.PX4) -> CommandRequest:
     return command_request(system_id, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, label="RTL")
 
 
@@ -95,10 +97,5 @@ def parse_rate(text: str) -> tuple[int, str, float]:
 
 def set_message_rate(system_id: int, msg_id: int, name: str, rate_hz: float) -> CommandRequest:
     interval_us = -1.0 if rate_hz == 0.0 else 1e6 / rate_hz
-    return command_request(
-        system_id,
-        mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
-        float(msg_id),
-        interval_us,
-        label=f"RATE {name} {rate_hz:g} Hz",
-    )
+    return command_request(system_id, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id),
+                           interval_us, label=f"RATE {name} {rate_hz:g} Hz")  # fmt: skip

@@ -2,7 +2,9 @@
 
 pymavlink connections are not thread-safe (the codec's sequence counter, the socket),
 so everything that touches the link happens here, and the UI asks for sends through a
-queue. The reader never waits on the UI: the model is updated per message under a lock
+queue. The protocol itself (which vehicle, command retries and ACKs, parameter
+encoding per flavour) is the client core's, ``quadlink.mavlink.client.MavClient``; this
+thread only feeds it what arrives and sends what it asks. The reader never waits on the UI: the model is updated per message under a lock
 that the UI holds only while it copies what it draws, at its own (coalesced) rate.
 """
 
@@ -18,17 +20,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gcs.model import Fleet, command_name
+from gcs.model import CommandRecord, Fleet, command_name
+from quadlink.mavlink.client import Command, MavClient, gcs_heartbeat
 from quadlink.mavlink.codec import mavlink2
-from quadlink.mavlink.params import encode_param_value
 from quadlink.mavlink.tlog import TlogWriter
 
 #: GCS heartbeat period (contract §1: every client sends one at 1 Hz).
 HEARTBEAT_PERIOD_S = 1.0
-#: Resend a command that got no ACK after this long, up to COMMAND_TRIES times (MAVSDK:
-#: 0.5 s x 3 on UDP; QGC: 3 s x 3). The vehicle ACKs a retry without re-running it.
-COMMAND_RETRY_S = 1.0
-COMMAND_TRIES = 3
 #: Longest the reader blocks in recv, which bounds how late a queued send goes out.
 RECV_TIMEOUT_S = 0.02
 #: After the parameter stream has been quiet this long, re-request missing indices (MAVProxy).
@@ -37,10 +35,16 @@ PARAM_QUIET_S = 1.0
 
 @dataclass(frozen=True, slots=True)
 class CommandRequest:
+    """A command for ``system_id``'s autopilot; params beyond those given are filled the
+    vehicle's way (NaN on PX4, 0 on ArduPilot) by the client core."""
+
     system_id: int
     command: int
     params: tuple[float, ...]
     label: str
+    then: tuple[CommandRequest, ...] = ()
+    """Sent one after another, each once the one before was ACCEPTED (ArduCopter's
+    take-off: GUIDED, arm, NAV_TAKEOFF)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,9 +72,8 @@ Request = CommandRequest | ParamSetRequest | ParamFetchRequest | RecordRequest
 @dataclass(slots=True)
 class _Pending:
     request: CommandRequest
-    record: Any
-    tries: int
-    sent_s: float
+    record: CommandRecord
+    command: Command
 
 
 class Reader:
@@ -98,6 +101,9 @@ class Reader:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="gcs-reader", daemon=True)
         self._next_heartbeat_s = -math.inf
+        mav = getattr(connection, "mav", None)
+        self.client = MavClient(own_system=getattr(mav, "srcSystem", None))
+        """Vehicles, command retries and ACKs, parameter encodings: the client core."""
         self._pending: list[_Pending] = []
         self._param_fetched: set[int] = set()
         self._param_last_rx_s: dict[int, float] = {}
@@ -143,6 +149,7 @@ class Reader:
         now_s = self.clock()
         if self.tlog is not None:
             self.tlog.write(msg, self.wall_clock())
+        self.client.on_message(msg, now_s)
         with self.lock:
             vehicle = self.fleet.apply(msg, now_s)
         if vehicle is None:
@@ -167,34 +174,33 @@ class Reader:
             self._handle(request, now_s)
         if now_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S
-            self._send(
-                self.connection.mav.heartbeat_encode(
-                    mavlink2.MAV_TYPE_GCS,
-                    mavlink2.MAV_AUTOPILOT_INVALID,
-                    0,
-                    0,
-                    mavlink2.MAV_STATE_ACTIVE,
-                )
-            )
+            self._send(gcs_heartbeat())
             self._retry_missing_params(now_s)
+        for msg in self.client.poll(now_s):
+            self._send(msg)
         for pending in list(self._pending):
-            if pending.record.result != "pending":
-                self._pending.remove(pending)
-            elif now_s - pending.sent_s >= COMMAND_RETRY_S:
-                if pending.tries >= COMMAND_TRIES:
-                    with self.lock:
-                        pending.record.result = "no answer"
-                        pending.record.done_s = now_s
-                    self._pending.remove(pending)
-                else:
-                    self._send_command(pending.request, confirmation=pending.tries)
-                    pending.tries += 1
-                    pending.sent_s = now_s
+            cmd = pending.command
+            if not cmd.done:
+                continue
+            self._pending.remove(pending)
+            if cmd.outcome == "no answer":
+                with self.lock:
+                    pending.record.result = "no answer"
+                    pending.record.done_s = now_s
+            elif cmd.accepted and pending.request.then:
+                first, *rest = pending.request.then
+                self._handle(CommandRequest(first.system_id, first.command, first.params,
+                                            first.label, (*first.then, *rest)), now_s)  # fmt: skip
         with self.lock:
             self.fleet.tick(now_s)
 
     def _handle(self, request: Request, now_s: float) -> None:
         if isinstance(request, CommandRequest):
+            try:
+                cmd = self.client.command(request.command, *request.params,
+                                          system_id=request.system_id, label=request.label)  # fmt: skip
+            except LookupError:
+                return  # no autopilot heartbeat from it (yet): nothing to command
             with self.lock:
                 vehicle = self.fleet.by_sysid.get(request.system_id)
                 record = (
@@ -202,24 +208,27 @@ class Reader:
                 )
             if record is None:
                 return
-            self._send_command(request, confirmation=0)
-            self._pending.append(_Pending(request, record, 1, now_s))
+            self._pending.append(_Pending(request, record, cmd))
+            for msg in self.client.poll(now_s):
+                self._send(msg)
         elif isinstance(request, ParamSetRequest):
             with self.lock:
                 vehicle = self.fleet.by_sysid.get(request.system_id)
                 param = vehicle.params.get(request.name) if vehicle else None
+            param_type = param.param_type if param else mavlink2.MAV_PARAM_TYPE_REAL32
+            try:
+                self.client.set_param(request.name, request.value, param_type,
+                                      system_id=request.system_id)  # fmt: skip
+            except (LookupError, ValueError) as exc:
+                with self.lock:
+                    if param is not None:
+                        param.note = f"not sent: {exc}"
+                        if vehicle is not None:
+                            vehicle.params_version += 1
+                return
+            with self.lock:
                 if vehicle is not None:
                     vehicle.param_set_sent(request.name, request.value)
-            param_type = param.param_type if param else mavlink2.MAV_PARAM_TYPE_REAL32
-            self._send(
-                self.connection.mav.param_set_encode(
-                    request.system_id,
-                    mavlink2.MAV_COMP_ID_AUTOPILOT1,
-                    request.name.encode(),
-                    encode_param_value(request.value, param_type),
-                    param_type,
-                )
-            )
         elif isinstance(request, ParamFetchRequest):
             self._fetch_params(request.system_id, now_s)
         elif isinstance(request, RecordRequest):
@@ -229,25 +238,14 @@ class Reader:
             if request.path is not None:
                 self.tlog = TlogWriter(request.path)
 
-    def _send_command(self, request: CommandRequest, *, confirmation: int) -> None:
-        params = tuple(request.params) + (math.nan,) * (7 - len(request.params))
-        self._send(
-            self.connection.mav.command_long_encode(
-                request.system_id,
-                mavlink2.MAV_COMP_ID_AUTOPILOT1,
-                request.command,
-                confirmation,
-                *params,
-            )
-        )
-
     def _fetch_params(self, system_id: int, now_s: float) -> None:
         self._param_last_rx_s[system_id] = now_s
-        self._send(
-            self.connection.mav.param_request_list_encode(
-                system_id, mavlink2.MAV_COMP_ID_AUTOPILOT1
-            )
-        )
+        try:
+            self.client.request_param_list(system_id=system_id)
+        except LookupError:
+            return  # not an autopilot the core knows (yet)
+        for msg in self.client.poll(now_s):
+            self._send(msg)
 
     def _retry_missing_params(self, now_s: float) -> None:
         """Ask again, by index, for parameters a lossy link dropped (as MAVProxy does)."""
@@ -261,11 +259,7 @@ class Reader:
                 have = {p.index for p in vehicle.params.values()}
                 missing = [i for i in range(vehicle.param_count) if i not in have][:10]
             for index in missing:
-                self._send(
-                    self.connection.mav.param_request_read_encode(
-                        system_id, mavlink2.MAV_COMP_ID_AUTOPILOT1, b"", index
-                    )
-                )
+                self.client.request_param_index(index, system_id=system_id)
 
     def _send(self, msg: Any) -> None:
         self.connection.send(msg)
@@ -274,7 +268,10 @@ class Reader:
 
 
 def command_request(
-    system_id: int, command: int, *params: float, label: str = ""
-) -> CommandRequest:
-    """A COMMAND_LONG for ``system_id``'s autopilot; unset params go out as NaN (MAVSDK)."""
-    return CommandRequest(system_id, command, tuple(params), label or command_name(command))
+    system_id: int, command: int, *params: float, label: str = "",
+    then: tuple[CommandRequest, ...] = (),
+) -> CommandRequest:  # fmt: skip
+    """A COMMAND_LONG for ``system_id``'s autopilot; unset params are filled the vehicle's
+    way (NaN on PX4 as MAVSDK sends them, 0 on ArduPilot) when it is sent."""
+    return CommandRequest(system_id, command, tuple(params), label or command_name(command),
+                          then)  # fmt: skip

@@ -77,6 +77,7 @@ class ScriptedCopter:
         """Everything the client sent, with the copter time it arrived."""
         self.modes_seen: list[int] = []
         self.attitude_targets = 0
+        self.takeoff_altitude_m: float | None = None
 
     def now(self) -> float:
         return self.t_s
@@ -188,11 +189,20 @@ class ScriptedCopter:
                 s.armed = msg.param1 == 1.0
                 self._ack(msg.command, M.MAV_RESULT_ACCEPTED)
                 self._heartbeat()
+            elif msg.command == M.MAV_CMD_NAV_TAKEOFF:
+                # ArduCopter: only armed in GUIDED, to param7 metres above home.
+                ok = s.armed and s.mode == GUIDED and msg.param7 > 0
+                if ok:
+                    self.takeoff_altitude_m = float(msg.param7)
+                self._ack(msg.command, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_FAILED)
             elif msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
                 self._intervals_s[int(msg.param1)] = msg.param2 / 1e6
                 self._ack(msg.command, M.MAV_RESULT_ACCEPTED)
             else:
                 self._ack(msg.command, M.MAV_RESULT_UNSUPPORTED)
+        elif kind == "PARAM_REQUEST_LIST":
+            for name in sorted(s.params):
+                self._param_value(name)
         elif kind == "PARAM_REQUEST_READ":
             name = msg.param_id
             if name in s.params:  # ArduCopter says nothing about a name it lacks
