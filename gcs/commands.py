@@ -15,7 +15,7 @@ import dataclasses
 from gcs.reader import CommandRequest, command_request
 from quadlink.mavlink.client import FORCE_MAGIC
 from quadlink.mavlink.codec import mavlink2
-from quadlink.mavlink.flavours import FlightMode, Flavour
+from quadlink.mavlink.flavours import Flavour, FlightMode
 from quadlink.mavlink.px4_modes import Px4Mode
 
 #: Take-off altitude where the vehicle wants one (ArduCopter's param7), m: PX4's
@@ -23,7 +23,7 @@ from quadlink.mavlink.px4_modes import Px4Mode
 TAKEOFF_ALTITUDE_M = 2.5
 
 __all__ = ["FORCE_MAGIC", "TAKEOFF_ALTITUDE_M", "arm", "disarm", "hold", "land", "parse_rate",
-           "pickable_modes", "return_to_launch", "set_message_rate", "set_mode", "takeoff"]  # fmt: skip
+           "pickable_modes", "return_to_launch", "set_message_rate", "set_mode", "takeoff"]
 
 
 def pickable_modes(flavour: Flavour) -> tuple[FlightMode, ...]:

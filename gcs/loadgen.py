@@ -9,12 +9,12 @@ For ``quadlink bench`` and the GCS load test; not a vehicle (it answers nothing)
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
 from collections.abc import Sequence
 
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.mavlink.dialect import mavlink2, mavutil
 
 #: Pacing granularity: messages due in each slice go out together (a 1 ms burst at 10 kHz
@@ -86,7 +86,11 @@ def run(url: str, rate_hz: float, duration_s: float, system_id: int) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m gcs.loadgen", description=__doc__.split("\n")[0])
+    return run_main("python -m gcs.loadgen", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = ArgumentParser(prog="python -m gcs.loadgen", description=__doc__.split("\n")[0])
     p.add_argument("--to", required=True, help="where the GCS listens, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="telemetry messages per second")
     p.add_argument("--duration-s", type=float, default=10.0)

@@ -22,7 +22,6 @@ from quadlink.mavlink.codec import mavlink2
 from quadlink.mavlink.flavours import Flavour, flavour_of
 from quadlink.mavlink.signing import frame_is_signed
 
-
 #: How many samples each plotted series keeps (20 s at 100 Hz; plots draw the tail).
 SERIES_LEN = 2000
 

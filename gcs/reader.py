@@ -4,8 +4,9 @@ pymavlink connections are not thread-safe (the codec's sequence counter, the soc
 so everything that touches the link happens here, and the UI asks for sends through a
 queue. The protocol itself (which vehicle, command retries and ACKs, parameter
 encoding per flavour) is the client core's, ``quadlink.mavlink.client.MavClient``; this
-thread only feeds it what arrives and sends what it asks. The reader never waits on the UI: the model is updated per message under a lock
-that the UI holds only while it copies what it draws, at its own (coalesced) rate.
+thread only feeds it what arrives and sends what it asks. The reader never waits on the
+UI: the model is updated per message under a lock that the UI holds only while it copies
+what it draws, at its own (coalesced) rate.
 """
 
 from __future__ import annotations
@@ -198,7 +199,7 @@ class Reader:
         if isinstance(request, CommandRequest):
             try:
                 cmd = self.client.command(request.command, *request.params,
-                                          system_id=request.system_id, label=request.label)  # fmt: skip
+                                          system_id=request.system_id, label=request.label)
             except LookupError:
                 return  # no autopilot heartbeat from it (yet): nothing to command
             with self.lock:

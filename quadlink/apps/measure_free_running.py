@@ -12,7 +12,6 @@ unpacked trials in one run so both see the same machine. For ``quadlink bench``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import socket
 import statistics
@@ -21,6 +20,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.io.process import Child, counts, free_udp_port
 from quadlink.mavlink import px4_modes
 from quadlink.mavlink.dialect import mavlink2, mavutil
@@ -197,8 +197,12 @@ def compare_packing(trials: int = 3, window_s: float = 3.0) -> dict[str, object]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m quadlink.apps.measure_free_running",
-                                description=__doc__.splitlines()[0])  # fmt: skip
+    return run_main("python -m quadlink.apps.measure_free_running", lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = ArgumentParser(prog="python -m quadlink.apps.measure_free_running",
+                       description=__doc__.splitlines()[0])  # fmt: skip
     p.add_argument("--trials", type=int, default=3, help="trials each way (default 3)")
     p.add_argument("--window", type=float, default=3.0, help="wall seconds measured per trial")
     args = p.parse_args(argv)

@@ -16,13 +16,7 @@ from pathlib import Path
 from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.logs.replay import ReplayConfig, Replayer, load_frames, udp_sender
 from quadlink.logs.tlogfile import TlogError
-
-
-def _host_port(text: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"--udp expects HOST:PORT, got {text!r}")
-    return host, int(port)
+from quadlink.mavlink.endpoints import parse_host_port
 
 
 def _run_gcs(replayer: Replayer, sock: socket.socket, port: int) -> int:
@@ -76,7 +70,7 @@ def _main(argv: Sequence[str] | None) -> int:
     if not (math.isfinite(args.start) and args.start >= 0):
         p.error("--start must be >= 0 seconds")
     try:
-        host, port = _host_port(args.udp)
+        host, port = parse_host_port(args.udp, default_host=None, allow_port_zero=False)
     except ValueError as exc:
         p.error(str(exc))
     frames = load_frames(args.tlog)

@@ -13,6 +13,11 @@ import socket
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from quadlink.mavlink.endpoints import parse_host_port
+
+__all__ = ["Address", "UdpEndpoint", "UdpEndpointSpec", "open_endpoint", "pack_datagrams",
+           "parse_host_port"]  # fmt: skip
+
 Address = tuple[str, int]
 
 #: Bytes asyncio may hold back when the socket buffer is full before sends are dropped:
@@ -38,20 +43,6 @@ class UdpEndpointSpec:
     def describe(self, local_port: int) -> str:
         target = f"->{self.remote[0]}:{self.remote[1]}" if self.remote else ""
         return f"{self.name}={local_port}{target}"
-
-
-def parse_host_port(text: str) -> Address:
-    """``HOST:PORT`` (an empty host means 0.0.0.0); ValueError with a plain message."""
-    host, sep, port_text = text.rpartition(":")
-    if not sep:
-        raise ValueError(f"expected HOST:PORT, got {text!r}")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise ValueError(f"bad port in {text!r}") from None
-    if not 0 <= port <= 65535:
-        raise ValueError(f"port out of range in {text!r}")
-    return (host or "0.0.0.0"), port
 
 
 #: Largest datagram ``pack_datagrams`` builds by default: under Ethernet's 1500-byte MTU

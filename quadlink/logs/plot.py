@@ -25,6 +25,7 @@ import numpy as np
 from quadlink.analysis import decimate_min_max
 from quadlink.cliutil import ArgumentParser, InputError, run_main
 from quadlink.logs.tlogfile import Record, TlogError, read_tlog, vehicle_time_s
+from quadlink.plotting import pyplot
 
 
 @dataclass(slots=True)
@@ -109,10 +110,7 @@ FIGURES = (
 
 def write_plots(records: Sequence[Record], out_dir: Path) -> list[Path]:
     """One PNG per figure that has data; returns the paths written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     curves = collect(records)
     out_dir.mkdir(parents=True, exist_ok=True)

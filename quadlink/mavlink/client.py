@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from quadlink.mavlink.dialect import mavlink2
-from quadlink.mavlink.flavours import FlightMode, Flavour, flavour_of
+from quadlink.mavlink.flavours import Flavour, FlightMode, flavour_of
 
 M = mavlink2
 
@@ -133,14 +133,14 @@ class Command:
 
     @property
     def accepted(self) -> bool:
-        return self.result == M.MAV_RESULT_ACCEPTED
+        return self.result is not None and self.result == int(M.MAV_RESULT_ACCEPTED)
 
     def message(self) -> Any:
         """The frame of the next try (``confirmation`` counts the tries, as the spec asks)."""
         confirmation = min(self.tries, 255)
         if self.frame is None:
             return M.MAVLink_command_long_message(self.target_system, self.target_component,
-                                                  self.command, confirmation, *self.params)  # fmt: skip
+                                                  self.command, confirmation, *self.params)
         p = self.params
         return M.MAVLink_command_int_message(
             self.target_system, self.target_component, self.frame, self.command, 0, 0,
@@ -183,7 +183,7 @@ class ParamRequest:
         name = self.name.encode()
         if self.set_value is None:
             return M.MAVLink_param_request_read_message(self.target_system,
-                                                        self.target_component, name, -1)  # fmt: skip
+                                                        self.target_component, name, -1)
         wire = self.flavour.encode_param(self.set_value, self.param_type)
         return M.MAVLink_param_set_message(self.target_system, self.target_component, name,
                                            wire, self.param_type)  # fmt: skip
@@ -193,7 +193,8 @@ class ParamRequest:
         if self.set_value is None:
             self.outcome = "done"
             return
-        close = abs(value.value - self.set_value) <= PARAM_SET_TOLERANCE * max(1.0, abs(self.set_value))
+        wanted = self.set_value
+        close = abs(value.value - wanted) <= PARAM_SET_TOLERANCE * max(1.0, abs(wanted))
         self.outcome = "done" if close else "rejected"
 
 
@@ -253,7 +254,7 @@ class MavClient:
                 state = self.vehicles.get(sysid)
                 if state is None:
                     self.vehicles[sysid] = VehicleState(sysid, msg.get_srcComponent(),
-                                                        flavour_of(msg.autopilot), msg, now)  # fmt: skip
+                                                        flavour_of(msg.autopilot), msg, now)
                 else:
                     state.heartbeat, state.heartbeat_s = msg, now
                     state.flavour = flavour_of(msg.autopilot)
@@ -286,7 +287,7 @@ class MavClient:
         name = _param_name(msg.param_id)
         flavour = self.flavour_of(sysid)
         value = ParamValue(name, flavour.decode_param(msg.param_value, msg.param_type),
-                           int(msg.param_type), int(msg.param_index), int(msg.param_count))  # fmt: skip
+                           int(msg.param_type), int(msg.param_index), int(msg.param_count))
         self.params.setdefault(sysid, {})[name] = value
         for req in self._param_requests:
             if not req.done and req.name == name and req.target_system == sysid:
@@ -298,7 +299,8 @@ class MavClient:
         """The messages due now: first tries, retries of the unanswered, one-shot sends.
         A conversation past its last try ends as ``no answer``."""
         out, self._outbox = self._outbox, []
-        for item in (*self._commands, *self._param_requests):
+        items: list[Command | ParamRequest] = [*self._commands, *self._param_requests]
+        for item in items:
             if item.done or now < item.next_send_s:
                 continue
             if item.tries >= self.policy.tries:
@@ -411,7 +413,7 @@ class MavClient:
     def request_param_index(self, index: int, *, system_id: int | None = None) -> None:
         state = self._state(system_id)
         self.send_once(M.MAVLink_param_request_read_message(state.system_id,
-                                                            state.component_id, b"", index))  # fmt: skip
+                                                            state.component_id, b"", index))
 
     def pending(self) -> list[Command | ParamRequest]:
         """Conversations still waiting for an answer."""

@@ -54,16 +54,35 @@ class Endpoint:
         return f"{self.kind}:{self.host}:{self.port}"
 
 
-def _host_port(kind: EndpointKind, rest: str, text: str) -> Endpoint:
-    host, sep, port_text = rest.rpartition(":")
+def parse_host_port(
+    text: str, *, default_host: str | None = "0.0.0.0", allow_port_zero: bool = True
+) -> tuple[str, int]:
+    """``HOST:PORT`` → (host, port), the one parser of it (connection strings, the SITL's
+    and the lossy proxy's ports, replay's target). An empty host is ``default_host``
+    (None: a host is required); port 0 ("any free port") only with ``allow_port_zero``.
+    ValueError with a one-line message."""
+    host, sep, port_text = text.strip().rpartition(":")
     if not sep or not port_text.isdigit():
-        raise ValueError(f"bad connection string {text!r}: {kind} needs HOST:PORT")
+        raise ValueError(f"expected HOST:PORT, got {text!r}")
     port = int(port_text)
-    if not 1 <= port <= 65535:
-        raise ValueError(f"bad connection string {text!r}: port {port} is out of range")
+    if not (0 if allow_port_zero else 1) <= port <= 65535:
+        raise ValueError(f"port {port} is out of range in {text!r}")
+    host = host.strip("[]")
     if not host:
-        host = "0.0.0.0" if kind in ("udpin", "tcpin") else "127.0.0.1"
-    return Endpoint(kind, host=host.strip("[]"), port=port)
+        if default_host is None:
+            raise ValueError(f"expected HOST:PORT, got {text!r} (no host)")
+        host = default_host
+    return host, port
+
+
+def _host_port(kind: EndpointKind, rest: str, text: str) -> Endpoint:
+    default = "0.0.0.0" if kind in ("udpin", "tcpin") else "127.0.0.1"
+    try:
+        host, port = parse_host_port(rest, default_host=default, allow_port_zero=False)
+    except ValueError as exc:
+        reason = f"{kind} needs HOST:PORT ({exc})"
+        raise ValueError(f"bad connection string {text!r}: {reason}") from None
+    return Endpoint(kind, host=host, port=port)
 
 
 def _serial(spec: str, text: str) -> Endpoint:

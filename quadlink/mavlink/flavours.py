@@ -12,7 +12,7 @@ one definition of each mode number and of each encoding.
 | unused command params | NaN (MAVSDK) | 0 (issue 14; ArduPilot rejects NaN in many) |
 | parameter values | bytewise: an int's bits in the float (§2.7) | C-cast: ``(float)value`` (§2.7) |
 | offboard attitude mode | OFFBOARD | GUIDED_NOGPS (§10) |
-| hold / land / return | AUTO.LOITER / AUTO.LAND / AUTO.RTL | LOITER / LAND / RTL (MAVSDK's map, §1.3) |
+| hold / land / return | AUTO.LOITER / AUTO.LAND / AUTO.RTL | LOITER / LAND / RTL (MAVSDK, §1.3) |
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class Flavour(Enum):
     @property
     def autopilot(self) -> int:
         """HEARTBEAT ``autopilot`` of a vehicle of this flavour."""
-        return M.MAV_AUTOPILOT_PX4 if self is Flavour.PX4 else M.MAV_AUTOPILOT_ARDUPILOTMEGA
+        return int(M.MAV_AUTOPILOT_PX4 if self is Flavour.PX4 else M.MAV_AUTOPILOT_ARDUPILOTMEGA)
 
     @property
     def modes(self) -> tuple[FlightMode, ...]:

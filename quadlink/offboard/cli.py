@@ -16,7 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from quadlink.cliutil import (
-    OneLineArgumentParser,
+    ArgumentParser,
+    InputError,
     UsageError,
     add_signing_arguments,
     run_main,
@@ -32,14 +33,16 @@ SCENARIOS = ("paper", "hover", "step", "waypoints")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = OneLineArgumentParser(
+    p = ArgumentParser(
         prog="quadlink offboard",
-        description="Fly a PX4-style vehicle in OFFBOARD with the super-twisting altitude loop "
-        "and an x/y position cascade, streaming SET_ATTITUDE_TARGET.",
+        description="Fly a PX4 vehicle in OFFBOARD or an ArduCopter in GUIDED_NOGPS (the "
+        "flavour from its heartbeat) with the super-twisting altitude loop and an x/y "
+        "position cascade, streaming SET_ATTITUDE_TARGET.",
     )
     p.add_argument("--url", default="udpin:0.0.0.0:14540",
                    help="MAVLink connection string (default udpin:0.0.0.0:14540, the offboard "
-                        "API port; also udpout:, tcp:, /dev/ttyUSB0,57600, zenoh:)")  # fmt: skip
+                        "API port; also udpout:, tcp:127.0.0.1:5760 for ArduPilot SITL, "
+                        "/dev/ttyUSB0,57600, zenoh:)")  # fmt: skip
     p.add_argument("--sysid", type=int, default=None, help="target system id (default: first seen)")
     p.add_argument("--scenario", choices=SCENARIOS, default="hover")
     p.add_argument("--waypoints", type=Path, metavar="FILE",
@@ -92,7 +95,10 @@ def _scenario(args: argparse.Namespace, parser: argparse.ArgumentParser) -> scen
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return run_main("quadlink offboard", lambda: _main(argv))
+    # Exit status by exception type: a connection string that does not parse is the
+    # user's input (2); a link or a vehicle that fails is 1.
+    return run_main("quadlink offboard", lambda: _main(argv),
+                    exit_statuses={ConnectionStringError: 2, LinkError: 1, FlightError: 1})
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -132,18 +138,13 @@ def _main(argv: Sequence[str] | None) -> int:
         link_timeout_s=args.link_timeout,
         recover_s=args.recover,
     )
-    try:
-        conn = open_connection(args.url, signing_key=signing_key)
-    except LinkError as exc:
-        print(f"quadlink offboard: {exc}", file=sys.stderr)
-        return 2 if isinstance(exc, ConnectionStringError) else 1
+    conn = open_connection(args.url, signing_key=signing_key)
     if args.tlog is not None:
         try:
             conn.record(args.tlog)
         except OSError as exc:
             conn.close()
-            print(f"quadlink offboard: cannot write {args.tlog}: {exc.strerror}", file=sys.stderr)
-            return 2
+            raise InputError(f"cannot write {args.tlog}: {exc.strerror}") from None
     program = OffboardProgram(conn, config)
     status = 0
     try:
@@ -153,10 +154,9 @@ def _main(argv: Sequence[str] | None) -> int:
         program.hand_back()
         print("quadlink offboard: interrupted; vehicle handed back", file=sys.stderr)
         summary, status = program.flight.summary(lockstep=bool(program.config.lockstep)), 130
-    except (LinkError, FlightError) as exc:
+    except (LinkError, FlightError):
         program.hand_back()
-        print(f"quadlink offboard: {exc}", file=sys.stderr)
-        return 1
+        raise  # run_main: one line, exit status by its type
     finally:
         conn.close()
     if args.json:

@@ -6,10 +6,11 @@ This is the I/O shell around ``OffboardController`` and the sans-I/O client core
 owns the MAVLink connection and the clock, nothing else. PX4: setpoints first, OFFBOARD,
 arm, hand back in AUTO.LOITER (AUTO.LAND on the ground). ArduCopter: GUID_OPTIONS bit 3
 set (thrust as thrust, restored at the end), GUIDED_NOGPS (GUIDED if refused), arm, hand
-back in LOITER (LAND on the ground); the flavour comes from the heartbeat. The loop is telemetry-driven: each fresh pair of ATTITUDE
-and LOCAL_POSITION_NED (requested at the loop rate) yields one SET_ATTITUDE_TARGET, so
-the same code runs in real time and against a lockstep vehicle, where every setpoint
-advances the simulation by one period and the run is deterministic.
+back in LOITER (LAND on the ground); the flavour comes from the heartbeat. The loop is
+telemetry-driven: each fresh pair of ATTITUDE and LOCAL_POSITION_NED (requested at the
+loop rate) yields one SET_ATTITUDE_TARGET, so the same code runs in real time and against
+a lockstep vehicle, where every setpoint advances the simulation by one period and the
+run is deterministic.
 """
 
 from __future__ import annotations
@@ -623,7 +624,7 @@ class OffboardProgram:
         streams kept up. Then put back what the hand-shake changed (GUID_OPTIONS)."""
         if self._in_offboard:
             on_ground = self.tm.landed_state == M.MAV_LANDED_STATE_ON_GROUND or (
-                self.tm.position is not None and -self.tm.position.z < GROUND_ALTITUDE_M)  # fmt: skip
+                self.tm.position is not None and -self.tm.position.z < GROUND_ALTITUDE_M)
             mode = (self.flavour.land_mode if on_ground else self.flavour.hold_mode).name
             try:
                 self.set_mode(mode, keep_streaming=True)

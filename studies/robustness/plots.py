@@ -11,6 +11,7 @@ import numpy as np
 
 from quadlink.analysis import decimate_min_max
 from quadlink.model import PHI, THETA, Z
+from quadlink.plotting import pyplot
 from studies.robustness.engine import ChunkOutcome
 from studies.robustness.summary import METRICS, join_runs
 
@@ -21,10 +22,7 @@ UNITS = {"settle_z_s": "s", "rms_z_m": "m", "rms_attitude_rad": "rad", "peak_thr
 
 def write_plots(outcomes: Sequence[ChunkOutcome], summary: dict[str, Any], out: Path) -> list[Path]:
     """``distributions_WORLD.png`` and ``timeseries_WORLD.png`` into ``out``; their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     joined = join_runs(outcomes)
     records = {(o.world_name, o.controller): o.record for o in outcomes if o.record is not None}

@@ -27,7 +27,7 @@ def heartbeat(autopilot: int, custom_mode: int, *, armed: bool = False, sysid: i
               mav_type: int = M.MAV_TYPE_QUADROTOR, compid: int = 1) -> Any:  # fmt: skip
     base = CUSTOM | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
     return from_peer(M.MAVLink_heartbeat_message(mav_type, autopilot, base, custom_mode,
-                                                 M.MAV_STATE_STANDBY, 3), sysid, compid)  # fmt: skip
+                                                 M.MAV_STATE_STANDBY, 3), sysid, compid)
 
 
 def ack(command: int, result: int, *, sysid: int = 1, to: int = 245) -> Any:

@@ -64,9 +64,9 @@ def test_do_set_mode_params_as_mavproxy_and_mavsdk_send_them() -> None:
 
 def test_roles_per_flavour() -> None:
     assert (PX4.offboard_mode.name, PX4.hold_mode.name, PX4.land_mode.name,
-            PX4.return_mode.name) == ("OFFBOARD", "AUTO.LOITER", "AUTO.LAND", "AUTO.RTL")  # fmt: skip
+            PX4.return_mode.name) == ("OFFBOARD", "AUTO.LOITER", "AUTO.LAND", "AUTO.RTL")
     assert (AP.offboard_mode.custom_mode, AP.hold_mode.custom_mode, AP.land_mode.custom_mode,
-            AP.return_mode.custom_mode, AP.takeoff_mode.custom_mode) == (20, 5, 9, 6, 4)  # fmt: skip
+            AP.return_mode.custom_mode, AP.takeoff_mode.custom_mode) == (20, 5, 9, 6, 4)
     picked = {m.name for m in AP.pickable_modes}
     assert {"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "GUIDED_NOGPS", "RTL", "LAND",
             "BRAKE", "POSHOLD"} <= picked  # issue 14's list

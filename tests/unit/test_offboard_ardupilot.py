@@ -24,7 +24,7 @@ def fly(copter: ScriptedCopter, duration_s: float = 4.0) -> tuple[dict, list[str
     said: list[str] = []
     config = ProgramConfig(scenario=scenarios.hover(2.5), rate_hz=100.0, lockstep=False,
                            duration_s=duration_s,
-                           vehicle=VehicleModel(mass_kg=MASS_KG, max_thrust_n=MAX_THRUST_N))  # fmt: skip
+                           vehicle=VehicleModel(mass_kg=MASS_KG, max_thrust_n=MAX_THRUST_N))
     program = OffboardProgram(copter, config, log=said.append, clock=copter.now)  # type: ignore[arg-type]
     program.connect()
     return program.fly(), said
