@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import math
-
 from quadlink.mavlink import px4_modes as modes
+from quadlink.mavlink.client import Command
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
+from quadlink.mavlink.flavours import Flavour
 from sitl.vehicle import Vehicle
-
-NAN = math.nan
 
 
 class Client:
@@ -43,8 +41,10 @@ class Client:
         return hits
 
     def command(self, cmd: int, *params: float, target: int = 1) -> int:
-        p = list(params) + [NAN] * (7 - len(params))
-        self.send(M.MAVLink_command_long_message(target, 1, cmd, 0, *p))
+        """One COMMAND_LONG as the client core frames it (PX4's NaN for unused params);
+        exactly one ACK, addressed to us, must come back at once."""
+        framed = Command(target, 1, cmd, Flavour.PX4.command_params(*params), "")
+        self.send(framed.message())
         acks = [m for m in self.take("COMMAND_ACK") if m.command == cmd]
         assert len(acks) == 1, acks
         assert (acks[0].target_system, acks[0].target_component) == (255, 190)

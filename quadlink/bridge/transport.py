@@ -37,13 +37,13 @@ from quadlink.bridge.keys import (
     mavlink2,
 )
 from quadlink.bridge.vehicles import VehicleTracker
+from quadlink.io.peers import Address, PeerTable
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint
 from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing_key
 from quadlink.mavlink.tlog import TlogWriter
 
 T = TypeVar("T")
-Address = tuple[str, int]
 
 #: Largest UDP payload we read (MAVLink 2 frames are at most 280 bytes; be generous).
 _UDP_MAX = 65535
@@ -120,21 +120,20 @@ class UdpLink:
 
     def __init__(self, endpoint: Endpoint, max_peers: int = 16) -> None:
         self.endpoint = endpoint
-        self._max_peers = max_peers
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             # Room for a telemetry burst while Zenoh is busy (the kernel caps it at rmem_max).
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _RCVBUF)
             if endpoint.kind == "udpin":
                 self._sock.bind((endpoint.host, endpoint.port))
-                self._peers: tuple[Address, ...] = ()
+                fixed: tuple[Address, ...] = ()
             else:
                 self._sock.bind(("0.0.0.0", 0))
-                self._peers = ((socket.gethostbyname(endpoint.host), endpoint.port),)
+                fixed = ((socket.gethostbyname(endpoint.host), endpoint.port),)
         except OSError as exc:
             self._sock.close()
             raise BridgeError(f"cannot open {endpoint}: {exc.strerror or exc}") from None
-        self._fixed = self._peers
+        self._peers = PeerTable(fixed, max_learned=max_peers)
         self._codec = MavlinkCodec(255, 190)  # decode only: the ids are never sent
         self.send_errors = 0
 
@@ -174,15 +173,12 @@ class UdpLink:
             return None
         except OSError:
             return None  # e.g. ICMP port unreachable surfacing on Linux
-        if addr not in self._peers:
-            learned = tuple(p for p in self._peers if p not in self._fixed)
-            learned = (learned + (addr,))[-self._max_peers :]
-            self._peers = self._fixed + learned  # one assignment: the other thread sees a tuple
+        self._peers.learn(addr)  # one tuple replaced whole: the sending thread sees a table
         return data
 
     def send(self, data: bytes) -> int:
         """Send to every known peer; the number of peers it went to (0: none known yet)."""
-        peers = self._peers
+        peers = self._peers.all
         for addr in peers:
             try:
                 self._sock.sendto(data, addr)

@@ -13,12 +13,11 @@ import socket
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from quadlink.io.peers import Address, PeerTable
 from quadlink.mavlink.endpoints import parse_host_port
 
 __all__ = ["Address", "UdpEndpoint", "UdpEndpointSpec", "open_endpoint", "pack_datagrams",
            "parse_host_port"]  # fmt: skip
-
-Address = tuple[str, int]
 
 #: Bytes asyncio may hold back when the socket buffer is full before sends are dropped:
 #: a datagram link drops under overload instead of queueing without bound.
@@ -82,7 +81,7 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         self._sock = sock
         """The bound (non-blocking) socket, for ``receive_waiting``."""
         self._transport: asyncio.DatagramTransport | None = None
-        self.peers: list[Address] = []
+        self._peers = PeerTable((spec.remote,) if spec.remote else (), max_learned=spec.max_peers)
         self.send_errors = 0
         """ICMP errors (nobody listening at a remote yet) and full socket buffers: normal
         for a vehicle that talks first, so counted and otherwise ignored."""
@@ -93,9 +92,7 @@ class UdpEndpoint(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         addr = (addr[0], addr[1])
-        if addr != self.spec.remote and addr not in self.peers:
-            self.peers.append(addr)
-            del self.peers[: -self.spec.max_peers]
+        self._peers.learn(addr)
         self._on_datagram(self.spec.name, data, addr)
 
     def error_received(self, exc: Exception) -> None:
@@ -125,8 +122,13 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         port: int = self._transport.get_extra_info("sockname")[1]
         return port
 
-    def destinations(self) -> list[Address]:
-        return ([self.spec.remote] if self.spec.remote else []) + self.peers
+    @property
+    def peers(self) -> tuple[Address, ...]:
+        """Peers learned from what arrived (the fixed remote not among them)."""
+        return self._peers.learned
+
+    def destinations(self) -> tuple[Address, ...]:
+        return self._peers.all
 
     def send(self, data: bytes) -> None:
         transport = self._transport
