@@ -25,7 +25,7 @@ from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.dialect import mavlink2 as M
 
 #: ArduCopter mode numbers (contract §1.3), typed here independently of quadlink's table.
-STABILIZE, GUIDED, LOITER, RTL, LAND, GUIDED_NOGPS = 0, 4, 5, 6, 9, 20
+STABILIZE, ALT_HOLD, GUIDED, LOITER, RTL, LAND, GUIDED_NOGPS = 0, 2, 4, 5, 6, 9, 20
 KNOWN_MODES = {0, 1, 2, 3, 4, 5, 6, 7, 9, 11, 13, 14, 15, 16, 17, 18, 19, 20, 21}
 GUIDED_MODES = {GUIDED, GUIDED_NOGPS}
 #: GUID_OPTIONS bit 3, SetAttitudeTarget_ThrustAsThrust (contract §10).
@@ -78,6 +78,7 @@ class ScriptedCopter:
         self.modes_seen: list[int] = []
         self.attitude_targets = 0
         self.takeoff_altitude_m: float | None = None
+        self._sender = (0, 0)
 
     def now(self) -> float:
         return self.t_s
@@ -166,7 +167,9 @@ class ScriptedCopter:
         return int(self.state.params[name][0])
 
     def _ack(self, command: int, result: int) -> None:
-        self._out(M.MAVLink_command_ack_message(command, result, 0, 0, 245, 191))
+        """COMMAND_ACK addressed to the command's sender (common.xml's target fields)."""
+        to_system, to_component = self._sender
+        self._out(M.MAVLink_command_ack_message(command, result, 0, 0, to_system, to_component))
 
     def _param_value(self, name: str) -> None:
         value, kind = self.state.params[name]
@@ -176,6 +179,7 @@ class ScriptedCopter:
 
     def _handle(self, msg: Any) -> None:
         s, kind = self.state, msg.get_type()
+        self._sender = (msg.get_srcSystem(), msg.get_srcComponent())
         if kind == "COMMAND_LONG":
             if msg.command == M.MAV_CMD_DO_SET_MODE:
                 number = int(msg.param2)
