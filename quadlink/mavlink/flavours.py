@@ -78,6 +78,22 @@ class Flavour(Enum):
         copter = ardupilot_modes.mode_from_number(custom_mode)
         return None if copter is None else _from_copter(copter)
 
+    def mode_from_set_mode(self, param1: float, param2: float,
+                           param3: float = 0.0) -> FlightMode | None:  # fmt: skip
+        """The mode a DO_SET_MODE asks for (the vehicle's reading of ``set_mode_params``):
+        only with CUSTOM_MODE_ENABLED in param1; PX4 (main, sub) in param2, 3, ArduPilot
+        the number in param2. None for anything the flavour does not define."""
+        if not all(math.isfinite(p) for p in (param1, param2)):
+            return None
+        if not int(param1) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        if self is Flavour.PX4:
+            sub = int(param3) if math.isfinite(param3) else 0
+            px4 = px4_modes.find_mode(int(param2), sub)
+            return None if px4 is None else _from_px4(px4)
+        copter = ardupilot_modes.mode_from_number(int(param2))
+        return None if copter is None else _from_copter(copter)
+
     def mode_name(self, base_mode: int, custom_mode: int) -> str:
         """The mode's name, or ``custom 0x…`` for one the flavour does not define."""
         mode = self.decode_mode(base_mode, custom_mode)

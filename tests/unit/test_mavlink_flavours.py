@@ -62,6 +62,15 @@ def test_do_set_mode_params_as_mavproxy_and_mavsdk_send_them() -> None:
     assert PX4.mode("AUTO.LOITER").set_mode_params() == (1.0, 4.0, 3.0)  # type: ignore[union-attr]
 
 
+def test_the_vehicle_reads_do_set_mode_back() -> None:
+    """MAVProxy's `mode LOITER` to ArduPilot is (1, 5); to PX4 Hold (1, 4, 3); without
+    CUSTOM_MODE_ENABLED there is no custom mode to read (both autopilots ignore it)."""
+    assert AP.mode_from_set_mode(1, 5).name == "LOITER"  # type: ignore[union-attr]
+    assert PX4.mode_from_set_mode(1, 4, 3).name == "AUTO.LOITER"  # type: ignore[union-attr]
+    assert PX4.mode_from_set_mode(129, 6, math.nan).name == "OFFBOARD"  # type: ignore[union-attr]
+    assert AP.mode_from_set_mode(0, 5) is None and AP.mode_from_set_mode(1, 12) is None
+
+
 def test_roles_per_flavour() -> None:
     assert (PX4.offboard_mode.name, PX4.hold_mode.name, PX4.land_mode.name,
             PX4.return_mode.name) == ("OFFBOARD", "AUTO.LOITER", "AUTO.LAND", "AUTO.RTL")
