@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+from quadlink.mavlink.dialect import mavlink2
+
 
 class CopterMode(IntEnum):
     """ArduCopter ``Mode::Number`` values (contract §1.3); the names are MAVProxy's."""
@@ -59,6 +61,30 @@ GUIDED_MODES = frozenset({CopterMode.GUIDED, CopterMode.GUIDED_NOGPS})
 #: ``GUID_OPTIONS`` bit 3 (value 8), ``SetAttitudeTarget_ThrustAsThrust``: SET_ATTITUDE_TARGET
 #: ``thrust`` is thrust (-1..1), not a climb-rate demand around 0.5 (contract §10).
 GUID_OPTIONS_THRUST_AS_THRUST = 1 << 3
+
+
+#: Modes whose horizontal position the autopilot holds or steers: HEARTBEAT ``base_mode``
+#: has GUIDED_ENABLED in them (ArduCopter ``GCS_MAVLINK_Copter::base_mode``, the mode
+#: list of its 4.0 sources; newer ones ask the position controller, the same set here).
+POSITION_MODES = frozenset({
+    CopterMode.AUTO, CopterMode.RTL, CopterMode.LOITER, CopterMode.AVOID_ADSB,
+    CopterMode.FOLLOW, CopterMode.GUIDED, CopterMode.CIRCLE, CopterMode.POSHOLD,
+    CopterMode.BRAKE, CopterMode.SMART_RTL,
+})  # fmt: skip
+
+
+def heartbeat_base_mode(mode: CopterMode, *, armed: bool) -> int:
+    """HEARTBEAT ``base_mode`` as ArduCopter fills it (``GCS_MAVLINK_Copter::base_mode``):
+    STABILIZE and MANUAL_INPUT always, GUIDED in POSITION_MODES, SAFETY_ARMED when armed,
+    CUSTOM_MODE_ENABLED always (clients read the mode from ``custom_mode`` only)."""
+    m = mavlink2
+    base = (m.MAV_MODE_FLAG_STABILIZE_ENABLED | m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+            | m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)  # fmt: skip
+    if mode in POSITION_MODES:
+        base |= m.MAV_MODE_FLAG_GUIDED_ENABLED
+    if armed:
+        base |= m.MAV_MODE_FLAG_SAFETY_ARMED
+    return int(base)
 
 
 def mode_from_number(custom_mode: int) -> CopterMode | None:

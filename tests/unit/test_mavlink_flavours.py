@@ -105,3 +105,16 @@ def test_parameter_encodings() -> None:
     with pytest.raises(ValueError):
         AP.encode_param(300, M.MAV_PARAM_TYPE_INT8)
     assert PX4.param_encoding_capability == 16 and AP.param_encoding_capability == 131072
+
+
+def test_arducopter_heartbeat_base_mode() -> None:
+    """STABILIZE(16) | MANUAL_INPUT(64) | CUSTOM_MODE(1) always, GUIDED(8) where the
+    position is held, ARMED(128) (ArduCopter GCS_MAVLINK_Copter::base_mode)."""
+    from quadlink.mavlink.ardupilot_modes import CopterMode, heartbeat_base_mode
+
+    assert heartbeat_base_mode(CopterMode.STABILIZE, armed=False) == 16 | 64 | 1
+    assert heartbeat_base_mode(CopterMode.LOITER, armed=True) == 16 | 64 | 1 | 8 | 128
+    assert heartbeat_base_mode(CopterMode.GUIDED_NOGPS, armed=True) == 16 | 64 | 1 | 128
+    # and pymavlink reads the mode back from it as MAVProxy shows it
+    assert mavutil.mode_string_v10(M.MAVLink_heartbeat_message(
+        2, 3, heartbeat_base_mode(CopterMode.LOITER, armed=False), 5, 3, 3)) == "LOITER"
