@@ -7,7 +7,7 @@ from quadlink.mavlink.client import Command
 from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.codec import mavlink2 as M
 from quadlink.mavlink.flavours import Flavour
-from sitl.vehicle import Vehicle
+from sitl.autopilot.vehicle import Vehicle
 
 
 class Client:
