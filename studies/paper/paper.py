@@ -20,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from quadlink.analysis import settling_time, settling_time_relative, total_variation_rate
-from quadlink.cliutil import OneLineArgumentParser, run_main
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.control.hosmc import (
     CHANNEL_NAMES,
     CHANNEL_STATE_INDEX,
@@ -229,7 +229,7 @@ def to_json(results: Sequence[VariantResult]) -> dict[str, Any]:
 
 
 def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = OneLineArgumentParser(
+    parser = ArgumentParser(
         prog="quadlink paper",
         description="Reproduce the paper's Section IV regulation results (eq. 3.17, Table I/II, "
         "Euler at 1 ms).",

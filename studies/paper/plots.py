@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Protocol
 
 from quadlink.analysis import decimate_min_max
+from quadlink.plotting import pyplot
 from sitl.plant.closed_loop import Trajectory
 
 
@@ -45,10 +46,7 @@ FIGURES = (
 
 def write_figures(results: Sequence[PlottedRun], out_dir: Path) -> list[Path]:
     """Write one PNG per paper figure, every variant overlaid; returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []

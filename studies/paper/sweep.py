@@ -19,9 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from quadlink.cliutil import OneLineArgumentParser, run_main
+from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.control.hosmc import CHANNEL_NAMES, GAIN_ALPHA, GAIN_LAM
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS
+from quadlink.plotting import pyplot
 from sitl.plant.batch import BatchResult, simulate_batch
 from sitl.plant.dynamics import INTEGRATORS
 from studies.paper.paper import CONTROL_NAMES, FIXED_BAND, VARIANTS, PaperVariant, initial_integrals
@@ -158,10 +159,7 @@ def format_report(summary: dict[str, Any], variant: str) -> str:
 
 def write_plot(draws: Draws, result: BatchResult, path: Path) -> None:
     """Settling-time histograms and the convergence region as one PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     converged = np.all(np.isfinite(result.settle_s), axis=1)
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), dpi=110)
@@ -188,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    p = OneLineArgumentParser(prog="quadlink sweep", description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="quadlink sweep", description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=10_000)
     p.add_argument("--variant", choices=sorted(VARIANTS), default="realizable")
     p.add_argument("--duration", type=float, default=20.0, metavar="S")

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from quadlink.cliutil import RaisingArgumentParser, UsageError
+from quadlink.cliutil import ArgumentParser, UsageError
 from studies.robustness import engine
 from studies.robustness.summary import format_table, summarise
 
@@ -59,8 +59,8 @@ class ProgressBar:
         self.stream.flush()
 
 
-def _parser() -> RaisingArgumentParser:
-    p = RaisingArgumentParser(prog=PROG, description=__doc__.split("\n\n")[1].strip())
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[1].strip())
     p.add_argument("--runs", type=int, default=None,
                    help=f"runs per world (default {DEFAULT_RUNS})")
     p.add_argument("--worlds", default=None, metavar="A,B,...",
