@@ -1,10 +1,11 @@
 """An in-process flight rig on simulated time: a real ``Vehicle``, a client link through
 two seeded ``FaultyChannel``s, and one clock for everyone.
 
-The offboard program (or any client written against ``MavConnection``'s interface) runs
-unchanged on a ``SimLink``: every frame is real MAVLink 2 bytes through pymavlink on both
-sides, every datagram goes through the same pure fault model ``quadlink lossy`` uses, and
-time is the vehicle's simulated clock. A ``recv`` that waits advances the vehicle instead
+The offboard program (or any client written against the ``Link`` protocol of
+quadlink/io/link.py) runs unchanged on a ``SimLink``, a ``LinkBase`` like the real links:
+every frame is real MAVLink 2 bytes through pymavlink on both sides, every datagram
+goes through the same pure fault model ``quadlink lossy`` uses, and time is the
+vehicle's simulated clock. A ``recv`` that waits advances the vehicle instead
 of the wall clock, so loss rules, failsafes and hover bands are judged the same way on an
 idle laptop and on a CI machine with a core busy. The vehicle runs free at 1x simulated
 time with the program as a computer of zero latency: what is tested is the protocol and
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from quadlink.io.faults import FaultyChannel, LinkFaults
+from quadlink.io.link import LinkBase
 from quadlink.mavlink.codec import MavlinkCodec, decode_whole_frames
 from quadlink.mavlink.dialect import mavlink2
 from sitl.autopilot.config import VehicleConfig
@@ -53,17 +55,12 @@ class Observer:
         return [m.text for _, m in self.messages if m.get_type() == "STATUSTEXT"]
 
 
-class SimLink:
+class SimLink(LinkBase):
     """A client's MAVLink link to an in-process vehicle, on the vehicle's simulated clock.
 
-    Has the parts of ``quadlink.io.connection.MavConnection`` that clients use: ``mav``
-    (pymavlink's codec, for ``*_send``), ``recv``, ``send``, ``wait_vehicle``,
-    ``target_system``/``target_component``, ``signing``, ``vehicle_signs``, ``close``.
+    A ``LinkBase`` (counts, stats, recording, ``wait_vehicle``) whose transport is the
+    rig's two fault channels: ``_recv`` advances the vehicle instead of waiting.
     """
-
-    signing = None
-    vehicle_signs = False
-    busy_wait_s = 0.0
 
     def __init__(
         self,
@@ -83,10 +80,8 @@ class SimLink:
         self.vehicle_codec = MavlinkCodec(vehicle.config.system_id, vehicle.config.component_id)
         self.other_links: dict[str, MavlinkCodec] = {}
         self.observers: dict[str, Observer] = {}
-        self.mav = mavlink2.MAVLink(_Sink(self), srcSystem=source_system,
-                                    srcComponent=source_component)  # fmt: skip
-        self.target_system = 0
-        self.target_component = 0
+        super().__init__(f"sim:{link_name}", mavlink2.MAVLink(
+            _Sink(self), srcSystem=source_system, srcComponent=source_component))  # fmt: skip
         self._pending: deque[Any] = deque()
         self.at_time: list[tuple[float, Callable[[], None]]] = []
         """(vehicle time, action): run once when the clock passes the time (a pilot's
@@ -113,10 +108,7 @@ class SimLink:
     def transmit(self, data: bytes) -> None:
         self.up.push(data, self.now())
 
-    def send(self, message: Any) -> None:
-        self.mav.send(message)
-
-    def recv(self, timeout_s: float) -> Any:
+    def _recv(self, timeout_s: float) -> Any:
         """The next message from the vehicle, or None once ``timeout_s`` of simulated time
         passed without one (the vehicle flies on meanwhile)."""
         deadline = self.now() + max(timeout_s, 0.0)
@@ -130,18 +122,10 @@ class SimLink:
 
     def wait_vehicle(self, timeout_s: float, *, system_id: int | None = None,
                      clock: Callable[[], float] | None = None) -> Any:  # fmt: skip
-        deadline = self.now() + timeout_s
-        while self.now() < deadline:
-            msg = self.recv(deadline - self.now())
-            if msg is not None and msg.get_type() == "HEARTBEAT" and \
-                    msg.get_srcComponent() == 1 and msg.type != mavlink2.MAV_TYPE_GCS:  # fmt: skip
-                if system_id is None or msg.get_srcSystem() == system_id:
-                    self.target_system = msg.get_srcSystem()
-                    self.target_component = msg.get_srcComponent()
-                    return msg
-        raise AssertionError("no vehicle heartbeat in the rig")
+        """``LinkBase.wait_vehicle`` on the rig's clock."""
+        return super().wait_vehicle(timeout_s, system_id=system_id, clock=self.now)
 
-    def close(self) -> None:
+    def _close(self) -> None:
         pass
 
     # --- the vehicle side ---
