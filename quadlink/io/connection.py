@@ -10,6 +10,7 @@ UDP datagrams whole. The hand-shake, counting, recording and signing are
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import select
 import socket
@@ -42,14 +43,17 @@ class MavConnection(LinkBase):
         if endpoint.kind == "zenoh":
             raise LinkError("zenoh: links are opened by quadlink.bridge, not mavutil")
         try:
-            self._conn: Any = mavutil.mavlink_connection(
-                endpoint.mavutil_string(),
-                baud=endpoint.baud,
-                source_system=source_system,
-                source_component=source_component,
-                dialect="common",
-                autoreconnect=endpoint.kind == "tcp",
-            )
+            # mavutil prints each refused TCP try ("... Connection refused sleeping") on
+            # stdout; the failure is reported once, as a LinkError, instead.
+            with contextlib.redirect_stdout(io.StringIO()):
+                self._conn: Any = mavutil.mavlink_connection(
+                    endpoint.mavutil_string(),
+                    baud=endpoint.baud,
+                    source_system=source_system,
+                    source_component=source_component,
+                    dialect="common",
+                    autoreconnect=endpoint.kind == "tcp",
+                )
         except ImportError as exc:
             raise LinkError(f"{endpoint}: needs {exc.name} (pip install pyserial)") from None
         except OSError as exc:

@@ -49,3 +49,23 @@ def test_a_tcp_link_to_an_ardupilot_style_server() -> None:
     finally:
         conn.close()
         server.close()
+
+
+def test_offboard_against_a_closed_tcp_port_is_one_line_and_exit_1() -> None:
+    """Nothing listening on the port (ArduPilot SITL not started): one line on stderr,
+    nothing on stdout (mavutil's per-try prints are swallowed), exit status 1."""
+    import subprocess
+    import sys
+
+    probe = socket.create_server(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    done = subprocess.run(
+        [sys.executable, "-m", "quadlink.cli", "offboard", "--url", f"tcp:127.0.0.1:{port}",
+         "--timeout", "1"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 1, done
+    assert done.stdout == ""
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot open tcp:127.0.0.1" in lines[0], done.stderr
