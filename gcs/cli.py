@@ -21,15 +21,16 @@ from quadlink.io.connection import LinkError
 def _parser() -> argparse.ArgumentParser:
     p = ArgumentParser(
         prog="quadlink gcs",
-        description="Terminal ground station: telemetry, plots, link health, commands, "
-        "parameters. Keys: a arm, d disarm, t takeoff, l land, h hold, m mode, r rate, "
+        description="Terminal ground station for PX4 and ArduCopter (the flavour from the "
+        "heartbeat): telemetry, plots, link health, commands, parameters. Keys: a arm, d disarm, t takeoff, l land, h hold, m mode, r rate, "
         "v next vehicle, R record, 1-5 tabs, ctrl+p command palette, q quit.",
     )
     p.add_argument(
         "--url",
         default="udpin:0.0.0.0:14550",
         help="MAVLink connection string (default udpin:0.0.0.0:14550, as QGC); "
-        "udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600, zenoh:[PREFIX]",
+        "udpout:HOST:PORT, tcp:HOST:PORT (ArduPilot SITL: tcp:127.0.0.1:5760), "
+        "/dev/ttyUSB0,57600, zenoh:[PREFIX]",
     )
     p.add_argument(
         "--sysid",
