@@ -22,8 +22,9 @@ def _parser() -> argparse.ArgumentParser:
     p = ArgumentParser(
         prog="quadlink gcs",
         description="Terminal ground station for PX4 and ArduCopter (the flavour from the "
-        "heartbeat): telemetry, plots, link health, commands, parameters. Keys: a arm, d disarm, t takeoff, l land, h hold, m mode, r rate, "
-        "v next vehicle, R record, 1-5 tabs, ctrl+p command palette, q quit.",
+        "heartbeat): telemetry, plots, link health, commands, parameters. Keys: a arm, "
+        "d disarm, t takeoff, l land, h hold, m mode, r rate, v next vehicle, R record, "
+        "1-5 tabs, ctrl+p command palette, q quit.",
     )
     p.add_argument(
         "--url",
