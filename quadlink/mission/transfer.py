@@ -164,13 +164,16 @@ class Transfer:
 
     def _finish(self, now: float, items: Sequence[MissionItem] = ()) -> None:
         self.result = TransferResult(True, None, tuple(items), self._code, self._opaque_id,
-                                     self._resends, now - (self._started_s or now))  # fmt: skip
+                                     self._resends, self._elapsed(now))  # fmt: skip
         self._deadline = math.inf
 
     def _fail(self, now: float, error: str) -> None:
         self.result = TransferResult(False, error, (), self._code, self._opaque_id,
-                                     self._resends, now - (self._started_s or now))  # fmt: skip
+                                     self._resends, self._elapsed(now))  # fmt: skip
         self._deadline = math.inf
+
+    def _elapsed(self, now: float) -> float:
+        return 0.0 if self._started_s is None else now - self._started_s
 
     def _from_target(self, msg: MavlinkMessage) -> bool:
         if msg.get_srcSystem() != self.target_system:

@@ -1,0 +1,191 @@
+"""The client machines (quadlink.mission.transfer) against the vehicle's mission server
+(sitl/mission_server.py), in-process on simulated time, every message through a real
+MAVLink 2 codec each way; clean, and with 20 % of the messages lost in each direction.
+
+Expected values come from the protocol (shared/reference/missions.md): what the
+vehicle stores is what the client sent, as MISSION_ITEM_INT carries it (float32 params).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from quadlink.mavlink.dialect import mavlink2 as M
+from quadlink.mission.items import MissionItem, renumber
+from quadlink.mission.transfer import (
+    Clear,
+    Download,
+    Transfer,
+    TransferResult,
+    Upload,
+    set_current,
+    start_mission,
+)
+from sitl.mission_server import PX4_RULES, MissionServer
+
+CLIENT = (255, 190)
+VEHICLE = (1, 1)
+LAT0, LON0 = 47.397742, 8.545594
+
+
+def _codec(ids: tuple[int, int]) -> M.MAVLink:
+    return M.MAVLink(None, srcSystem=ids[0], srcComponent=ids[1])
+
+
+def wire(msg: M.MAVLink_message, sender: M.MAVLink, receiver: M.MAVLink) -> M.MAVLink_message:
+    """``msg`` as the far side decodes it (header, float32 fields and all)."""
+    return receiver.decode(bytearray(msg.pack(sender)))
+
+
+def square(n: int) -> tuple[MissionItem, ...]:
+    """Takeoff, n - 2 waypoints on a 20 m grid, land: what MAVSDK's examples upload."""
+    items = [MissionItem.from_params(0, M.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, math.nan, LAT0, LON0, 10])]
+    for i in range(n - 2):
+        lat = LAT0 + (i % 5) * 20 / 111_320
+        lon = LON0 + (i // 5) * 20 / 75_000
+        items.append(MissionItem.from_params(0, M.MAV_CMD_NAV_WAYPOINT,
+                                             [0.5, 2.0, 0, math.nan, lat, lon, 10 + 0.1 * i]))
+    items.append(MissionItem.from_params(0, M.MAV_CMD_NAV_LAND, [0, 0, 0, math.nan, LAT0, LON0, 0]))
+    return renumber(items)
+
+
+def as_sent(item: MissionItem) -> MissionItem:
+    """The item as MISSION_ITEM_INT delivers it (float32 params), from pymavlink's codec."""
+    msg = wire(item.to_message(*VEHICLE), _codec(CLIENT), _codec(VEHICLE))
+    return MissionItem.from_message(msg)
+
+
+class Exchange:
+    """A client machine and a server joined by a lossy wire, on simulated time."""
+
+    def __init__(self, server: MissionServer, loss: float = 0.0, seed: int = 1) -> None:
+        self.server = server
+        self.loss = loss
+        self.rng = random.Random(seed)
+        self.client_mav, self.vehicle_mav = _codec(CLIENT), _codec(VEHICLE)
+        self.now = 0.0
+        self.sent = {"up": 0, "down": 0}
+
+    def _lost(self) -> bool:
+        return self.rng.random() < self.loss
+
+    def run(self, machine: Transfer, limit_s: float = 120.0, step_s: float = 0.005
+            ) -> TransferResult:  # fmt: skip
+        while machine.result is None and self.now < limit_s:
+            for msg in machine.poll(self.now):
+                self.sent["up"] += 1
+                if not self._lost():
+                    self.deliver_to_vehicle(wire(msg, self.client_mav, self.vehicle_mav), machine)
+            for reply, _ in self.server.tick(self.now):
+                self.deliver_to_client(reply, machine)
+            self.now += step_s
+        for msg in machine.poll(self.now):  # a download's final ACK
+            if not self._lost():
+                self.deliver_to_vehicle(wire(msg, self.client_mav, self.vehicle_mav), machine)
+        assert machine.result is not None, "the machine never finished"
+        return machine.result
+
+    def deliver_to_vehicle(self, msg: M.MAVLink_message, machine: Transfer) -> None:
+        if msg.get_type() in MissionServer.HANDLED:
+            for reply, _ in self.server.receive(msg, "gcs", self.now):
+                self.deliver_to_client(reply, machine)
+        elif msg.get_type() == "COMMAND_LONG":
+            if msg.command == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+                result, out = self.server.do_set_current(msg.param1, msg.param2)
+            else:
+                result, out = M.MAV_RESULT_ACCEPTED, []
+            ack = M.MAVLink_command_ack_message(msg.command, result, 0, 0, *CLIENT)
+            for reply in [ack, *(m for m, _ in out)]:
+                self.deliver_to_client(reply, machine)
+
+    def deliver_to_client(self, reply: M.MAVLink_message, machine: Transfer) -> None:
+        self.sent["down"] += 1
+        if not self._lost():
+            machine.on_message(wire(reply, self.vehicle_mav, self.client_mav), self.now)
+
+
+def test_upload_then_download_returns_the_items_as_sent() -> None:
+    items = square(12)
+    ex = Exchange(MissionServer(PX4_RULES))
+    up = ex.run(Upload(items, *VEHICLE))
+    assert up.ok and up.code == M.MAV_MISSION_ACCEPTED and up.resends == 0
+    expected = tuple(as_sent(i) for i in items)
+    assert ex.server.items == tuple(i.with_seq(i.seq, current=0) for i in expected)
+    down = ex.run(Download(*VEHICLE))
+    assert down.ok and down.resends == 0
+    # PX4 marks the active item current (the first one before the mission runs).
+    assert down.items == tuple(i.with_seq(i.seq, current=int(i.seq == 0)) for i in expected)
+
+
+def test_frame_3_upload_reads_back_in_the_int_frame_on_px4() -> None:
+    item = MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_CMD_NAV_WAYPOINT, 1, 1, 0, 0,
+                       0, 0, 473977420, 85455940, 10.0)  # fmt: skip
+    ex = Exchange(MissionServer(PX4_RULES))
+    assert ex.run(Upload((item,), *VEHICLE)).ok
+    (back,) = ex.run(Download(*VEHICLE)).items
+    assert back.frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # §3: 3 reads back as 6
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_transfers_complete_at_20_percent_loss_each_way(seed: int) -> None:
+    items = square(30)
+    ex = Exchange(MissionServer(PX4_RULES), loss=0.2, seed=seed)
+    up = ex.run(Upload(items, *VEHICLE))
+    assert up.ok, up.error
+    assert ex.server.items == tuple(as_sent(i).with_seq(i.seq, current=0) for i in items)
+    down = ex.run(Download(*VEHICLE))
+    assert down.ok, down.error
+    assert [i.command for i in down.items] == [i.command for i in items]
+    assert [(i.x, i.y) for i in down.items] == [(i.x, i.y) for i in items]
+    assert up.resends + down.resends > 0  # the loss was real and made good
+    assert ex.run(Clear(*VEHICLE)).ok
+    assert ex.server.items == ()
+
+
+def test_empty_upload_clears_and_empty_download_is_acked() -> None:
+    ex = Exchange(MissionServer(PX4_RULES))
+    assert ex.run(Upload(square(3), *VEHICLE)).ok
+    result = ex.run(Upload((), *VEHICLE))
+    assert result.ok and ex.server.items == ()  # count 0 = clear (devguide)
+    down = ex.run(Download(*VEHICLE))
+    assert down.ok and down.items == ()
+
+
+def test_refused_upload_fails_with_the_result_and_keeps_the_old_mission() -> None:
+    ex = Exchange(MissionServer(PX4_RULES))
+    assert ex.run(Upload(square(3), *VEHICLE)).ok
+    old = ex.server.items
+    bad = MissionItem(1, M.MAV_FRAME_LOCAL_NED, M.MAV_CMD_NAV_WAYPOINT)
+    result = ex.run(Upload((square(3)[0], bad), *VEHICLE))
+    assert not result.ok and result.code == M.MAV_MISSION_UNSUPPORTED_FRAME
+    assert "UNSUPPORTED_FRAME" in (result.error or "")
+    assert ex.server.items == old  # devguide: an error ends the upload, old mission stays
+
+
+def test_silent_vehicle_times_out_after_the_retries() -> None:
+    class Deaf(MissionServer):
+        def receive(self, msg, link, now):  # type: ignore[no-untyped-def]
+            return []
+
+    ex = Exchange(Deaf(PX4_RULES))
+    machine = Upload(square(3), *VEHICLE)
+    result = ex.run(machine)
+    assert not result.ok and "never asked for the first item" in (result.error or "")
+    # 1 + retries sends of MISSION_COUNT, 1.5 s apart (QGC's ack timeout).
+    retries = machine.timeouts.retries
+    assert ex.sent["up"] == 1 + retries
+    # each deadline is seen at most one 5 ms step late
+    assert result.elapsed_s == pytest.approx(1.5 * (retries + 1), abs=0.005 * (retries + 1) + 1e-9)
+
+
+def test_set_current_and_start_commands() -> None:
+    ex = Exchange(MissionServer(PX4_RULES))
+    assert ex.run(Upload(square(5), *VEHICLE)).ok
+    assert ex.run(set_current(3, *VEHICLE)).ok
+    assert ex.server.current_seq == 3
+    failed = ex.run(set_current(9, *VEHICLE))
+    assert not failed.ok and failed.code == M.MAV_RESULT_FAILED
+    assert ex.run(start_mission(*VEHICLE)).ok
