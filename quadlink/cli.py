@@ -25,6 +25,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plot": ("quadlink.logs.plot", "plot a .tlog (altitude, attitude, controls); CSV export"),
     "replay": ("quadlink.apps.replay", "replay a .tlog onto a UDP port or into the GCS"),
     "bench": ("quadlink.apps.bench", "measure every speed figure against its baseline"),
+    "mission": ("quadlink.mission.cli", "upload, download, clear or start a vehicle's mission"),
     "lossy": ("quadlink.lossy", "lossy UDP proxy between components (drop, delay, outages)"),
     "soak": ("quadlink.apps.soak", "long headless flight through a lossy link: memory, queues"),
 }
