@@ -122,15 +122,14 @@ def _body(argv: Sequence[str]) -> int:
                 raise CliError(result.error or "failed")
             return result
 
-        kw = {"timeouts": timeouts, "own_ids": own}
         if args.action == "upload":
             assert plan is not None
             items = plan.for_vehicle(home_at_seq0=home_first)
-            result = run(Upload(items, *target, **kw))
+            result = run(Upload(items, *target, timeouts=timeouts, own_ids=own))
             print(f"uploaded {len(items)} items to vehicle {target[0]} in "
                   f"{result.elapsed_s:.2f} s ({result.resends} re-sent)")  # fmt: skip
         elif args.action == "download":
-            result = run(Download(*target, **kw))
+            result = run(Download(*target, timeouts=timeouts, own_ids=own))
             got = MissionPlan.from_vehicle(result.items, home_at_seq0=home_first)
             if got.home is None and homes:
                 got = MissionPlan(got.items, homes[-1])
@@ -141,11 +140,11 @@ def _body(argv: Sequence[str]) -> int:
             print(f"downloaded {len(result.items)} items from vehicle {target[0]} in "
                   f"{result.elapsed_s:.2f} s ({result.resends} re-sent) to {args.file}")
         elif args.action == "clear":
-            run(Clear(*target, **kw))
+            run(Clear(*target, timeouts=timeouts, own_ids=own))
             print(f"cleared the mission of vehicle {target[0]}")
         else:
             progress = MissionProgress(target[0])
-            run(start_mission(*target, **kw))
+            run(start_mission(*target, timeouts=timeouts, own_ids=own))
             print(f"mission started on vehicle {target[0]}")
             if args.wait:
                 _follow(link.recv, progress, args.wait_timeout)

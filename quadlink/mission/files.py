@@ -19,12 +19,12 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from quadlink.mavlink.dialect import mavlink2
 from quadlink.mission.items import (
     HomePosition,
     MissionError,
     MissionItem,
     MissionPlan,
-    mavlink2,
     renumber,
 )
 

@@ -28,7 +28,7 @@ class MissionProgress:
         self.current_seq: int | None = None
         self.total: int | None = None
         """Items the vehicle reports (without ArduPilot's home); None: not reported."""
-        self.state = M.MISSION_STATE_UNKNOWN
+        self.state: int = M.MISSION_STATE_UNKNOWN
         self.reached: set[int] = set()
         self.last_reached: int | None = None
 
@@ -57,7 +57,7 @@ class MissionProgress:
 
     @property
     def finished(self) -> bool:
-        return self.state == M.MISSION_STATE_COMPLETE
+        return self.state == int(M.MISSION_STATE_COMPLETE)
 
     @property
     def state_name(self) -> str:

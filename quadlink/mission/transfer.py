@@ -21,10 +21,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
-from quadlink.mavlink.dialect import MavlinkMessage
-from quadlink.mission.items import MISSION, MissionItem, mavlink2
+from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
+from quadlink.mission.items import MISSION, MissionItem
 
 M = mavlink2
 
@@ -189,7 +188,7 @@ class Transfer:
         return True
 
     def _our_type(self, msg: MavlinkMessage) -> bool:
-        return getattr(msg, "mission_type", MISSION) == self.mission_type
+        return int(getattr(msg, "mission_type", MISSION)) == self.mission_type
 
 
 class Upload(Transfer):
@@ -198,8 +197,13 @@ class Upload(Transfer):
     name = "upload"
 
     def __init__(self, items: Sequence[MissionItem], target_system: int,
-                 target_component: int, **kwargs: Any) -> None:  # fmt: skip
-        super().__init__(target_system, target_component, **kwargs)
+                 target_component: int, *,
+                 mission_type: int = MISSION,
+                 timeouts: TransferTimeouts = TransferTimeouts(),
+                 own_ids: tuple[int, int] | None = None) -> None:  # fmt: skip
+        super().__init__(target_system, target_component, mission_type=mission_type,
+                         timeouts=timeouts,
+                         own_ids=own_ids)
         for i, item in enumerate(items):
             if item.seq != i:
                 raise ValueError(f"item {i} has seq {item.seq}: number the items 0..")
@@ -254,8 +258,13 @@ class Download(Transfer):
 
     name = "download"
 
-    def __init__(self, target_system: int, target_component: int, **kwargs: Any) -> None:
-        super().__init__(target_system, target_component, **kwargs)
+    def __init__(self, target_system: int, target_component: int, *,
+                 mission_type: int = MISSION,
+                 timeouts: TransferTimeouts = TransferTimeouts(),
+                 own_ids: tuple[int, int] | None = None) -> None:  # fmt: skip
+        super().__init__(target_system, target_component, mission_type=mission_type,
+                         timeouts=timeouts,
+                         own_ids=own_ids)
         self._count: int | None = None
         self._items: list[MissionItem] = []
 
@@ -334,8 +343,9 @@ class Command(Transfer):
     name = "command"
 
     def __init__(self, command: int, params: Sequence[float], target_system: int,
-                 target_component: int, **kwargs: Any) -> None:  # fmt: skip
-        super().__init__(target_system, target_component, **kwargs)
+                 target_component: int, *, timeouts: TransferTimeouts = TransferTimeouts(),
+                 own_ids: tuple[int, int] | None = None) -> None:  # fmt: skip
+        super().__init__(target_system, target_component, timeouts=timeouts, own_ids=own_ids)
         if len(params) > 7:
             raise ValueError("a command has at most 7 params")
         self.command = command
@@ -371,15 +381,17 @@ class Command(Transfer):
 
 
 def start_mission(target_system: int, target_component: int, *, first: int = 0,
-                  last: int = 0, **kwargs: Any) -> Command:  # fmt: skip
+                  last: int = 0, timeouts: TransferTimeouts = TransferTimeouts(),
+                  own_ids: tuple[int, int] | None = None) -> Command:  # fmt: skip
     """MAV_CMD_MISSION_START (p1 first item, p2 last). PX4 starts at ``first`` and arms;
     ArduCopter takes only p1 = p2 = 0 (shared/reference/missions.md §6, §7)."""
     return Command(M.MAV_CMD_MISSION_START, (first, last), target_system, target_component,
-                   **kwargs)  # fmt: skip
+                   timeouts=timeouts, own_ids=own_ids)
 
 
 def set_current(seq: int, target_system: int, target_component: int, *, reset: bool = False,
-                **kwargs: Any) -> Command:  # fmt: skip
+                timeouts: TransferTimeouts = TransferTimeouts(),
+                own_ids: tuple[int, int] | None = None) -> Command:  # fmt: skip
     """MAV_CMD_DO_SET_MISSION_CURRENT (p1 seq, p2 reset jump counters / a COMPLETE mission)."""
     return Command(M.MAV_CMD_DO_SET_MISSION_CURRENT, (seq, float(reset)), target_system,
-                   target_component, **kwargs)  # fmt: skip
+                   target_component, timeouts=timeouts, own_ids=own_ids)

@@ -60,8 +60,10 @@ def test_reference_plan() -> None:
 
 def _plan() -> MissionPlan:
     items = renumber([
-        MissionItem.from_params(0, M.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, math.nan, 47.3977419, 8.545594, 10]),
-        MissionItem.from_params(0, M.MAV_CMD_NAV_WAYPOINT, [2, 1.5, 0, 90, 47.3987182, 8.5454979, 12.5]),
+        MissionItem.from_params(0, M.MAV_CMD_NAV_TAKEOFF,
+                                [0, 0, 0, math.nan, 47.3977419, 8.545594, 10]),
+        MissionItem.from_params(0, M.MAV_CMD_NAV_WAYPOINT,
+                                [2, 1.5, 0, 90, 47.3987182, 8.5454979, 12.5]),
         MissionItem.from_params(0, M.MAV_CMD_DO_CHANGE_SPEED, [1, 3, -1, 0, 0, 0, 0], frame=2),
         MissionItem.from_params(0, M.MAV_CMD_NAV_LOITER_TIME, [5, 0, 0, 0, 47.3987, 8.5449, 12.5]),
         MissionItem.from_params(0, M.MAV_CMD_DO_JUMP, [1, 2, 0, 0, 0, 0, 0], frame=2),
@@ -106,7 +108,8 @@ BAD = {
     "header": "QGC WPL 100\n",
     "columns": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t488\n",
     "number": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tabc\t8\t488\t1\n",
-    "seq": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t488\t1\n2\t0\t3\t16\t0\t0\t0\t0\t47\t8\t10\t1\n",
+    "seq": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t488\t1\n"
+           "2\t0\t3\t16\t0\t0\t0\t0\t47\t8\t10\t1\n",
     "latitude": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t95\t8\t488\t1\n",
     "json": '{"fileType": "Plan", ',
     "filetype": '{"fileType": "Fence", "version": 1}',
