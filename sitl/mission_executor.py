@@ -181,6 +181,17 @@ class MissionExecutor:
                                and first_nav.command != M.MAV_CMD_NAV_TAKEOFF)  # fmt: skip
         self._begin(first_seq, now, position_ned)
 
+    def go_to(self, seq: int, now: float, position_ned: tuple[float, float, float], *,
+              reset_jumps: bool = False) -> None:  # fmt: skip
+        """Fly ``seq`` next (DO_SET_MISSION_CURRENT): a finished mission starts again there."""
+        if self.frame is None:
+            return
+        if reset_jumps:
+            self.jumps.clear()
+        self.finished = False
+        self._takeoff_first = False
+        self._begin(seq, now, position_ned)
+
     def stop(self) -> None:
         """Leave the mission (another mode); ``resume`` or ``start`` picks it up again."""
         self.active = False

@@ -501,6 +501,10 @@ class MissionServer:
         return [self._ack(peer, link, result, mission_type),
                 self._text(M.MAV_SEVERITY_WARNING, text)]  # fmt: skip
 
+    def statustext(self, severity: int, text: str) -> Reply:
+        """STATUSTEXT to every link (50 characters)."""
+        return self._text(severity, text)
+
     @staticmethod
     def _text(severity: int, text: str) -> Reply:
         return (M.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50]),
