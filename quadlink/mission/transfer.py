@@ -63,7 +63,7 @@ class TransferResult:
     opaque_id: int = 0
     """The plan id the vehicle gave in MISSION_COUNT / MISSION_ACK (0: none)."""
     resends: int = 0
-    """Messages sent again after a timeout."""
+    """Messages sent again: after a timeout, or an item the vehicle asked for again."""
     elapsed_s: float = 0.0
     """From the first ``poll`` to the end."""
 
@@ -237,6 +237,8 @@ class Upload(Transfer):
                 return
             self._requested = True
             fresh = seq > self._highest_sent
+            if not fresh:
+                self._resends += 1  # the vehicle asked again: our item (or its ask) was lost
             self._highest_sent = max(self._highest_sent, seq)
             self._send(self.items[seq].to_message(self.target_system, self.target_component),
                        now, progress=fresh)
