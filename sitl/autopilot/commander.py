@@ -88,6 +88,8 @@ class Commander:
         if v.mode is modes.AUTO_TAKEOFF:
             nav.start_takeoff(nav.takeoff_rel_m)
         v.statustext(SEV_INFO, "Armed by external command")
+        if v.mode is modes.AUTO_MISSION:
+            nav.start_mission(None)  # armed in the mission mode: it flies (QGC's order)
         return M.MAV_RESULT_ACCEPTED
 
     def disarm_request(self, force: bool) -> int:
@@ -129,9 +131,40 @@ class Commander:
             self.set_mode(mode, announce=True)
             v.navigator.start_takeoff(None)
             return M.MAV_RESULT_ACCEPTED
+        if mode is modes.AUTO_MISSION:
+            return self.enter_mission(None)
         self.set_mode(mode, announce=True)
         v.failsafe = False
         return M.MAV_RESULT_ACCEPTED
+
+    def enter_mission(self, first_seq: int | None) -> int:
+        """AUTO.MISSION, if the mission can be flown (PX4's feasibility checks); armed, it
+        starts (or resumes) at once, disarmed at arming (§6 of missions.md)."""
+        v = self.v
+        reason = v.missions.refusal(v.landed, first_seq)
+        if reason is not None:
+            v.statustext(SEV_CRITICAL, reason)
+            return M.MAV_RESULT_DENIED
+        self.set_mode(modes.AUTO_MISSION, announce=True)
+        v.failsafe = False
+        if v.armed:
+            v.navigator.start_mission(first_seq)
+        return M.MAV_RESULT_ACCEPTED
+
+    def mission_start(self, first_seq: int | None) -> int:
+        """MAV_CMD_MISSION_START: a flyable mission, then arm and AUTO.MISSION (PX4
+        Commander: it arms too), from ``first_seq`` if given."""
+        v = self.v
+        reason = v.missions.refusal(v.landed, first_seq)
+        if reason is not None:
+            v.statustext(SEV_CRITICAL, reason)
+            return M.MAV_RESULT_DENIED
+        if not v.armed and self.arm(force=False) != M.MAV_RESULT_ACCEPTED:
+            return M.MAV_RESULT_DENIED
+        if v.mode is modes.AUTO_MISSION:
+            v.navigator.start_mission(first_seq)
+            return M.MAV_RESULT_ACCEPTED
+        return self.enter_mission(first_seq)
 
     def takeoff(self, altitude_rel_m: float | None) -> int:
         """MAV_CMD_NAV_TAKEOFF: AUTO.TAKEOFF to ``altitude_rel_m`` above home (None: the
@@ -149,6 +182,9 @@ class Commander:
             return
         previous = v.mode
         v.mode = mode
+        if previous is modes.AUTO_MISSION:
+            for message, link in v.missions.leave():  # PAUSED until resumed
+                v.emit(message, link)
         v.navigator.enter_mode(previous, mode, v.estimate)
         if announce:
             v.statustext(SEV_INFO, f"Mode: {mode.name}")

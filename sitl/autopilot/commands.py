@@ -48,7 +48,7 @@ class CommandHandler:
 
     _STATEFUL_COMMANDS = frozenset((
         M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
-        M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_MISSION_START,
     ))  # fmt: skip
 
     def __init__(self, vehicle: Vehicle) -> None:
@@ -142,6 +142,13 @@ class CommandHandler:
             return commander.request_mode(modes.AUTO_LAND), []
         if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return commander.request_mode(modes.AUTO_RTL), []
+        if c == M.MAV_CMD_MISSION_START:
+            # p1 first item (-1 or NaN: the current one); PX4 ignores p2 (§6).
+            first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 0 else None
+            return commander.mission_start(first), []
+        if c == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            result, out = v.missions.set_current(p[0], p[1], v.now_s, v.position_ned())
+            return result, [message for message, _ in out]
         if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id = int(finite_or(p[0], -1))
             ok = msg_id >= 0 and v.streams.set_interval_us(msg_id, finite_or(p[1], 0), v.now_s)

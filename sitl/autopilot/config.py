@@ -41,7 +41,7 @@ SEV_INFO = M.MAV_SEVERITY_INFO
 #: Modes this vehicle can fly. PX4 multicopter MANUAL is attitude-stabilised as well.
 SUPPORTED_MODES = (
     modes.MANUAL, modes.STABILIZED, modes.ALTCTL, modes.POSCTL, modes.OFFBOARD,
-    modes.AUTO_TAKEOFF, modes.AUTO_LOITER, modes.AUTO_LAND, modes.AUTO_RTL,
+    modes.AUTO_TAKEOFF, modes.AUTO_LOITER, modes.AUTO_LAND, modes.AUTO_RTL, modes.AUTO_MISSION,
 )  # fmt: skip
 
 #: COM_OBL_RC_ACT values (PX4 failsafe.cpp fromOffboardLossActParam).

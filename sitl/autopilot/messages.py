@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from quadlink.frames import euler_to_quaternion, wrap_angle
+from quadlink.geo import ned_to_latlon_deg
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, QuadParams, R, X, Y, Z
@@ -27,7 +28,6 @@ from sitl.autopilot.world_vehicle import VehicleWorld
 from sitl.plant.quadrotor import Quadrotor
 
 M = mavlink2
-EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius; flat-earth offsets around home
 #: Earth field at PX4's default SITL home (Zurich), gauss, NED (WMM, rounded).
 MAG_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)
 
@@ -101,6 +101,8 @@ class VehicleView(Protocol):
     def landed(self) -> bool: ...
     @property
     def rtl_phase(self) -> int: ...
+    @property
+    def mission_landing(self) -> bool: ...
     @property
     def home_ned_m(self) -> tuple[float, float, float]: ...
     @property
@@ -180,11 +182,10 @@ class TelemetryBuilder:
         return float(s[VX]), float(-s[VY]), float(-s[VZ])
 
     def _latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
-        lat0 = self.v.config.home_lat_deg
-        lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
-        lon = self.v.config.home_lon_deg + math.degrees(
-            east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))
-        )
+        """Flat-earth offsets around the configured home (``quadlink.geo``: the mission
+        executor reads items back with the inverse)."""
+        config = self.v.config
+        lat, lon = ned_to_latlon_deg(north_m, east_m, config.home_lat_deg, config.home_lon_deg)
         return int(round(lat * 1e7)), int(round(lon * 1e7))
 
     @property
@@ -194,7 +195,8 @@ class TelemetryBuilder:
         if self.v.mode is modes.AUTO_TAKEOFF and self.v.armed:
             return M.MAV_LANDED_STATE_TAKEOFF
         landing_home = self.v.mode is modes.AUTO_RTL and self.v.rtl_phase == 2
-        if self.v.mode is modes.AUTO_LAND or landing_home:
+        landing_item = self.v.mode is modes.AUTO_MISSION and self.v.mission_landing
+        if self.v.mode is modes.AUTO_LAND or landing_home or landing_item:
             return M.MAV_LANDED_STATE_LANDING
         return M.MAV_LANDED_STATE_IN_AIR
 

@@ -18,6 +18,7 @@ import numpy as np
 from quadlink.frames import wrap_angle
 from quadlink.mavlink import px4_modes as modes
 from quadlink.model import PHI, PSI, THETA, X, Y, Z
+from sitl.autopilot import mission_executor as mission
 from sitl.autopilot.config import SEV_INFO
 from sitl.autopilot.loops import ZReference
 from sitl.autopilot.setpoints import AttitudeSetpoint, PositionSetpoint
@@ -65,6 +66,8 @@ class Navigator:
         self.offboard_kind = "attitude"
         self.offboard_ref_angles = (0.0, 0.0, 0.0)
         self._max_thrust_n = vehicle.config.quad.max_thrust_n  # a property: computed once
+        self.mission_kind = ""
+        """The kind of the mission target flown last step (``mission_executor`` kinds)."""
 
     # ==== setpoints ===============================================================
 
@@ -99,6 +102,19 @@ class Navigator:
         """Home is where the vehicle is, on the ground plane (PX4 sets it at arming)."""
         s = self.v.estimate
         self.home_ned_m = (float(s[X]), float(-s[Y]), 0.0)
+
+    def start_mission(self, first_seq: int | None) -> None:
+        """Fly the stored mission from here (armed, in AUTO.MISSION): the executor gets the
+        vehicle's home and the mission parameters (NAV_ACC_RAD, MPC_XY_CRUISE,
+        MIS_TAKEOFF_ALT)."""
+        v = self.v
+        out = v.missions.enter(v.now_s, v.position_ned(), v.landed, self.home_ned_m,
+                               first_seq=first_seq, acceptance_m=v.params["NAV_ACC_RAD"],
+                               cruise_m_s=v.params["MPC_XY_CRUISE"],
+                               takeoff_alt_m=v.params["MIS_TAKEOFF_ALT"])  # fmt: skip
+        self.mission_kind = ""
+        for message, link in out:
+            v.emit(message, link)
 
     def take_setpoint(self, kind: str, setpoint: AttitudeSetpoint | PositionSetpoint) -> None:
         """A valid offboard setpoint: flown from the next step on."""
@@ -137,6 +153,8 @@ class Navigator:
             return self.hold(up, v.params["MPC_LAND_SPEED"], dt)
         if mode is modes.AUTO_RTL:
             return self._control_rtl(state, dt, up, down)
+        if mode is modes.AUTO_MISSION:
+            return self._control_mission(state, dt, up, down)
         # AUTO.LOITER (Hold) and anything else: hold where we are.
         if v.landed and self.z_ref.target_m <= state[Z] + GROUND_MARGIN_M:
             self.reset_hold(state)
@@ -266,6 +284,43 @@ class Navigator:
             self.z_ref.target_m = -1.0
             self.z_ref.advance(up, v.params["MPC_LAND_SPEED"], dt)
             phi, theta = self.hold_position_tilt(state, self.hold_psi, dt)
+        return ap.track(state, phi, theta, self.hold_psi, dt, z_ref=self.z_ref)
+
+    def _control_mission(self, state: np.ndarray, dt: float, up: float, down: float
+                         ) -> np.ndarray:  # fmt: skip
+        """AUTO.MISSION: the executor's target for this step, flown with the position loop
+        (its speed limit the mission's cruise speed), the z ramp, or RTL's phases."""
+        v = self.v
+        ap = v.autopilot
+        target, out = v.missions.step(v.now_s, v.position_ned(), v.landed)
+        for message, link in out:
+            v.emit(message, link)
+        kind = target.kind
+        if kind == mission.RETURN:
+            if self.mission_kind != mission.RETURN:
+                self.rtl_phase = 0
+            self.mission_kind = kind
+            return self._control_rtl(state, dt, up, down)
+        self.mission_kind = kind
+        if kind == mission.IDLE or (v.landed and kind == mission.LAND):
+            self.reset_hold(state)
+            return ap.idle()
+        self.hold_xy = (target.north_m, -target.east_m)
+        if target.yaw_rad is not None:
+            self.hold_psi = -target.yaw_rad
+        limit = None
+        if kind == mission.LAND:
+            self.z_ref.target_m = -1.0  # below the ground: descend until touchdown
+            down = v.params["MPC_LAND_SPEED"]
+        else:
+            self.z_ref.target_m = -target.down_m
+            limit = min(target.speed_m_s, ap.outer.max_speed_xy_m_s)
+            if v.landed and self.z_ref.target_m <= state[Z] + GROUND_MARGIN_M:
+                self.reset_hold(state)
+                return ap.idle()
+        self.z_ref.advance(up, down, dt)
+        vx, vy = ap.position_to_velocity(state, *self.hold_xy, limit)
+        phi, theta = ap.velocity_to_tilt(state, vx, vy, self.hold_psi, dt)
         return ap.track(state, phi, theta, self.hold_psi, dt, z_ref=self.z_ref)
 
     def _control_offboard(self, state: np.ndarray, dt: float) -> np.ndarray:

@@ -85,6 +85,11 @@ def vehicle_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
             maximum=100.0,
             unit="m",
         ),
+        ParamSpec("NAV_ACC_RAD", 10.0, "Mission waypoint acceptance radius (PX4 default 10 m)",
+                  minimum=0.05, maximum=200.0, unit="m"),
+        ParamSpec("MPC_XY_CRUISE", outer.max_speed_xy_m_s,
+                  "Mission cruise speed (PX4 default 5 m/s)", minimum=0.5, maximum=20.0,
+                  unit="m/s"),
         ParamSpec(
             "RTL_RETURN_ALT",
             30.0,

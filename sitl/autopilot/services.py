@@ -1,5 +1,5 @@
-"""The vehicle's answers that change nothing it flies: parameters, missions (none yet),
-MAVLink FTP (refused), TIMESYNC and PING.
+"""The vehicle's answers that change nothing it flies: parameters, the mission protocol
+(routed to ``VehicleMissions``), MAVLink FTP (refused), TIMESYNC and PING.
 
 Each handler takes a decoded message and the link it came on and emits its replies through
 the vehicle's outbox; targets are checked with the vehicle's own ids.
@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from quadlink.mavlink.codec import MavlinkMessage
 from sitl.autopilot.config import M
+from sitl.autopilot.mission_control import VehicleMissions
 
 if TYPE_CHECKING:
     from sitl.autopilot.vehicle import Vehicle
@@ -24,7 +25,7 @@ FTP_OP_NAK = 129
 
 
 class Services:
-    """PARAM_*, MISSION_* (an empty mission), FILE_TRANSFER_PROTOCOL, TIMESYNC, PING."""
+    """PARAM_*, MISSION_*, FILE_TRANSFER_PROTOCOL, TIMESYNC, PING."""
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
@@ -34,9 +35,7 @@ class Services:
             "PARAM_REQUEST_LIST": self.on_param_request_list,
             "PARAM_REQUEST_READ": self.on_param_request_read,
             "PARAM_SET": self.on_param_set,
-            "MISSION_REQUEST_LIST": self.on_mission_request_list,
-            "MISSION_COUNT": self.on_mission_count,
-            "MISSION_CLEAR_ALL": self.on_mission_clear_all,
+            **{kind: self.on_mission for kind in VehicleMissions.HANDLED},
             "FILE_TRANSFER_PROTOCOL": self.on_ftp,
             "TIMESYNC": self.on_timesync,
             "PING": self.on_ping,
@@ -63,27 +62,20 @@ class Services:
                 # PARAM_VALUE goes to every link (devguide: the drone broadcasts it).
                 v.emit(m, None if m.get_type() == "PARAM_VALUE" else link)
 
-    # --- missions: a vehicle with an empty mission ---
+    # --- missions: the protocol is the mission server's (sitl.autopilot.missions) ---
 
-    def on_mission_request_list(self, msg: MavlinkMessage, link: str) -> None:
+    def on_mission(self, msg: MavlinkMessage, link: str) -> None:
         v = self.v
-        if v.targets_us(msg.target_system, msg.target_component):
-            v.emit(M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                   0, msg.mission_type), link)  # fmt: skip
-
-    def on_mission_count(self, msg: MavlinkMessage, link: str) -> None:
-        v = self.v
-        if v.targets_us(msg.target_system, msg.target_component):
-            result = M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_UNSUPPORTED
-            v.emit(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                 result, msg.mission_type), link)  # fmt: skip
-
-    def on_mission_clear_all(self, msg: MavlinkMessage, link: str) -> None:
-        v = self.v
-        if v.targets_us(msg.target_system, msg.target_component):
-            v.emit(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                 M.MAV_MISSION_ACCEPTED, msg.mission_type),
-                   link)  # fmt: skip
+        if msg.get_type() == "MISSION_SET_CURRENT":
+            if not v.targets_us(msg.target_system, msg.target_component):
+                return
+            result, out = v.missions.set_current(float(msg.seq), 0.0, v.now_s, v.position_ned())
+            if result != M.MAV_RESULT_ACCEPTED:
+                v.statustext(M.MAV_SEVERITY_WARNING, f"WPM: set current {msg.seq} refused")
+        else:
+            out = v.missions.receive(msg, link, v.now_s)
+        for message, to in out:
+            v.emit(message, to)
 
     # --- FTP, time, ping ---
 

@@ -36,7 +36,7 @@ from quadlink.control.pid import CONTROLLER_NAMES
 from quadlink.control.supertwisting import SuperTwistingGains
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage
-from quadlink.model import VX, VZ
+from quadlink.model import VX, VZ, X, Y, Z
 from sitl import world as worldlib
 from sitl.autopilot.commander import Commander
 from sitl.autopilot.commands import CommandHandler
@@ -50,6 +50,7 @@ from sitl.autopilot.config import (
 )  # fmt: skip
 from sitl.autopilot.loops import Autopilot
 from sitl.autopilot.messages import TelemetryBuilder
+from sitl.autopilot.mission_control import VehicleMissions
 from sitl.autopilot.navigator import Navigator
 from sitl.autopilot.param_specs import STREAM_PARAMS, vehicle_parameter_specs
 from sitl.autopilot.parameters import ParameterTable, gain_param_names
@@ -119,6 +120,11 @@ class Vehicle:
         self.counters: dict[str, int] = {"ignored_target": 0, "bad_setpoint": 0}
 
         # The rooms.
+        self.missions = VehicleMissions(system_id=config.system_id,
+                                        component_id=config.component_id,
+                                        origin=(config.home_lat_deg, config.home_lon_deg,
+                                                config.home_alt_m))  # fmt: skip
+        """The mission: its protocol server and its executor (PX4 rules)."""
         self.navigator = Navigator(self)
         self.commander = Commander(self)
         self.commands = CommandHandler(self)
@@ -159,8 +165,20 @@ class Vehicle:
         return self.navigator.rtl_phase
 
     @property
+    def mission_landing(self) -> bool:
+        """A mission's NAV_LAND (or its return's landing) is descending."""
+        nav = self.navigator
+        return nav.mission_kind == "land" or (nav.mission_kind == "return"
+                                              and nav.rtl_phase == 2)  # fmt: skip
+
+    @property
     def home_ned_m(self) -> tuple[float, float, float]:
         return self.navigator.home_ned_m
+
+    def position_ned(self) -> tuple[float, float, float]:
+        """Where the controllers see the vehicle, NED metres from the local origin."""
+        s = self.estimate
+        return float(s[X]), float(-s[Y]), float(-s[Z])
 
     def prearm_failure(self) -> str | None:
         """Why arming would be refused now, or None."""
@@ -241,6 +259,8 @@ class Vehicle:
         commander = self.commander
         commander.detect_landing()
         commander.check_timers()
+        for message, link in self.missions.tick(self.now_s):
+            self.emit(message, link)
         delay = self._telemetry_delay
         if delay.active:
             for msg_id in self.streams.due(self.now_s):
@@ -331,7 +351,8 @@ class Vehicle:
 
     def next_deadline_s(self) -> float:
         """The next simulated time something is due to go out (for a runner's sleep)."""
-        return min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
+        return min(self.streams.next_due_s, self._telemetry_delay.next_due_s,
+                   self.missions.server.next_deadline_s())
 
     def drain(self) -> list[Outgoing]:
         out, self._outbox = self._outbox, []

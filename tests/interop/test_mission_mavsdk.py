@@ -58,7 +58,8 @@ async def fly(port: int) -> list[tuple[int, int]]:
         await mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = await mavsdk.first_autopilot(timeout_s=20.0)
         assert system is not None
-        telemetry, action, raw = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
+        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        raw = MissionRawAsync(system)
         deadline = time.monotonic() + 20
         while not (await telemetry.health()).is_armable:
             assert time.monotonic() < deadline, "never armable"

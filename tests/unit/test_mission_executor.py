@@ -12,7 +12,7 @@ import pytest
 from quadlink.geo import ned_to_latlon_deg
 from quadlink.mavlink.dialect import mavlink2 as M
 from quadlink.mission.items import MissionItem, renumber
-from sitl.mission_executor import (
+from sitl.autopilot.mission_executor import (
     ARDUCOPTER_EXECUTION,
     FLY,
     IDLE,

@@ -8,7 +8,7 @@ import math
 
 from quadlink.mavlink.dialect import mavlink2 as M
 from quadlink.mission.items import MissionItem
-from sitl.mission_server import ARDUCOPTER_RULES, PX4_RULES, MissionServer
+from sitl.autopilot.missions import ARDUCOPTER_RULES, PX4_RULES, MissionServer
 
 GCS = (255, 190)
 OTHER_GCS = (250, 1)

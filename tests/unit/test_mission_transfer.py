@@ -24,7 +24,7 @@ from quadlink.mission.transfer import (
     set_current,
     start_mission,
 )
-from sitl.mission_server import PX4_RULES, MissionServer
+from sitl.autopilot.missions import PX4_RULES, MissionServer
 
 CLIENT = (255, 190)
 VEHICLE = (1, 1)

@@ -10,7 +10,7 @@ of shared/reference/missions.md). Sans I/O, ``now`` passed in, like the rest of 
 from __future__ import annotations
 
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
-from sitl.mission_executor import (
+from sitl.autopilot.mission_executor import (
     IDLE,
     PX4_EXECUTION,
     ExecutionRules,
@@ -18,7 +18,7 @@ from sitl.mission_executor import (
     MissionFrame,
     Target,
 )
-from sitl.mission_server import PX4_RULES, MissionRules, MissionServer, Reply
+from sitl.autopilot.missions import PX4_RULES, MissionRules, MissionServer, Reply
 
 M = mavlink2
 Position = tuple[float, float, float]
@@ -68,7 +68,8 @@ class VehicleMissions:
 
     def enter(self, now: float, position: Position, landed: bool,
               home_ned: tuple[float, float, float], *, first_seq: int | None = None,
-              acceptance_m: float, cruise_m_s: float, takeoff_alt_m: float) -> list[Reply]:  # fmt: skip
+              acceptance_m: float, cruise_m_s: float,
+              takeoff_alt_m: float) -> list[Reply]:  # fmt: skip
         """The mission mode is entered (check ``refusal`` first): resume where it was left
         (PX4), or start it, from ``first_seq`` (MISSION_START p1) or the current item."""
         ex = self.executor
