@@ -33,6 +33,7 @@ from quadlink.mission.link import run_transfer
 from quadlink.mission.progress import MissionProgress
 from quadlink.mission.transfer import (
     Clear,
+    Command,
     Download,
     Transfer,
     TransferResult,
@@ -131,6 +132,17 @@ def _body(argv: Sequence[str]) -> int:
         elif args.action == "download":
             result = run(Download(*target, timeouts=timeouts, own_ids=own))
             got = MissionPlan.from_vehicle(result.items, home_at_seq0=home_first)
+            if got.home is None and not homes:
+                # The file's planned home: the vehicle's (MAVProxy asks the same way).
+                ask = Command(M.MAV_CMD_GET_HOME_POSITION, (), *target,
+                              timeouts=TransferTimeouts(retries=2), own_ids=own)
+                run_transfer(link, ask, on_message=watch)
+                deadline = time.monotonic() + timeouts.ack_timeout_s
+                while ask.result is not None and ask.result.ok and not homes and (
+                        time.monotonic() < deadline):  # fmt: skip
+                    msg = link.recv(0.1)
+                    if msg is not None:
+                        watch(msg)
             if got.home is None and homes:
                 got = MissionPlan(got.items, homes[-1])
             try:
