@@ -253,7 +253,7 @@ class MissionExecutor:
             item = self.items[seq]
             c = item.command
             if c == M.MAV_CMD_DO_JUMP:
-                repeat = int(item.param2)
+                repeat = int(item.param2) if math.isfinite(item.param2) else 0
                 done = self.jumps.get(seq, 0)
                 if repeat < 0 or done < repeat:
                     self.jumps[seq] = done + 1

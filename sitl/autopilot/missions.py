@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
-from quadlink.mission.items import MissionError, MissionItem
+from quadlink.mission.items import GLOBAL_FRAMES, MissionError, MissionItem
 
 M = mavlink2
 Reply = tuple[MavlinkMessage, str | None]
@@ -410,6 +410,14 @@ class MissionServer:
         does not parse (UNSUPPORTED_FRAME) and commands it does not know or that sit in
         the wrong kind of frame (UNSUPPORTED) (§2, §6)."""
         seq = item.seq
+        if item.frame in GLOBAL_FRAMES:
+            # A position nobody can fly: refused by both (MAV_MISSION_INVALID_PARAM5_X..7).
+            if not abs(item.x) <= 90 * 10**7:
+                return M.MAV_MISSION_INVALID_PARAM5_X, f"WPM: item {seq}: latitude out of range"
+            if not abs(item.y) <= 180 * 10**7:
+                return M.MAV_MISSION_INVALID_PARAM6_Y, f"WPM: item {seq}: longitude out of range"
+            if not math.isfinite(item.z):
+                return M.MAV_MISSION_INVALID_PARAM7, f"WPM: item {seq}: altitude not finite"
         if item.command in _FENCE_RALLY_COMMANDS:
             return M.MAV_MISSION_ERROR, f"WPM: item {seq}: fence/rally item in a mission"
         if item.command == M.MAV_CMD_DO_JUMP:

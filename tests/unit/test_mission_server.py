@@ -109,6 +109,10 @@ def test_px4_refusals_keep_the_old_mission() -> None:
         (item_msg(1, command=M.MAV_CMD_DO_JUMP, frame=M.MAV_FRAME_MISSION, p1=7),
          M.MAV_MISSION_ERROR),  # a jump past the list
         (item_msg(1, mission_type=M.MAV_MISSION_TYPE_RALLY), M.MAV_MISSION_ERROR),
+        (M.MAVLink_mission_item_int_message(*VEHICLE, 1, 6, 16, 0, 1, 0, 0, 0, 0, 95 * 10**7,
+                                            LON, 10.0), M.MAV_MISSION_INVALID_PARAM5_X),
+        (M.MAVLink_mission_item_int_message(*VEHICLE, 1, 6, 16, 0, 1, 0, 0, 0, 0, LAT, LON,
+                                            math.inf), M.MAV_MISSION_INVALID_PARAM7),
     ]
     for bad, result in cases:
         server = MissionServer(PX4_RULES)
