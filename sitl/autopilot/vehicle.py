@@ -343,6 +343,10 @@ class Vehicle:
             scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
         scratch._hold_in_the_air(2)  # Hold's fused steps (in a world: with the world)
         scratch.autopilot.tilt_for_acceleration(0.0, 0.0, 0.0)
+        # The position and velocity loops of RTL and AUTO.MISSION.
+        ap = scratch.autopilot
+        ap.velocity_to_tilt(scratch.estimate, *ap.position_to_velocity(scratch.estimate, 1.0, 1.0),
+                            0.0, scratch.dt_s)
 
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""

@@ -82,7 +82,7 @@ async def fly(port: int) -> list[tuple[int, int]]:
 def test_mavsdk_mission_raw_upload_download_fly_to_the_end() -> None:
     port = free_udp_port()
     sitl = start_sitl(["--api", f"127.0.0.1:{port}", "--api-local-port", "0", "--gcs", "none",
-                       "--speedup", "4"])  # fmt: skip
+                       "--speedup", "2"])  # fmt: skip
     try:
         progress = asyncio.run(asyncio.wait_for(fly(port), 150))
     finally:
