@@ -26,7 +26,8 @@ The public API (stable; the GCS Mission tab and ``quadlink mission`` use only th
     ``Download(target_system, target_component)``, ``Clear(...)``,
     ``Command(command, params, target_system, target_component)``,
     ``start_mission(ts, tc, first=0, last=0)``, ``set_current(seq, ts, tc, reset=False)``;
-    each takes ``mission_type=0, timeouts=TransferTimeouts(), own_ids=None`` and has
+    keywords ``timeouts=TransferTimeouts(), own_ids=None`` (our (sysid, compid): ignore
+    messages addressed to others), and for Upload/Download/Clear ``mission_type=0``; each has
     ``.poll(now) -> list[MAVLink_message]`` (to send; the first call starts),
     ``.on_message(msg, now)``, ``.done``, ``.result: TransferResult | None``,
     ``.progress -> (done, total)``, ``.next_deadline_s``.

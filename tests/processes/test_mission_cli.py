@@ -81,3 +81,22 @@ def test_bad_input_is_one_line_exit_2(tmp_path: Path) -> None:
         assert result.returncode == 2, (args, result.stderr)
         assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
         assert result.stderr.startswith("quadlink mission: ")
+
+
+def test_start_wait_follows_the_mission_to_complete(tmp_path: Path) -> None:
+    cli_port = free_udp_port()
+    sitl = start_sitl(["--gcs", f"127.0.0.1:{cli_port}", "--gcs-local-port", "0", "--api", "none",
+                       "--bind", "127.0.0.1", "--speedup", "2"])  # fmt: skip
+    url = f"udpin:127.0.0.1:{cli_port}"
+    try:
+        refused = mission("start", "--url", url)  # no mission yet
+        assert refused.returncode == 1 and "MISSION_START refused: DENIED" in refused.stderr
+        write_mission(tmp_path / "short.plan", plan(3))
+        assert mission("upload", str(tmp_path / "short.plan"), "--url", url).returncode == 0
+        run = mission("start", "--wait", "--url", url, "--wait-timeout", "100")
+        assert run.returncode == 0, run.stderr
+        lines = run.stdout.splitlines()
+        assert lines[0] == "mission started on vehicle 1"
+        assert lines[-1] == "item 2 of 3: complete"  # the landing item, MISSION_STATE COMPLETE
+    finally:
+        sitl.stop()
