@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
 from sitl.autopilot.mission_executor import (
-    IDLE,
     PX4_EXECUTION,
     ExecutionRules,
     MissionExecutor,
@@ -106,10 +105,10 @@ class VehicleMissions:
         if self._flown_version != server.version:
             # A new mission while flying one: start it from the top (ArduCopter: "Auto
             # mission changed, restarted command"; PX4 resets to the first item too).
-            if server.count == 0:
+            if server.count == 0:  # cleared: PX4 loiters (landed: idles)
                 self._flown_version = server.version
-                ex.finished = True
-                return Target(IDLE, *position) if landed else ex.update(now, position, landed), []
+                ex.end_here(position)
+                return ex.update(now, position, landed), []
             assert ex.frame is not None
             ex.start(server.items, server.first_seq, ex.frame, now, position, landed)
             self._flown_version = server.version

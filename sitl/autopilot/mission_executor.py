@@ -192,6 +192,12 @@ class MissionExecutor:
         self._takeoff_first = False
         self._begin(seq, now, position_ned)
 
+    def end_here(self, position_ned: tuple[float, float, float]) -> None:
+        """The mission is gone (cleared in flight): over, loitering where the vehicle is."""
+        self._leg = None
+        self.finished = True
+        self._end_point = position_ned
+
     def stop(self) -> None:
         """Leave the mission (another mode); ``resume`` or ``start`` picks it up again."""
         self.active = False

@@ -178,3 +178,20 @@ def test_set_current_skips_ahead_and_a_new_upload_restarts(client: Client) -> No
     f.reached.clear()
     f.advance(40.0, until=lambda: v.missions.executor.finished)
     assert [r[0] for r in f.reached] == [0, 1]
+
+
+def test_a_mission_cleared_in_flight_leaves_the_vehicle_loitering(client: Client) -> None:
+    from quadlink.mission.transfer import Clear
+
+    v = client.vehicle
+    run(client, Upload(renumber([at(0, 0, M.MAV_CMD_NAV_TAKEOFF), at(30, 0)]), 1, 1))
+    client.command(M.MAV_CMD_MISSION_START, 0, 0)
+    f = Flight(client)
+    f.advance(30.0, until=lambda: v.missions.server.current_seq == 1)
+    f.advance(2.0)
+    run(client, Clear(1, 1))
+    f.advance(6.0)
+    assert f.states[-1] == M.MISSION_STATE_NO_MISSION
+    assert v.armed and v.mode is modes.AUTO_MISSION
+    assert math.hypot(v.truth_state[VX], v.truth_state[VY]) < 0.3  # stopped, not going on
+    assert v.truth_state[X] < 25.0
