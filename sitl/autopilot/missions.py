@@ -121,15 +121,16 @@ PX4_RULES = MissionRules(
     upload_timeout_s=5.0, cancel_ack_on_timeout=False, clear_while_running=True,
     opaque_ids=True, int_frames_on_download=True,
 )  # fmt: skip
-"""PX4 mavlink_mission.cpp (§2, §3, §4); capacity: dataman's default mission slots (ours:
-2000 keeps a test's 100-item mission far from the edge)."""
+"""PX4 mavlink_mission.cpp (§2, §3, §4). The capacity is ours (a real one is what the
+board's storage holds): 2000 keeps a 100-item test mission far from the edge."""
 ARDUCOPTER_RULES = MissionRules(
     name="ArduCopter", home_at_seq0=True, capacity=724, strict=False, wrong_seq_nack=True,
     busy_result=M.MAV_MISSION_DENIED, recount_restarts=True, request_retry_s=1.0,
     upload_timeout_s=8.0, cancel_ack_on_timeout=True, clear_while_running=False,
     opaque_ids=False, int_frames_on_download=False, busy_text="Mission upload busy",
 )  # fmt: skip
-"""ArduPilot MissionItemProtocol.cpp (§2-§4); capacity 724: an SITL board's storage."""
+"""ArduPilot MissionItemProtocol.cpp (§2-§4). The capacity is ours, as PX4's (ArduPilot's
+``num_commands_max`` follows the board's storage)."""
 
 
 @dataclass(slots=True)
