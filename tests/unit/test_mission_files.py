@@ -143,3 +143,14 @@ def test_wpl_columns_are_tabs_and_degrees() -> None:
     assert lines[0] == "QGC WPL 110"
     cols = lines[2].split("\t")
     assert len(cols) == 12 and cols[3] == "22" and float(cols[8]) == 47.3977419
+
+
+def test_the_example_files_are_the_same_flyable_mission() -> None:
+    from sitl.autopilot.mission_executor import PX4_EXECUTION, MissionExecutor
+
+    docs = Path(__file__).resolve().parents[2] / "docs" / "examples"
+    plan, wpl = read_mission(docs / "square.plan"), read_mission(docs / "square.waypoints")
+    assert plan == wpl
+    assert [i.command for i in plan.items] == [M.MAV_CMD_NAV_TAKEOFF, *[M.MAV_CMD_NAV_WAYPOINT] * 3,
+                                               M.MAV_CMD_NAV_LAND]  # fmt: skip
+    assert MissionExecutor(PX4_EXECUTION).feasibility(plan.items, 0, landed=True) is None
