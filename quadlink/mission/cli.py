@@ -167,12 +167,18 @@ def _follow(recv: Callable[[float], MavlinkMessage | None], progress: MissionPro
             timeout_s: float, clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
     """Print each change of MISSION_CURRENT until the mission is COMPLETE."""
     deadline = clock() + timeout_s
+    shown: tuple[object, ...] = ()
     while clock() < deadline:
         msg = recv(0.5)
         if msg is None or not progress.on_message(msg):
             continue
+        if msg.get_type() == "MISSION_ITEM_REACHED":
+            print(f"reached item {msg.seq}", flush=True)
         total = "?" if progress.total is None else progress.total
-        print(f"item {progress.current_seq} of {total}: {progress.state_name}", flush=True)
+        now_shown = (progress.current_seq, total, progress.state)
+        if now_shown != shown:
+            shown = now_shown
+            print(f"item {progress.current_seq} of {total}: {progress.state_name}", flush=True)
         if progress.finished:
             return
     raise CliError(f"the mission did not complete within {timeout_s:g} s")
