@@ -14,7 +14,8 @@ the telemetry: rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'.
 The core keeps the clock, the status the telemetry reports (armed, mode, landed, ...),
 the outbox and the message intake; its rooms do the rest: ``commander`` (arming, modes,
 failsafes, detectors), ``navigator`` (what each mode flies), ``commands`` (COMMAND_* and
-ACKs), ``services`` (parameters, FTP, time), ``signing``; ``setpoints`` decodes SET_*.
+ACKs), ``services`` (parameters, FTP, time), ``signing``, ``missions`` (the mission
+protocol and its executor, ``mission_control``); ``setpoints`` decodes SET_*.
 
 The world (``sitl.autopilot.world_vehicle``): a calm world steps the plant directly; any other
 world steps it through the world's kernels (both fused in Hold, see ``_quiet_steps``); the
