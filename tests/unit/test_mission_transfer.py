@@ -189,3 +189,32 @@ def test_set_current_and_start_commands() -> None:
     failed = ex.run(set_current(9, *VEHICLE))
     assert not failed.ok and failed.code == M.MAV_RESULT_FAILED
     assert ex.run(start_mission(*VEHICLE)).ok
+
+
+def test_ardupilot_rules_home_first_through_loss() -> None:
+    """ArduCopter's server (home at 0, INVALID_SEQUENCE NACKs, 1 s re-requests): the
+    client's re-sends draw NACKs it must ignore (QGC does), and home comes back apart."""
+    from quadlink.mission.items import HomePosition, MissionPlan
+    from sitl.autopilot.missions import ARDUCOPTER_RULES
+
+    nacks = []
+
+    class Counting(MissionServer):
+        def receive(self, msg, link, now):  # type: ignore[no-untyped-def]
+            out = super().receive(msg, link, now)
+            nacks.extend(m for m, _ in out if m.get_type() == "MISSION_ACK"
+                         and m.type == M.MAV_MISSION_INVALID_SEQUENCE)  # fmt: skip
+            return out
+
+    plan = MissionPlan(square(8), HomePosition(LAT0, LON0, 488.0))
+    ex = Exchange(Counting(ARDUCOPTER_RULES), loss=0.2, seed=4)  # a seed with a NACK
+    up = ex.run(Upload(plan.for_vehicle(home_at_seq0=True), *VEHICLE))
+    assert up.ok, up.error
+    assert nacks  # the path under test was taken
+    assert ex.server.count == 9 and ex.server.total == 8  # home counted, not in the total
+    down = ex.run(Download(*VEHICLE))
+    assert down.ok, down.error
+    back = MissionPlan.from_vehicle(down.items, home_at_seq0=True)
+    assert back.home == HomePosition(LAT0, LON0, 488.0)
+    assert [(i.command, i.x, i.y) for i in back.items] == [(i.command, i.x, i.y)
+                                                           for i in plan.items]  # fmt: skip
