@@ -24,6 +24,8 @@ from sitl_harness import (
 )
 
 from quadlink.io.faults import FaultyChannel, LinkFaults
+from quadlink.mavlink.client import Command, MavClient, ParamRequest, RetryPolicy
+from quadlink.mavlink.dialect import mavlink2 as M
 from quadlink.mavlink.px4_modes import ALTCTL, mode_from_custom_mode
 
 # --- the pure model ---------------------------------------------------------------------
@@ -272,29 +274,40 @@ RETRY_S = 0.3
 TRIES = 15  # at 30 % loss each way a round trip fails with p = 0.51: 0.51**15 = 4e-5
 
 
-def _command_with_retries(conn, cmd: int, *params: float) -> tuple[int, int]:  # type: ignore[no-untyped-def]
-    """COMMAND_LONG resent (confirmation counting up, as MAVSDK) until an ACK arrives;
-    returns (result, tries)."""
-    for attempt in range(TRIES):
-        p = [*params, *([math.nan] * (7 - len(params)))]
-        conn.mav.command_long_send(1, 1, cmd, attempt, *p)
-        try:
-            ack = wait_for(conn, "COMMAND_ACK", RETRY_S, lambda m: m.command == cmd)
-        except AssertionError:
-            continue
-        return ack.result, attempt + 1
-    raise AssertionError(f"no ACK for {cmd} in {TRIES} tries")
+def _client(conn) -> MavClient:  # type: ignore[no-untyped-def]
+    """The client core with RETRY_S x TRIES, knowing the vehicle from its heartbeat."""
+    client = MavClient(own_system=conn.mav.srcSystem, policy=RetryPolicy(RETRY_S, TRIES - 1))
+    client.on_message(wait_for(conn, "HEARTBEAT", 10.0, lambda m: m.get_srcComponent() == 1),
+                      time.monotonic())  # fmt: skip
+    return client
 
 
-def _param_set_with_retries(conn, name: str, value: float) -> tuple[float, int]:  # type: ignore[no-untyped-def]
-    for attempt in range(TRIES):
-        conn.mav.param_set_send(1, 1, name.encode(), value, 9)
-        try:
-            echo = wait_for(conn, "PARAM_VALUE", RETRY_S, lambda m: m.param_id == name)
-        except AssertionError:
-            continue
-        return echo.param_value, attempt + 1
-    raise AssertionError(f"no PARAM_VALUE for {name} in {TRIES} tries")
+def _converse(conn, client: MavClient, item: Command | ParamRequest) -> None:  # type: ignore[no-untyped-def]
+    """Run one conversation of the core over the pymavlink link until it ends: its
+    sends and resends (confirmation counting up, as the spec asks) and the answers."""
+    while not item.done:
+        for msg in client.poll(time.monotonic()):
+            conn.mav.send(msg)
+        msg = conn.recv_match(blocking=True, timeout=0.02)
+        if msg is not None:
+            client.on_message(msg, time.monotonic())
+
+
+def _command_with_retries(conn, client: MavClient, cmd: int, *params: float) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+    """COMMAND_LONG through the client core until an ACK arrives; (result, tries)."""
+    command = client.command(cmd, *params)
+    _converse(conn, client, command)
+    if command.result is None:
+        raise AssertionError(f"no ACK for {cmd} in {TRIES} tries")
+    return command.result, command.tries
+
+
+def _param_set_with_retries(conn, client: MavClient, name: str, value: float) -> tuple[float, int]:  # type: ignore[no-untyped-def]
+    request = client.set_param(name, value, M.MAV_PARAM_TYPE_REAL32)
+    _converse(conn, client, request)
+    if request.value is None:
+        raise AssertionError(f"no PARAM_VALUE for {name} in {TRIES} tries")
+    return request.value.value, request.tries
 
 
 @pytest.fixture
@@ -316,21 +329,21 @@ def lossy_vehicle() -> Iterator[tuple[SitlProcess, LossyProcess, object]]:
 
 def test_commands_complete_through_retries_at_30_percent_loss(lossy_vehicle) -> None:  # type: ignore[no-untyped-def]
     _, proxy, conn = lossy_vehicle
-    wait_for(conn, "HEARTBEAT", 10.0)
+    client = _client(conn)
     tries = []
-    value, n = _param_set_with_retries(conn, "MIS_TAKEOFF_ALT", 3.5)
+    value, n = _param_set_with_retries(conn, client, "MIS_TAKEOFF_ALT", 3.5)
     assert value == pytest.approx(3.5)
     tries.append(n)
-    result, n = _command_with_retries(conn, 176, 1, ALTCTL.main, ALTCTL.sub)
+    result, n = _command_with_retries(conn, client, 176, 1, ALTCTL.main, ALTCTL.sub)
     assert result == 0
     tries.append(n)
-    result, n = _command_with_retries(conn, 400, 1)
+    result, n = _command_with_retries(conn, client, 400, 1)
     assert result == 0
     tries.append(n)
     hb = wait_for(conn, "HEARTBEAT", 10.0,
                   lambda m: m.get_srcComponent() == 1 and m.base_mode & 128)  # fmt: skip
     assert mode_from_custom_mode(hb.custom_mode) == ALTCTL
-    result, n = _command_with_retries(conn, 400, 0)  # disarm on the ground
+    result, n = _command_with_retries(conn, client, 400, 0)  # disarm on the ground
     assert result == 0
     tries.append(n)
     wait_for(conn, "HEARTBEAT", 10.0, lambda m: m.get_srcComponent() == 1 and not m.base_mode & 128)
