@@ -27,6 +27,7 @@ from quadlink.cliutil import (
     signing_key_from_args,
 )
 from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
+from quadlink.mavlink.flavours import Flavour, flavour_of
 from quadlink.mission.files import WPL_SUFFIXES, MissionFileError, read_mission, write_mission
 from quadlink.mission.items import HomePosition, MissionPlan
 from quadlink.mission.link import run_transfer
@@ -106,7 +107,7 @@ def _body(argv: Sequence[str]) -> int:
         except LinkError as exc:
             raise CliError(str(exc)) from None
         # ArduPilot keeps home as item 0 (missions.md §7, §8).
-        home_first = heartbeat.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+        home_first = flavour_of(heartbeat.autopilot) is Flavour.ARDUPILOT
         target = (link.target_system, link.target_component)
         timeouts = TransferTimeouts(retries=args.retries)
         own = (link.mav.srcSystem, link.mav.srcComponent)
