@@ -44,6 +44,19 @@ def _parser() -> argparse.ArgumentParser:
         default=10.0,
         help="screen refresh rate, independent of telemetry (default 10)",
     )
+    p.add_argument(
+        "--serve",
+        metavar="[HOST:]PORT",
+        default=None,
+        help="serve the GCS to a web browser (textual-serve) on HOST:PORT instead of this "
+        "terminal; HOST defaults to 127.0.0.1 (no login: see docs/gcs.md before exposing it)",
+    )
+    p.add_argument(
+        "--public-url",
+        default=None,
+        help="with --serve: the URL browsers use, when behind a reverse proxy or a tunnel "
+        "on another port (e.g. https://gcs.example.org)",
+    )
     add_signing_arguments(p)
     return p
 
@@ -65,6 +78,13 @@ def _main(argv: Sequence[str] | None) -> int:
         except OSError as exc:
             raise InputError(f"cannot write {args.tlog}: {exc.strerror}") from None
     signing_key = signing_key_from_args(args)
+    if args.public_url is not None and args.serve is None:
+        raise UsageError("--public-url only goes with --serve")
+    if args.serve is not None:
+        from gcs.serve import app_argv, parse_serve_address, serve
+
+        address = parse_serve_address(args.serve)
+        return serve(address, app_argv(sys.argv[1:] if argv is None else argv), args.public_url)
     from gcs.app import GcsConfig, make_app  # textual only for those who run the GCS
 
     config = GcsConfig(
