@@ -25,7 +25,7 @@ from textual.css.query import NoMatches
 from textual.screen import Screen
 from textual.widgets import Footer, Static, TabbedContent, TabPane
 
-from gcs import commands
+from gcs import commands, missions
 from gcs.model import Fleet, VehicleModel
 from gcs.reader import ParamFetchRequest, ParamSetRequest, Reader, RecordRequest, Request
 from gcs.widgets.dashboard import (
@@ -37,8 +37,11 @@ from gcs.widgets.dashboard import (
     StatusPanel,
 )
 from gcs.widgets.dialogs import ConfirmScreen, InputScreen, PickScreen
+from gcs.widgets.fleet import FleetView
 from gcs.widgets.link import LinkView
+from gcs.widgets.map import MapView
 from gcs.widgets.messages import MessagesView
+from gcs.widgets.mission import MissionView
 from gcs.widgets.params import ParamsView
 from gcs.widgets.plots import PlotsView, TrendsPanel
 from quadlink.links import open_connection
@@ -92,6 +95,12 @@ class MainScreen(Screen[None]):
                 yield MessagesView(id="msgs-view")
             with TabPane("Params", id="params"):
                 yield ParamsView(id="params-view")
+            with TabPane("Fleet", id="fleet"):
+                yield FleetView(id="fleet-view")
+            with TabPane("Map", id="map"):
+                yield MapView(id="map-view")
+            with TabPane("Mission", id="mission"):
+                yield MissionView(id="mission-view")
         yield Footer()
 
     def on_mount(self) -> None:
@@ -102,7 +111,8 @@ class MainScreen(Screen[None]):
 
     #: What gets the focus when a tab is shown, so its keys work without a click.
     FOCUS_ON_TAB = {"plots": "#plots-view", "link": "#link-types", "msgs": "#msgs-view",
-                    "params": "#param-table"}  # fmt: skip
+                    "params": "#param-table", "fleet": "#fleet-view", "map": "#map-view",
+                    "mission": "#mission-table"}  # fmt: skip
 
     def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
         target = self.FOCUS_ON_TAB.get(event.pane.id or "")
@@ -138,6 +148,9 @@ class GcsApp(App[None]):
         Binding("3", "tab('link')", "Link", show=False),
         Binding("4", "tab('msgs')", "Msgs", show=False),
         Binding("5", "tab('params')", "Params", show=False),
+        Binding("6", "tab('fleet')", "Fleet", show=False),
+        Binding("7", "tab('map')", "Map", show=False),
+        Binding("8", "tab('mission')", "Mission", show=False),
         Binding("slash", "filter_params", "Filter params", show=False),
         Binding("q", "quit", "Quit"),
     ]
@@ -208,12 +221,26 @@ class GcsApp(App[None]):
                 self.main.query_one(LinkView).show(vehicle, now_s, self._link_extra())
             elif active == "params":
                 self.main.query_one(ParamsView).show(vehicle, now_s)
+            else:
+                self._refresh_fleet_views(active, vehicle, now_s)
             # the log appends only new lines: keep it current even when hidden
             self.main.query_one(MessagesView).show(vehicle, now_s)
             if vehicle is not None and vehicle.attitude_stamp_ms >= 0:
                 rx_s = vehicle.types["ATTITUDE"].last_s
                 self.shown_samples.append((now_s, vehicle.attitude_stamp_ms, rx_s))
         self.refreshes += 1
+
+    def _refresh_fleet_views(self, active: str, vehicle: VehicleModel | None,
+                             now_s: float) -> None:  # fmt: skip
+        """The fleet table, the map and the Mission tab (drawn only when shown)."""
+        if active == "fleet":
+            self.main.query_one(FleetView).show(vehicle, self.fleet.vehicles(), now_s)
+        elif active == "map":
+            plan = self.main.query_one(MissionView).plan
+            self.main.query_one(MapView).show(vehicle, self.fleet.vehicles(), now_s,
+                                              planned=plan.items if plan else ())  # fmt: skip
+        elif active == "mission":
+            self.main.query_one(MissionView).show(vehicle, now_s)
 
     def _link_extra(self) -> str:
         recording = self.reader.recording
@@ -356,6 +383,54 @@ class GcsApp(App[None]):
         self.selected_sysid = system_id
         self.notify(f"vehicle {system_id}", timeout=1.5)
 
+    def on_fleet_view_selected(self, event: FleetView.Selected) -> None:
+        self.select_vehicle(event.system_id)
+
+    def on_mission_view_requested(self, event: MissionView.Requested) -> None:
+        self.mission_request(event.kind, event.plan)
+
+    def mission_request(self, kind: str, plan: Any = None) -> None:
+        """Queue a mission transfer for the shown vehicle (the reader runs it)."""
+        vehicle = self.current_vehicle()
+        if vehicle is None:
+            self.notify("no vehicle to command yet", severity="warning")
+            return
+        own = (self.config.own_system_id, self.config.own_component_id)
+        with self.lock:
+            running = vehicle.nav.transfer
+        if running is not None and not running.machine.done:
+            self.notify(f"{running.label} still running on {vehicle.system_id}",
+                        severity="warning")  # fmt: skip
+            return
+        if kind == missions.UPLOAD:
+            if plan is None:
+                self.notify("load a mission file first (Mission tab, o)", severity="warning")
+                return
+            request = missions.upload(vehicle, plan, own)
+        elif kind == missions.DOWNLOAD:
+            request = missions.download(vehicle, own)
+        elif kind == missions.CLEAR:
+            request = missions.clear(vehicle, own)
+        else:
+            request = missions.start(vehicle, own)
+        self.reader.submit(request)
+        self.notify(f"{request.label} on {vehicle.system_id}", timeout=2)
+
+    def action_mission(self, kind: str) -> None:
+        view = self.main.query_one(MissionView)
+        self.mission_request(kind, view.plan)
+
+    def action_map_zoom(self, step: int) -> None:
+        self.main.query_one(MapView).action_zoom(step)
+
+    def action_map_fit(self) -> None:
+        self.action_tab("map")
+        self.main.query_one(MapView).action_fit()
+
+    def action_load_mission(self) -> None:
+        self.action_tab("mission")
+        self.main.query_one(MissionView).action_open()
+
     def action_record(self) -> None:
         if self.reader.recording:
             self.reader.submit(RecordRequest(None))
@@ -420,12 +495,28 @@ class GcsApp(App[None]):
                 f"show system {v.system_id}",
                 lambda s=v.system_id: self.select_vehicle(s),
             )
+        yield SystemCommand("Map: zoom in", "closer (+ on the map)",
+                            lambda: self.action_map_zoom(-1))  # fmt: skip
+        yield SystemCommand("Map: zoom out", "farther (- on the map)",
+                            lambda: self.action_map_zoom(1))  # fmt: skip
+        yield SystemCommand("Map: fit all", "every vehicle, home and waypoint (f)",
+                            self.action_map_fit)  # fmt: skip
+        yield SystemCommand("Mission: load file", ".plan or .waypoints (o on the Mission tab)",
+                            self.action_load_mission)  # fmt: skip
+        for kind, what in (("upload", "send the loaded file to the vehicle (u)"),
+                           ("download", "read the vehicle's mission (g)"),
+                           ("clear", "MISSION_CLEAR_ALL (x)"),
+                           ("start", "MAV_CMD_MISSION_START (s)")):  # fmt: skip
+            yield SystemCommand(f"Mission: {kind}", what, lambda k=kind: self.action_mission(k))
         for tab, title in (
             ("dash", "Dashboard"),
             ("plots", "Plots"),
             ("link", "Link"),
             ("msgs", "Messages"),
             ("params", "Parameters"),
+            ("fleet", "Fleet"),
+            ("map", "Map"),
+            ("mission", "Mission"),
         ):
             yield SystemCommand(f"Show {title}", "switch tab", lambda t=tab: self.action_tab(t))
 

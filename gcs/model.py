@@ -17,6 +17,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from gcs.nav import VehicleNav
 from quadlink.mavlink.codec import mavlink2
 from quadlink.mavlink.params import decode_param_value
 from quadlink.mavlink.px4_modes import mode_from_custom_mode
@@ -220,6 +221,10 @@ class VehicleModel:
         self.series: dict[str, Series] = {
             name: Series() for group in PLOT_GROUPS.values() for name in group
         }
+        self.last_rx_s = math.nan
+        """When anything last came from this system (the fleet table's link age)."""
+        self.nav = VehicleNav(system_id)
+        """Home, track, heading, mission and its progress (the map and Mission tab)."""
 
     # -- input -------------------------------------------------------------------------------
 
@@ -231,10 +236,12 @@ class VehicleModel:
         stats.count += 1
         stats.last_s = now_s
         stats.last = msg
+        self.last_rx_s = now_s
         self.link.observe_seq(msg.get_srcComponent(), msg.get_seq())
         handler = _HANDLERS.get(kind)
         if handler is not None:
             handler(self, msg, now_s)
+        self.nav.apply(kind, msg, now_s)
 
     def tick(self, now_s: float, dt_s: float) -> None:
         """Per-type and total rates over the last ``dt_s`` (the reader calls it ~1 Hz)."""

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gcs.missions import MissionRequest, MissionTransfers
 from gcs.model import Fleet, command_name
 from quadlink.mavlink.codec import mavlink2
 from quadlink.mavlink.params import encode_param_value
@@ -62,7 +63,7 @@ class RecordRequest:
     path: Path | None
 
 
-Request = CommandRequest | ParamSetRequest | ParamFetchRequest | RecordRequest
+Request = CommandRequest | ParamSetRequest | ParamFetchRequest | RecordRequest | MissionRequest
 
 
 @dataclass(slots=True)
@@ -101,6 +102,7 @@ class Reader:
         self._pending: list[_Pending] = []
         self._param_fetched: set[int] = set()
         self._param_last_rx_s: dict[int, float] = {}
+        self.missions = MissionTransfers(fleet)
 
     # -- UI side -----------------------------------------------------------------------------
 
@@ -147,6 +149,7 @@ class Reader:
             vehicle = self.fleet.apply(msg, now_s)
         if vehicle is None:
             return
+        self._missions_receive(msg, now_s)
         kind = msg.get_type()
         if kind == "PARAM_VALUE":
             self._param_last_rx_s[vehicle.system_id] = now_s
@@ -192,6 +195,7 @@ class Reader:
                     pending.sent_s = now_s
         with self.lock:
             self.fleet.tick(now_s)
+        self._missions_poll(now_s)
 
     def _handle(self, request: Request, now_s: float) -> None:
         if isinstance(request, CommandRequest):
@@ -222,6 +226,9 @@ class Reader:
             )
         elif isinstance(request, ParamFetchRequest):
             self._fetch_params(request.system_id, now_s)
+        elif isinstance(request, MissionRequest):
+            with self.lock:
+                self.missions.start(request)
         elif isinstance(request, RecordRequest):
             if self.tlog is not None:
                 self.tlog.close()
@@ -266,6 +273,20 @@ class Reader:
                         system_id, mavlink2.MAV_COMP_ID_AUTOPILOT1, b"", index
                     )
                 )
+
+    # -- mission transfers (gcs/missions.py holds the logic; here only the sending) ------
+
+    def _missions_receive(self, msg: Any, now_s: float) -> None:
+        with self.lock:
+            out = self.missions.on_message(msg, now_s)
+        for reply in out:
+            self._send(reply)
+
+    def _missions_poll(self, now_s: float) -> None:
+        with self.lock:
+            out = self.missions.poll(now_s)
+        for msg in out:
+            self._send(msg)
 
     def _send(self, msg: Any) -> None:
         self.connection.send(msg)
