@@ -81,8 +81,8 @@ class MissionView(Vertical):
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
-        self.load(event.value.strip())
-        self.query_one("#mission-table", DataTable).focus()
+        if self.load(event.value.strip()):  # a bad name stays in the field, to be fixed
+            self.query_one("#mission-table", DataTable).focus()
 
     def on_key(self, event: object) -> None:
         """Escape leaves the file name for the table (where the tab's keys work)."""

@@ -15,9 +15,8 @@ from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
+from gcs_pilot import press, until
 from sitl_harness import SitlProcess, free_udp_port, start_sitl, wait_for
-from textual import events
-from textual.keys import _character_to_key
 
 from gcs.app import GcsApp, GcsConfig, make_app
 from gcs.widgets.dashboard import PositionPanel, StatusPanel
@@ -72,44 +71,6 @@ def rig() -> Iterator[Rig]:
 def fast_rig() -> Iterator[Rig]:
     # no preflight auto-disarm: on a loaded machine arming and takeoff may be seconds apart
     yield from _rig(["--speedup", "4", "--param", "COM_DISARM_PRFLT=0"])
-
-
-async def until(pilot: object, cond: Callable[[], object], timeout_s: float, what: str) -> None:
-    """Let the app run until ``cond()`` holds; fail with ``what`` after ``timeout_s``.
-
-    The timeout is what the step takes on an idle machine; with a core busy elsewhere the
-    app, its reader thread and the SITL share what is left, so each wait is given three
-    times that (at least 10 s). A passing run never waits that long: only a stuck one."""
-    timeout_s = max(3.0 * timeout_s, 10.0)
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            app = pilot.app  # type: ignore[attr-defined]
-            vehicle = app.current_vehicle()
-            state = (
-                f"mode {vehicle.mode}, armed {vehicle.armed}, commands "
-                f"{[(c.label, c.result, round(c.sent_s, 2)) for c in vehicle.commands]}, "
-                f"log {[(line.text, round(line.time_s, 2)) for line in vehicle.status_log]}"
-                if vehicle
-                else "no vehicle"
-            )
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}; {state}")
-        await pilot.pause(0.05)  # type: ignore[attr-defined]
-
-
-async def press(pilot: object, *keys: str) -> None:
-    """Type keys as the terminal would, without ``Pilot.press``'s wait for CPU idle.
-
-    Pilot waits (up to 1 s, twice per key) for the process to go idle, which it never does
-    while the reader thread takes in a fast SITL's telemetry; here each key is posted
-    and given a few frames.
-    """
-    app = pilot.app  # type: ignore[attr-defined]
-    for key in keys:
-        char = key if len(key) == 1 else None
-        name = _character_to_key(key) if char is not None and not key.isalnum() else key
-        app.post_message(events.Key(name, char))
-        await pilot.pause(0.05)  # type: ignore[attr-defined]
 
 
 def fresh(conn: mavutil.mavfile, kind: str) -> object:
