@@ -228,6 +228,8 @@ class GcsApp(App[None]):
             if vehicle is not None and vehicle.attitude_stamp_ms >= 0:
                 rx_s = vehicle.types["ATTITUDE"].last_s
                 self.shown_samples.append((now_s, vehicle.attitude_stamp_ms, rx_s))
+        if active == "fleet":
+            self.main.query_one(FleetView).draw()  # rows taken above; drawn without the lock
         self.refreshes += 1
 
     def _refresh_fleet_views(self, active: str, vehicle: VehicleModel | None,

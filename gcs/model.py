@@ -241,7 +241,6 @@ class VehicleModel:
         handler = _HANDLERS.get(kind)
         if handler is not None:
             handler(self, msg, now_s)
-        self.nav.apply(kind, msg, now_s)
 
     def tick(self, now_s: float, dt_s: float) -> None:
         """Per-type and total rates over the last ``dt_s`` (the reader calls it ~1 Hz)."""
@@ -369,6 +368,7 @@ class VehicleModel:
         self.alt_amsl_m = msg.alt / 1000.0
         self.alt_m = msg.relative_alt / 1000.0
         self.series["alt_m"].add(now_s, self.alt_m)
+        self.nav.track_point(msg.lat, msg.lon)
 
     def _servo_output(self, msg: Any, now_s: float) -> None:
         self.rotor_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw)
@@ -466,6 +466,10 @@ _HANDLERS = {
     "NAMED_VALUE_FLOAT": VehicleModel._named_value,
     "NAMED_VALUE_INT": VehicleModel._named_value,
     "DEBUG_VECT": VehicleModel._debug_vect,
+    # the map and the Mission tab (gcs/nav.py)
+    "HOME_POSITION": lambda v, msg, now_s: v.nav.home_position(msg),
+    "MISSION_CURRENT": lambda v, msg, now_s: v.nav.mission_message(msg),
+    "MISSION_ITEM_REACHED": lambda v, msg, now_s: v.nav.mission_message(msg),
 }
 
 

@@ -1,9 +1,9 @@
-"""Where one vehicle is, was and is going: what the map and the Mission tab draw.
+"""Where one vehicle was and is going: what the map and the Mission tab draw, beside
+the position and heading the model already keeps.
 
-Plain Python fed by ``VehicleModel.apply`` (no I/O, no Textual, time passed in): home
-(HOME_POSITION), the track (GLOBAL_POSITION_INT, one point per ``TRACK_STEP_M`` moved),
-the heading, the mission the GCS last transferred, and the vehicle's own account of its
-progress (``quadlink.mission.progress.MissionProgress``: MISSION_CURRENT and
+Plain Python (no I/O, no Textual): home (HOME_POSITION), the track (GLOBAL_POSITION_INT,
+one point per ``TRACK_STEP_M`` moved), the mission the GCS last transferred, and the
+vehicle's own account of its progress (``quadlink.mission.progress.MissionProgress``: MISSION_CURRENT and
 MISSION_ITEM_REACHED).
 """
 
@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
 from typing import Any
 
-from quadlink.geo import north_east_m
+from quadlink.geo import EARTH_RADIUS_M
 from quadlink.mission.items import MissionItem
 from quadlink.mission.progress import MissionProgress
 
@@ -26,14 +25,17 @@ TRACK_LEN = 2000
 
 
 class VehicleNav:
+    """Fed by ``VehicleModel``'s handlers (only the few messages it needs: the model's
+    per-message cost is what bounds the GCS at a hundred vehicles)."""
+
     def __init__(self, system_id: int) -> None:
         self.home: tuple[float, float, float] | None = None
         """(lat deg, lon deg, alt AMSL m) from HOME_POSITION."""
-        self.lat_deg = self.lon_deg = math.nan
-        self.heading_deg = math.nan
-        """Where the nose points (ATTITUDE yaw, 0 = north, clockwise)."""
         self.track: deque[tuple[float, float]] = deque(maxlen=TRACK_LEN)
         """(lat deg, lon deg), oldest first."""
+        self._last_e7 = (0, 0)
+        self._m_per_e7 = (0.0, 0.0)
+        """Metres per 1e-7 degree north and east at the track's start (flat earth)."""
         self.progress = MissionProgress(system_id)
         self.mission: tuple[MissionItem, ...] = ()
         """The mission as the GCS last uploaded or downloaded it (empty: not known)."""
@@ -45,42 +47,28 @@ class VehicleNav:
         self.mission_version = 0
         """Bumped when ``mission`` or the progress changes, so the views redraw only then."""
 
-    def apply(self, kind: str, msg: Any, now_s: float) -> None:
-        handler = _HANDLERS.get(kind)
-        if handler is not None:
-            handler(self, msg)
-
     def set_mission(self, items: tuple[MissionItem, ...]) -> None:
         self.mission = items
         self.items_version += 1
         self.mission_version += 1
 
-    def _global_position(self, msg: Any) -> None:
-        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
-        self.lat_deg, self.lon_deg = lat, lon
+    def track_point(self, lat_e7: int, lon_e7: int) -> None:
+        """GLOBAL_POSITION_INT's position: kept once ``TRACK_STEP_M`` from the last kept."""
         if not self.track:
-            self.track.append((lat, lon))
-            return
-        last_lat, last_lon = self.track[-1]
-        north, east = north_east_m(last_lat, last_lon, lat, lon)
-        if north * north + east * east >= TRACK_STEP_M * TRACK_STEP_M:
-            self.track.append((lat, lon))
+            m_per_e7 = math.radians(1e-7) * EARTH_RADIUS_M
+            self._m_per_e7 = (m_per_e7, m_per_e7 * math.cos(math.radians(lat_e7 * 1e-7)))
+        else:
+            north = (lat_e7 - self._last_e7[0]) * self._m_per_e7[0]
+            east = (lon_e7 - self._last_e7[1]) * self._m_per_e7[1]
+            if north * north + east * east < TRACK_STEP_M * TRACK_STEP_M:
+                return
+        self._last_e7 = (lat_e7, lon_e7)
+        self.track.append((lat_e7 * 1e-7, lon_e7 * 1e-7))
 
-    def _attitude(self, msg: Any) -> None:
-        self.heading_deg = math.degrees(msg.yaw) % 360.0
-
-    def _home_position(self, msg: Any) -> None:
+    def home_position(self, msg: Any) -> None:
         self.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude / 1000.0)
 
-    def _mission(self, msg: Any) -> None:
+    def mission_message(self, msg: Any) -> None:
+        """MISSION_CURRENT or MISSION_ITEM_REACHED."""
         if self.progress.on_message(msg):
             self.mission_version += 1
-
-
-_HANDLERS: dict[str, Callable[[VehicleNav, Any], None]] = {
-    "GLOBAL_POSITION_INT": VehicleNav._global_position,
-    "ATTITUDE": VehicleNav._attitude,
-    "HOME_POSITION": VehicleNav._home_position,
-    "MISSION_CURRENT": VehicleNav._mission,
-    "MISSION_ITEM_REACHED": VehicleNav._mission,
-}

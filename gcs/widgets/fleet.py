@@ -1,10 +1,8 @@
 """The fleet table: one row per vehicle on the link; Enter shows (and commands) that one.
 
-Built to hold a hundred vehicles at full telemetry: rows are added once, and a refresh
-rewrites only the cells whose text changed (a DataTable cell update repaints its row),
-so a steady fleet costs little more than the rows that move. Messages up: the table
-never sends anything; it posts ``Selected`` and the app switches the shown vehicle, to
-which every command goes.
+Built to hold a hundred vehicles at full telemetry (see ``FleetView``). Messages up: the
+table never sends anything; it posts ``Selected`` and the app switches the shown
+vehicle, to which every command goes.
 """
 
 from __future__ import annotations
@@ -13,8 +11,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from rich.text import Text
+from textual import events
+from textual.binding import Binding
 from textual.message import Message
-from textual.widgets import DataTable
+from textual.widgets import Static
 
 from gcs.model import VehicleModel
 from gcs.widgets.dashboard import fmt
@@ -29,7 +30,6 @@ SEVERITY_WARNING = 4
 
 COLUMNS = (("", 1), ("sys", 4), ("mode", 12), ("armed", 5), ("alt m", 7), ("batt", 9),
            ("link", 6), ("warnings", 40))  # fmt: skip
-KEYS = ("shown", "sys", "mode", "armed", "alt", "batt", "link", "warnings")
 
 
 def vehicle_warnings(vehicle: VehicleModel, now_s: float) -> list[str]:
@@ -63,45 +63,100 @@ def fleet_row(vehicle: VehicleModel, now_s: float, shown: bool) -> tuple[str, ..
     )
 
 
-class FleetView(DataTable[str]):
-    """Every vehicle: system id, mode, armed, altitude, battery, link age, warnings."""
+class FleetView(Static, can_focus=True):
+    """Every vehicle: system id, mode, armed, altitude, battery, link age, warnings.
+
+    Drawn as one text (a segment per cell), not a DataTable: at a hundred rows changing
+    ten times a second, the DataTable's per-cell repaint held the screen to 3 draws/s
+    and the model lock long enough to delay the link by a second and a half (measured by
+    tests/processes/test_gcs_fleet_load.py); this draws the visible rows only, when their
+    text changed. ``up``/``down``/``pageup``/``pagedown``/``home``/``end`` move the
+    cursor, ``enter`` shows (and commands) the vehicle under it."""
+
+    BINDINGS = [
+        Binding("up", "cursor(-1)", "Up", show=False),
+        Binding("down", "cursor(1)", "Down", show=False),
+        Binding("pageup", "page(-1)", "Page up", show=False),
+        Binding("pagedown", "page(1)", "Page down", show=False),
+        Binding("home", "cursor(-100000)", "First", show=False),
+        Binding("end", "cursor(100000)", "Last", show=False),
+        Binding("enter", "select", "Select vehicle"),
+    ]
 
     @dataclass
     class Selected(Message):
         system_id: int
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__(cursor_type="row", zebra_stripes=True, **kwargs)  # type: ignore[arg-type]
-        self._cells: dict[str, tuple[str, ...]] = {}
+        super().__init__(**kwargs)  # type: ignore[arg-type]
+        self.rows: list[tuple[str, ...]] = []
+        """The rows as last drawn, by system id."""
+        self.cursor_row = 0
+        self._top = 0
+        self._drawn: object = None
 
-    def on_mount(self) -> None:
-        for (label, width), key in zip(COLUMNS, KEYS, strict=True):
-            self.add_column(label, key=key, width=width)
+    @property
+    def row_count(self) -> int:
+        return len(self.rows)
+
+    def row_of(self, system_id: int) -> tuple[str, ...] | None:
+        key = str(system_id)
+        return next((row for row in self.rows if row[1] == key), None)
 
     def show(self, shown: VehicleModel | None, vehicles: Sequence[VehicleModel],
              now_s: float) -> None:  # fmt: skip
-        added = False
-        for vehicle in vehicles:
-            key = str(vehicle.system_id)
-            row = fleet_row(vehicle, now_s, vehicle is shown)
-            old = self._cells.get(key)
-            if old is None:
-                self.add_row(*row, key=key)
-                added = True
-            else:
-                for column, new, was in zip(KEYS, row, old, strict=True):
-                    if new != was:
-                        self.update_cell(key, column, new)
-            self._cells[key] = row
-        if added:  # by system id, wherever a late one joined
-            self.sort("sys", key=int)
-        if len(self._cells) > len(vehicles):  # a system turned out not to be a vehicle
-            listed = {str(v.system_id) for v in vehicles}
-            for key in [k for k in self._cells if k not in listed]:
-                self.remove_row(key)
-                del self._cells[key]
+        """Take the rows (call under the model lock); ``draw`` puts them on screen."""
+        self.rows = [fleet_row(v, now_s, v is shown) for v in vehicles]
+        self.cursor_row = max(0, min(self.cursor_row, len(self.rows) - 1))
 
-    def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
-        event.stop()
-        if event.row_key.value is not None:
-            self.post_message(self.Selected(int(event.row_key.value)))
+    def draw(self) -> None:
+        """Render the visible rows (outside the lock: the reader need not wait for it)."""
+        height = max(2, self.content_region.height) - 1  # the header line
+        if self.cursor_row < self._top:
+            self._top = self.cursor_row
+        elif self.cursor_row >= self._top + height:
+            self._top = self.cursor_row - height + 1
+        self._top = max(0, min(self._top, max(0, len(self.rows) - height)))
+        visible = self.rows[self._top : self._top + height]
+        state = (self._top, self.cursor_row, height, tuple(visible), self.has_focus)
+        if state == self._drawn:
+            return
+        self._drawn = state
+        t = Text(no_wrap=True, overflow="crop")
+        t.append(_line(tuple(label for label, _ in COLUMNS)), style="bold")
+        for i, row in enumerate(visible, start=self._top):
+            t.append("\n")
+            style = "reverse" if i == self.cursor_row and self.has_focus else (
+                "bold" if i == self.cursor_row else "")
+            warn = bool(row[-1])
+            t.append(_line(row[:-1]), style=style)
+            t.append(row[-1][: COLUMNS[-1][1]], style=(style + " yellow") if warn else style)
+        self.update(t, layout=False)
+
+    def action_cursor(self, step: int) -> None:
+        self.cursor_row = max(0, min(len(self.rows) - 1, self.cursor_row + step))
+        self.draw()
+
+    def action_page(self, pages: int) -> None:
+        self.action_cursor(pages * max(1, self.content_region.height - 2))
+
+    def action_select(self) -> None:
+        if self.rows:
+            self.post_message(self.Selected(int(self.rows[self.cursor_row][1])))
+
+    def on_click(self, event: events.Click) -> None:
+        row = self._top + event.y - 1  # below the header line
+        if 0 <= row < len(self.rows):
+            self.cursor_row = row
+            self.action_select()
+
+    def on_focus(self) -> None:
+        self.draw()
+
+    def on_blur(self) -> None:
+        self.draw()
+
+
+def _line(cells: tuple[str, ...]) -> str:
+    """Cells padded to their columns' widths, one space between."""
+    return " ".join(cell[:width].ljust(width) for cell, (_, width) in zip(cells, COLUMNS))

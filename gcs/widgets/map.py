@@ -239,7 +239,7 @@ class MapView(Static, can_focus=True):
             return
         nav = vehicle.nav
         home = nav.home[:2] if nav.home is not None else None
-        here = (nav.lat_deg, nav.lon_deg)
+        here = (vehicle.lat_deg, vehicle.lon_deg)
         centre = here if self.follow or home is None else home
         if math.isnan(centre[0]):
             centre = home if home is not None else centre
@@ -252,7 +252,7 @@ class MapView(Static, can_focus=True):
             for item in (nav.mission or planned)
             if item.is_global and item.command in POSITION_COMMANDS and (item.x or item.y)
         ]
-        marks = [MapVehicle(v.system_id, v.nav.lat_deg, v.nav.lon_deg, v.nav.heading_deg,
+        marks = [MapVehicle(v.system_id, v.lat_deg, v.lon_deg, v.yaw_deg,
                             v is vehicle, v.link_state(now_s) == "lost")
                  for v in vehicles]  # fmt: skip
         if self._fit_next:

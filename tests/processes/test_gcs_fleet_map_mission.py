@@ -56,14 +56,18 @@ def test_fleet_table_selects_a_vehicle_and_commands_reach_only_it(
             await press(pilot, "6")
             table = app.main.query_one(FleetView)
             await until(pilot, lambda: table.row_count == 5, 10, "five rows")
-            assert [table.get_row_at(i)[1] for i in range(5)] == ["1", "2", "3", "4", "5"]
+            assert [row[1] for row in table.rows] == ["1", "2", "3", "4", "5"]
             await until(pilot, lambda: app.focused is table, 3, "the table focused")
-            await until(pilot, lambda: table.get_row("1")[0] == "▶", 3, "1 shown first")
-            table.move_cursor(row=3)
-            await press(pilot, "enter")
+            await until(pilot, lambda: table.row_of(1)[0] == "▶", 3, "1 shown first")
+            await press(pilot, "down", "down", "down", "enter")  # the fourth row
             await until(pilot, lambda: app.selected_sysid == 4, 5, "vehicle 4 selected")
-            await until(pilot, lambda: table.get_row("4")[0] == "▶", 3, "row 4 marked")
-            assert table.get_row("4")[2] == "POSCTL" and table.get_row("4")[4] == "10.0"
+            await until(pilot, lambda: table.row_of(4)[0] == "▶", 3, "row 4 marked")
+            assert table.row_of(4)[2] == "POSCTL" and table.row_of(4)[4] == "10.0"
+            # what is on screen: the marked row, with its mode and relative altitude
+            await until(pilot, lambda: any(line.startswith("▶ 4 ") and "POSCTL" in line
+                                           and "10.0" in line
+                                           for line in str(table.render()).split("\n")),
+                        3, "row 4 drawn")  # fmt: skip
             await press(pilot, "l")  # land: no confirmation
             await until(pilot, lambda: peer.commands(M.MAV_CMD_NAV_LAND), 5, "NAV_LAND sent")
             await press(pilot, "h")  # hold: DO_SET_MODE

@@ -65,7 +65,7 @@ def _position(mav, north_m: float, east_m: float, t_ms: int):  # type: ignore[no
                                                      488_000, 0, 0, 0, 0, 0xFFFF))  # fmt: skip
 
 
-def test_track_home_heading_and_mission_progress_per_vehicle() -> None:
+def test_track_home_and_mission_progress_per_vehicle() -> None:
     fleet = Fleet()
     mav = _codec(3)
     fleet.apply(_heartbeat(mav), 0.0)
@@ -77,8 +77,6 @@ def test_track_home_heading_and_mission_progress_per_vehicle() -> None:
                                                0, 0, 0, [1, 0, 0, 0], 0, 0, 0))  # fmt: skip
     fleet.apply(home, 1.2)
     assert nav.home == (LAT0, LON0, 488.0)
-    fleet.apply(_wire(mav, mav.attitude_encode(0, 0.0, 0.0, -math.pi / 2, 0, 0, 0)), 1.3)
-    assert math.isclose(nav.heading_deg, 270.0, abs_tol=1e-4)  # yaw -90° is west (float32)
     version = nav.mission_version
     fleet.apply(_wire(mav, mav.mission_current_encode(2, 5, mavlink2.MISSION_STATE_ACTIVE)), 1.4)
     fleet.apply(_wire(mav, mav.mission_item_reached_encode(1)), 1.5)

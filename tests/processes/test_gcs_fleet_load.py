@@ -1,0 +1,116 @@
+"""A hundred vehicles on one link: the fleet table lists them all and keeps up.
+
+``gcs.loadgen --vehicles 100`` (a separate process) sends as 100 system ids, each with
+its heartbeat and its own sequence numbers, ATTITUDE stamped with the host's monotonic
+clock. On the Fleet tab (every row redrawn as it changes) the reader must take in the
+rate without loss, the screen must keep refreshing, the newest sample on screen must
+stay young and every row's link age must stay under the loss threshold. Numbers are
+printed (``-s``); ``QUADLINK_GCS_FLEET_HZ`` changes the total rate (100 vehicles at the
+SITL's full default telemetry is 100 x 437 msg/s: docs/gcs.md has that run).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sitl_harness import free_udp_port
+
+from gcs.app import GcsConfig, make_app
+from gcs.model import LINK_LOST_S
+from gcs.widgets.fleet import FleetView
+
+REPO = Path(__file__).resolve().parents[2]
+VEHICLES = 100
+RATE_HZ = float(os.environ.get("QUADLINK_GCS_FLEET_HZ", "3000"))
+MEASURE_S = 6.0
+
+
+@pytest.fixture
+def fleet_flood() -> Iterator[int]:
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.loadgen", "--to", f"udpout:127.0.0.1:{port}", "--sysid", "1",
+         "--vehicles", str(VEHICLES), "--rate-hz", str(RATE_HZ), "--duration-s", "90"],
+        cwd=REPO, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stdout.readline().startswith("READY")
+    try:
+        yield port
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)
+
+
+def _cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
+    async def body() -> None:
+        app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{fleet_flood}"))
+        async with app.run_test(size=(200, 50)) as pilot:
+            await pilot.press("6")
+            table = app.main.query_one(FleetView)
+            deadline = time.monotonic() + 30
+            while table.row_count < VEHICLES:  # every vehicle's first heartbeat, in 1 s
+                assert time.monotonic() < deadline, f"{table.row_count} rows of {VEHICLES}"
+                await pilot.pause(0.1)
+            assert [int(row[1]) for row in table.rows] == list(range(1, VEHICLES + 1))
+            # a hundred vehicles joining at once (a hundred parameter requests, the rows
+            # laid out) queue the link for a moment: measure once the GCS has caught up
+            joined = time.monotonic()
+            while not _caught_up(app):
+                assert time.monotonic() < joined + 30, "never caught up with the fleet"
+                await pilot.pause(0.1)
+            catch_up_s = time.monotonic() - joined
+            fleet = app.fleet
+            rx0, lost0 = fleet.received, _lost(app)
+            cpu0, t0 = _cpu_s(), time.monotonic()
+            app.shown_samples.clear()
+            worst_link_age = 0.0
+            while time.monotonic() - t0 < MEASURE_S:
+                await pilot.pause(0.25)
+                ages = [float(row[6].rstrip("s")) for row in table.rows]
+                worst_link_age = max(worst_link_age, *ages)
+            dt = time.monotonic() - t0
+            rx, lost, cpu = fleet.received - rx0, _lost(app) - lost0, _cpu_s() - cpu0
+            ages_s = [((int(t * 1000) - ms) & 0xFFFFFFFF) / 1000 for t, ms, _ in app.shown_samples]
+            third = max(1, len(ages_s) // 3)
+            first, last = statistics.mean(ages_s[:third]), statistics.mean(ages_s[-third:])
+            print(f"\n{VEHICLES} vehicles, {RATE_HZ:g} msg/s: received {rx / dt:.0f} msg/s, "
+                  f"lost {lost}, CPU {100 * cpu / dt:.0f} % of a core, "
+                  f"{len(ages_s) / dt:.1f} draws/s, newest-sample age mean "
+                  f"{statistics.mean(ages_s) * 1e3:.1f} ms max {max(ages_s) * 1e3:.1f} ms, "
+                  f"(first/last third {first * 1e3:.0f}/{last * 1e3:.0f} ms), worst row link "
+                  f"age {worst_link_age:.1f} s, caught up {catch_up_s:.1f} s after the join")  # fmt: skip
+            assert rx >= 0.9 * RATE_HZ * dt, "the reader fell behind the link"
+            assert lost <= 0.01 * rx
+            assert len(ages_s) >= 5 * dt, "the screen stopped refreshing"
+            assert max(ages_s) < 0.5, "the screen shows stale samples"
+            assert last < first + 0.1, "lag grows"
+            assert worst_link_age < LINK_LOST_S, "a row went stale"
+
+    asyncio.run(body())
+
+
+def _caught_up(app: object) -> bool:
+    """The newest ATTITUDE drawn is younger than 0.2 s (a few of its 15 Hz periods)."""
+    samples = app.shown_samples  # type: ignore[attr-defined]
+    if not samples:
+        return False
+    t, ms, _ = samples[-1]
+    return ((int(t * 1000) - ms) & 0xFFFFFFFF) / 1000 < 0.2
+
+
+def _lost(app: object) -> int:
+    return sum(v.link.lost for v in app.fleet.by_sysid.values())  # type: ignore[attr-defined]
