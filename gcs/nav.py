@@ -3,7 +3,8 @@ the position and heading the model already keeps.
 
 Plain Python (no I/O, no Textual): home (HOME_POSITION), the track (GLOBAL_POSITION_INT,
 one point per ``TRACK_STEP_M`` moved), the mission the GCS last transferred, and the
-vehicle's own account of its progress (``quadlink.mission.progress.MissionProgress``: MISSION_CURRENT and
+vehicle's own account of its progress
+(``quadlink.mission.progress.MissionProgress``: MISSION_CURRENT and
 MISSION_ITEM_REACHED).
 """
 

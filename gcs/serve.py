@@ -145,7 +145,7 @@ def _make_server(command: list[str], address: ServeAddress) -> Any:
             self._stdin = process.stdin
             return process
 
-    class _Server(Server):  # type: ignore[misc]
+    class _Server(Server):
         def __init__(self) -> None:
             super().__init__(" ".join(["quadlink", "gcs", *command[4:]]), address.host,
                              address.port, title="quadlink gcs")  # fmt: skip
@@ -167,11 +167,15 @@ def _make_server(command: list[str], address: ServeAddress) -> Any:
             width = to_int(request.query.get("width", "80"), 80)
             height = to_int(request.query.get("height", "24"), 24)
             session: _Session | None = None
+
+            async def close() -> None:
+                await websocket.close()
+
             try:
                 await websocket.prepare(request)
                 session = _Session(
                     self.command, write_bytes=websocket.send_bytes,
-                    write_str=websocket.send_str, close=websocket.close,
+                    write_str=websocket.send_str, close=close,
                     download_manager=self.download_manager, debug=self.debug,
                 )  # fmt: skip
                 self.sessions.add(session)

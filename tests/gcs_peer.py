@@ -32,8 +32,8 @@ PERIOD_S = 0.05
 
 def offset(north_m: float, east_m: float) -> tuple[float, float]:
     lat0 = HOME[0]
-    return (lat0 + math.degrees(north_m / R_EARTH_M),
-            HOME[1] + math.degrees(east_m / (R_EARTH_M * math.cos(math.radians(lat0)))))  # fmt: skip
+    east_deg = math.degrees(east_m / (R_EARTH_M * math.cos(math.radians(lat0))))
+    return lat0 + math.degrees(north_m / R_EARTH_M), HOME[1] + east_deg
 
 
 @dataclass

@@ -159,4 +159,5 @@ class FleetView(Static, can_focus=True):
 
 def _line(cells: tuple[str, ...]) -> str:
     """Cells padded to their columns' widths, one space between."""
-    return " ".join(cell[:width].ljust(width) for cell, (_, width) in zip(cells, COLUMNS))
+    widths = [width for _, width in COLUMNS]
+    return " ".join(cell[:w].ljust(w) for cell, w in zip(cells, widths, strict=False))

@@ -10,12 +10,12 @@ import asyncio
 import math
 import re
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from pymavlink import mavutil
 from gcs_pilot import press, until
+from pymavlink import mavutil
 from sitl_harness import SitlProcess, free_udp_port, start_sitl, wait_for
 
 from gcs.app import GcsApp, GcsConfig, make_app

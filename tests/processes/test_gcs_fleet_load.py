@@ -92,7 +92,7 @@ def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
                   f"{len(ages_s) / dt:.1f} draws/s, newest-sample age mean "
                   f"{statistics.mean(ages_s) * 1e3:.1f} ms max {max(ages_s) * 1e3:.1f} ms, "
                   f"(first/last third {first * 1e3:.0f}/{last * 1e3:.0f} ms), worst row link "
-                  f"age {worst_link_age:.1f} s, caught up {catch_up_s:.1f} s after the join")  # fmt: skip
+                  f"age {worst_link_age:.1f} s, caught up {catch_up_s:.1f} s after the join")
             assert rx >= 0.9 * RATE_HZ * dt, "the reader fell behind the link"
             assert lost <= 0.01 * rx
             assert len(ages_s) >= 5 * dt, "the screen stopped refreshing"

@@ -102,11 +102,12 @@ def test_map_draws_every_vehicle_zooms_and_fits(fleet_link: tuple[int, VehiclesP
             rows = text().split("\n")
             centre_row = rows[len(rows[:-1]) // 2]
             columns = [centre_row.find(str(s)) - 1 for s in range(1, 6)]
-            assert [b - a for a, b in zip(columns, columns[1:])] == [5, 5, 5, 5], centre_row
+            steps = [b - a for a, b in zip(columns, columns[1:], strict=False)]
+            assert steps == [5, 5, 5, 5], centre_row
             assert "1 col = 1 m" in rows[-1]
             # the map's keys in the footer (drawn a frame or two after the focus moves)
-            await until(pilot, lambda: all(k in _screen(app) for k in ("Zoom in", "Zoom out",
-                                                                     "Fit")), 3, "map keys")  # fmt: skip
+            keys = ("Zoom in", "Zoom out", "Fit")
+            await until(pilot, lambda: all(k in _screen(app) for k in keys), 3, "map keys")
             await press(pilot, "minus")
             await until(pilot, lambda: "1 col = 2 m" in text(), 3, "zoomed out")
             await press(pilot, "plus", "plus")
@@ -162,8 +163,9 @@ def test_mission_tab_loads_uploads_starts_follows_downloads_and_clears(
             await press(pilot, *str(tmp_path / "bad.plan"), "enter")
             view = app.main.query_one("#mission-view")
             field = app.main.query_one("#mission-file")
-            await until(pilot, lambda: any("bad.plan: no 'mission' object" in n.message
-                                           for n in app._notifications), 3, "the error")  # fmt: skip
+            said = lambda: [n.message for n in app._notifications]  # noqa: E731
+            await until(pilot, lambda: any("bad.plan: no 'mission' object" in m
+                                           for m in said()), 3, "the error")  # fmt: skip
             assert view.plan is None and app.focused is field  # kept, to be corrected
             field.value = ""
             await press(pilot, *str(plan_path), "enter")
