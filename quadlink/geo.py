@@ -1,30 +1,32 @@
-"""Flat-earth offsets between nearby latitudes/longitudes (metres north/east).
+"""Flat-earth offsets around a reference point: north/east metres <-> latitude/longitude.
 
-Good to centimetres over the few kilometres a quadrotor flies from home: the local
-tangent plane at the origin, with the WGS-84 equatorial radius, the same approximation
-as the SITL's own position messages (sitl/messages.py ``_latlon_e7``, which predates this
-module and should move onto it). Pure functions, no state.
+The SITL reports its position this way around its configured home (GLOBAL_POSITION_INT,
+HOME_POSITION), reads mission items back with the inverse, and a map draws with it: one
+definition for all three. Over a mission's few kilometres the error of the flat-earth
+approximation (a sphere of the WGS-84 equatorial radius, the longitude scale of the
+reference latitude) is far below a GPS's.
 """
 
 from __future__ import annotations
 
 import math
 
-#: WGS-84 semi-major axis (NIMA TR8350.2, Table 3.1), metres.
 EARTH_RADIUS_M = 6378137.0
+"""WGS-84 equatorial radius (NIMA TR8350.2), m."""
 
 
-def north_east_m(lat0_deg: float, lon0_deg: float,
-                 lat_deg: float, lon_deg: float) -> tuple[float, float]:  # fmt: skip
-    """Where (lat, lon) is from the origin (lat0, lon0): (north, east) in metres."""
-    north = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
-    east = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
-    return north, east
-
-
-def lat_lon_deg(lat0_deg: float, lon0_deg: float,
-                north_m: float, east_m: float) -> tuple[float, float]:  # fmt: skip
-    """The inverse of ``north_east_m``."""
+def ned_to_latlon_deg(north_m: float, east_m: float, lat0_deg: float,
+                      lon0_deg: float) -> tuple[float, float]:  # fmt: skip
+    """(lat, lon) in degrees of a point ``north_m``/``east_m`` from (lat0, lon0)."""
     lat = lat0_deg + math.degrees(north_m / EARTH_RADIUS_M)
     lon = lon0_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
     return lat, lon
+
+
+def latlon_to_ned_m(lat_deg: float, lon_deg: float, lat0_deg: float,
+                    lon0_deg: float) -> tuple[float, float]:  # fmt: skip
+    """(north, east) in metres of (lat, lon) from (lat0, lon0): ``ned_to_latlon_deg``'s
+    inverse."""
+    north = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
+    east = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
+    return north, east

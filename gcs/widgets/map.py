@@ -20,7 +20,7 @@ from textual.binding import Binding
 from textual.widgets import Static
 
 from gcs.model import VehicleModel
-from quadlink.geo import north_east_m
+from quadlink.geo import latlon_to_ned_m
 from quadlink.mission.items import POSITION_COMMANDS, MissionItem
 
 #: Metres per text column at each zoom step (a row is twice that).
@@ -97,7 +97,7 @@ class _Canvas:
     def cell(self, lat: float, lon: float) -> tuple[int, int] | None:
         if math.isnan(lat) or math.isnan(lon):
             return None
-        north, east = north_east_m(self.centre[0], self.centre[1], lat, lon)
+        north, east = latlon_to_ned_m(lat, lon, *self.centre)
         col = self.width // 2 + round(east / self.m_per_col)
         row = self.height // 2 - round(north / (self.m_per_col * CELL_ASPECT))
         if 0 <= col < self.width and 0 <= row < self.height:
@@ -115,8 +115,8 @@ class _Canvas:
 
     def line(self, a: tuple[float, float], b: tuple[float, float], ch: str, style: str) -> None:
         """Dots along a leg, in cell steps (both ends may be off screen)."""
-        na, ea = north_east_m(self.centre[0], self.centre[1], *a)
-        nb, eb = north_east_m(self.centre[0], self.centre[1], *b)
+        na, ea = latlon_to_ned_m(*a, *self.centre)
+        nb, eb = latlon_to_ned_m(*b, *self.centre)
         ca, ra = ea / self.m_per_col, -na / (self.m_per_col * CELL_ASPECT)
         cb, rb = eb / self.m_per_col, -nb / (self.m_per_col * CELL_ASPECT)
         steps = int(min(4 * (self.width + self.height), max(abs(cb - ca), abs(rb - ra))))
@@ -185,7 +185,7 @@ def fit_zoom(width: int, height: int, centre: tuple[float, float],
     for lat, lon in points:
         if math.isnan(lat) or math.isnan(lon):
             continue
-        north, east = north_east_m(centre[0], centre[1], lat, lon)
+        north, east = latlon_to_ned_m(lat, lon, *centre)
         reach_n, reach_e = max(reach_n, abs(north)), max(reach_e, abs(east))
     for step, m_per_col in enumerate(ZOOM_M_PER_COL):
         if (reach_e <= (width // 2 - 2) * m_per_col

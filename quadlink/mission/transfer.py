@@ -21,10 +21,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
-from quadlink.mavlink.dialect import MavlinkMessage
-from quadlink.mission.items import MISSION, MissionItem, mavlink2
+from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
+from quadlink.mission.items import MISSION, MissionItem
 
 M = mavlink2
 
@@ -64,7 +63,7 @@ class TransferResult:
     opaque_id: int = 0
     """The plan id the vehicle gave in MISSION_COUNT / MISSION_ACK (0: none)."""
     resends: int = 0
-    """Messages sent again after a timeout."""
+    """Messages sent again: after a timeout, or an item the vehicle asked for again."""
     elapsed_s: float = 0.0
     """From the first ``poll`` to the end."""
 
@@ -164,13 +163,16 @@ class Transfer:
 
     def _finish(self, now: float, items: Sequence[MissionItem] = ()) -> None:
         self.result = TransferResult(True, None, tuple(items), self._code, self._opaque_id,
-                                     self._resends, now - (self._started_s or now))  # fmt: skip
+                                     self._resends, self._elapsed(now))  # fmt: skip
         self._deadline = math.inf
 
     def _fail(self, now: float, error: str) -> None:
         self.result = TransferResult(False, error, (), self._code, self._opaque_id,
-                                     self._resends, now - (self._started_s or now))  # fmt: skip
+                                     self._resends, self._elapsed(now))  # fmt: skip
         self._deadline = math.inf
+
+    def _elapsed(self, now: float) -> float:
+        return 0.0 if self._started_s is None else now - self._started_s
 
     def _from_target(self, msg: MavlinkMessage) -> bool:
         if msg.get_srcSystem() != self.target_system:
@@ -186,7 +188,7 @@ class Transfer:
         return True
 
     def _our_type(self, msg: MavlinkMessage) -> bool:
-        return getattr(msg, "mission_type", MISSION) == self.mission_type
+        return int(getattr(msg, "mission_type", MISSION)) == self.mission_type
 
 
 class Upload(Transfer):
@@ -195,8 +197,13 @@ class Upload(Transfer):
     name = "upload"
 
     def __init__(self, items: Sequence[MissionItem], target_system: int,
-                 target_component: int, **kwargs: Any) -> None:  # fmt: skip
-        super().__init__(target_system, target_component, **kwargs)
+                 target_component: int, *,
+                 mission_type: int = MISSION,
+                 timeouts: TransferTimeouts = TransferTimeouts(),
+                 own_ids: tuple[int, int] | None = None) -> None:  # fmt: skip
+        super().__init__(target_system, target_component, mission_type=mission_type,
+                         timeouts=timeouts,
+                         own_ids=own_ids)
         for i, item in enumerate(items):
             if item.seq != i:
                 raise ValueError(f"item {i} has seq {item.seq}: number the items 0..")
@@ -230,6 +237,8 @@ class Upload(Transfer):
                 return
             self._requested = True
             fresh = seq > self._highest_sent
+            if not fresh:
+                self._resends += 1  # the vehicle asked again: our item (or its ask) was lost
             self._highest_sent = max(self._highest_sent, seq)
             self._send(self.items[seq].to_message(self.target_system, self.target_component),
                        now, progress=fresh)
@@ -251,8 +260,13 @@ class Download(Transfer):
 
     name = "download"
 
-    def __init__(self, target_system: int, target_component: int, **kwargs: Any) -> None:
-        super().__init__(target_system, target_component, **kwargs)
+    def __init__(self, target_system: int, target_component: int, *,
+                 mission_type: int = MISSION,
+                 timeouts: TransferTimeouts = TransferTimeouts(),
+                 own_ids: tuple[int, int] | None = None) -> None:  # fmt: skip
+        super().__init__(target_system, target_component, mission_type=mission_type,
+                         timeouts=timeouts,
+                         own_ids=own_ids)
         self._count: int | None = None
         self._items: list[MissionItem] = []
 
@@ -331,8 +345,9 @@ class Command(Transfer):
     name = "command"
 
     def __init__(self, command: int, params: Sequence[float], target_system: int,
-                 target_component: int, **kwargs: Any) -> None:  # fmt: skip
-        super().__init__(target_system, target_component, **kwargs)
+                 target_component: int, *, timeouts: TransferTimeouts = TransferTimeouts(),
+                 own_ids: tuple[int, int] | None = None) -> None:  # fmt: skip
+        super().__init__(target_system, target_component, timeouts=timeouts, own_ids=own_ids)
         if len(params) > 7:
             raise ValueError("a command has at most 7 params")
         self.command = command
@@ -368,15 +383,17 @@ class Command(Transfer):
 
 
 def start_mission(target_system: int, target_component: int, *, first: int = 0,
-                  last: int = 0, **kwargs: Any) -> Command:  # fmt: skip
+                  last: int = 0, timeouts: TransferTimeouts = TransferTimeouts(),
+                  own_ids: tuple[int, int] | None = None) -> Command:  # fmt: skip
     """MAV_CMD_MISSION_START (p1 first item, p2 last). PX4 starts at ``first`` and arms;
     ArduCopter takes only p1 = p2 = 0 (shared/reference/missions.md §6, §7)."""
     return Command(M.MAV_CMD_MISSION_START, (first, last), target_system, target_component,
-                   **kwargs)  # fmt: skip
+                   timeouts=timeouts, own_ids=own_ids)
 
 
 def set_current(seq: int, target_system: int, target_component: int, *, reset: bool = False,
-                **kwargs: Any) -> Command:  # fmt: skip
+                timeouts: TransferTimeouts = TransferTimeouts(),
+                own_ids: tuple[int, int] | None = None) -> Command:  # fmt: skip
     """MAV_CMD_DO_SET_MISSION_CURRENT (p1 seq, p2 reset jump counters / a COMPLETE mission)."""
     return Command(M.MAV_CMD_DO_SET_MISSION_CURRENT, (seq, float(reset)), target_system,
-                   target_component, **kwargs)  # fmt: skip
+                   target_component, timeouts=timeouts, own_ids=own_ids)
