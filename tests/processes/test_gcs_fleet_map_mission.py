@@ -156,7 +156,10 @@ def test_mission_tab_loads_uploads_starts_follows_downloads_and_clears(
         async with app.run_test(size=(100, 40)) as pilot:
             await until(pilot, lambda: len(app.fleet.vehicles()) == 5, 10, "five vehicles")
             app.select_vehicle(2)
-            await press(pilot, "8", "o")
+            table = app.main.query_one("#mission-table")
+            await press(pilot, "8")  # the tab's keys work once its table has the focus
+            await until(pilot, lambda: app.focused is table, 3, "the mission table focused")
+            await press(pilot, "o")
             await until(pilot, lambda: app.focused is app.main.query_one("#mission-file"), 3,
                         "the file field")  # fmt: skip
             # a bad file: one line, nothing loaded
@@ -169,7 +172,6 @@ def test_mission_tab_loads_uploads_starts_follows_downloads_and_clears(
             assert view.plan is None and app.focused is field  # kept, to be corrected
             field.value = ""
             await press(pilot, *str(plan_path), "enter")
-            table = app.main.query_one("#mission-table")
             await until(pilot, lambda: table.row_count == 4, 5, "four items listed")
             assert str(table.get_row_at(0)[1]) == "TAKEOFF" and str(table.get_row_at(3)[6]) == \
                 "planned"
@@ -197,6 +199,7 @@ def test_mission_tab_loads_uploads_starts_follows_downloads_and_clears(
                         3, "per-item state")  # fmt: skip
             await press(pilot, "7")
             view_map = app.main.query_one(MapView)
+            await until(pilot, lambda: app.focused is view_map, 3, "the map focused")
             await press(pilot, "f")
             # waypoints 1 (20 m north) and 2, 3 (north-east) carry their numbers on the map
             await until(pilot, lambda: "1 col = 1 m" in str(view_map.render()), 3, "fitted")
@@ -208,7 +211,9 @@ def test_mission_tab_loads_uploads_starts_follows_downloads_and_clears(
             row = rows[centre_row - 10]
             assert row[centre_col + 5] == "1" and row[centre_col + 25] in "23", row
             # download back: the same items; then clear
-            await press(pilot, "8", "g")
+            await press(pilot, "8")
+            await until(pilot, lambda: app.focused is table, 3, "the mission table again")
+            await press(pilot, "g")
             await until(pilot, lambda: "mission download: done" in summary(), 10, "downloaded")
             assert [(i.command, i.x, i.y, i.z) for i in app.fleet.by_sysid[2].nav.mission] == got
             await press(pilot, "x")
