@@ -6,6 +6,11 @@ rates, a few seconds each, stopping at the first rate it does not keep up with. 
 up is what tests/processes/test_gcs_load.py asserts at 1000 msg/s, applied at every rung: it
 receives what is sent, loses (almost) nothing, the screen refreshes, and the newest
 sample on screen stays young and does not age over the window.
+
+The same ladder runs again with the rate spread over a hundred system ids
+(``gcs.loadgen --vehicles 100``) on the Fleet tab, whose hundred rows are redrawn as they
+change: issue 18's "a hundred vehicles at full telemetry", against the baseline of a
+hundred vehicles' default telemetry.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from gcs.app import GcsConfig, make_app
 from quadlink.io.process import die_with_parent, free_udp_port
@@ -32,6 +38,11 @@ REPO = Path(__file__).resolve().parent.parent
 #: gcs.loadgen itself sends 50 000 msg/s on this project's machine.
 RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0, 15000.0, 20000.0, 30000.0, 40000.0, 50000.0)
 QUICK_RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0)
+#: The fleet ladder: a hundred vehicles, per-vehicle rates x 100 (the SITL's default
+#: telemetry is about 440 msg/s a vehicle, sitl/autopilot/telemetry.py).
+FLEET_VEHICLES = 100
+FLEET_RATES_HZ = (1000.0, 3000.0, 10000.0, 20000.0, 30000.0, 44000.0)
+QUICK_FLEET_RATES_HZ = (1000.0, 3000.0, 10000.0)
 #: Keeping up: received at least this share of what was offered (the window's edges
 #: cut bursts of the sender's 1 ms pacing) ...
 MIN_RECEIVED_SHARE = 0.95
@@ -75,10 +86,11 @@ def _cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def _loadgen(port: int, rate_hz: float, duration_s: float) -> subprocess.Popen[str]:
+def _loadgen(port: int, rate_hz: float, duration_s: float,
+             vehicles: int = 1) -> subprocess.Popen[str]:  # fmt: skip
     proc = subprocess.Popen([sys.executable, "-m", "gcs.loadgen", "--to",
                              f"udpout:127.0.0.1:{port}", "--rate-hz", str(rate_hz),
-                             "--duration-s", str(duration_s)],
+                             "--duration-s", str(duration_s), "--vehicles", str(vehicles)],
                             cwd=REPO, stdout=subprocess.PIPE, text=True,
                             preexec_fn=die_with_parent)  # fmt: skip
     assert proc.stdout is not None
@@ -98,30 +110,32 @@ def _rung(rate: float, rx: int, lost: int, cpu_s: float, dt: float,
                 statistics.mean(ages) * 1e3, max(ages) * 1e3, growth * 1e3)  # fmt: skip
 
 
-async def _ladder(rates_hz: Sequence[float], settle_s: float, measure_s: float) -> list[Rung]:
+async def _ladder(rates_hz: Sequence[float], settle_s: float, measure_s: float,
+                  vehicles: int = 1, tab: str = "2") -> list[Rung]:  # fmt: skip
+    """The ladder, its counters over every vehicle (one, or a fleet on ``tab``)."""
     port = free_udp_port()
     app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{port}"))
     rungs: list[Rung] = []
     async with app.run_test(size=(200, 50)) as pilot:
         for rate in rates_hz:
-            gen = _loadgen(port, rate, 600.0)  # stopped when the rung is done
+            gen = _loadgen(port, rate, 600.0, vehicles)  # stopped when the rung is done
             try:
                 deadline = time.monotonic() + 10.0
-                while not ((v := app.current_vehicle()) and v.attitude_stamp_ms > 0):
+                while not ((v := app.current_vehicle()) and v.attitude_stamp_ms > 0
+                           and len(app.fleet.vehicles()) >= vehicles):  # fmt: skip
                     if time.monotonic() > deadline:
                         raise RuntimeError("no telemetry from gcs.loadgen")
                     await pilot.pause(0.05)
                 if not rungs:
-                    await pilot.press("2")  # the Plots tab
+                    await pilot.press(tab)  # the Plots tab (one vehicle), Fleet (many)
                     await pilot.pause(settle_s)  # its first draws
                 await pilot.pause(settle_s)  # past the new sender's sequence restart
-                link = v.link
-                rx0, lost0, cpu0, t0 = link.received, link.lost, _cpu_s(), time.monotonic()
+                rx0, lost0, cpu0, t0 = _received(app), _lost(app), _cpu_s(), time.monotonic()
                 app.shown_samples.clear()
                 while time.monotonic() - t0 < measure_s:
                     await pilot.pause(0.1)
                 dt = time.monotonic() - t0
-                rx, lost, cpu = link.received - rx0, link.lost - lost0, _cpu_s() - cpu0
+                rx, lost, cpu = _received(app) - rx0, _lost(app) - lost0, _cpu_s() - cpu0
                 samples = list(app.shown_samples)
             finally:
                 gen.terminate()
@@ -131,6 +145,14 @@ async def _ladder(rates_hz: Sequence[float], settle_s: float, measure_s: float) 
             if not rung.kept_up:
                 break
     return rungs
+
+
+def _received(app: Any) -> int:
+    return sum(v.link.received for v in app.fleet.by_sysid.values())
+
+
+def _lost(app: Any) -> int:
+    return sum(v.link.lost for v in app.fleet.by_sysid.values())
 
 
 def bench_gcs(quick: bool, vehicle_rate_msg_per_s: float = math.nan) -> dict[str, Figure]:
@@ -158,4 +180,26 @@ def bench_gcs(quick: bool, vehicle_rate_msg_per_s: float = math.nan) -> dict[str
         "gcs_sample_age_at_max_ms": figure(
             top.age_mean_ms, "ms", math.nan,
             f"newest sample on screen, mean (max {top.age_max_ms:.0f} ms)"),
+        **_bench_fleet(quick, vehicle_rate_msg_per_s),
+    }  # fmt: skip
+
+
+def _bench_fleet(quick: bool, vehicle_rate_msg_per_s: float) -> dict[str, Figure]:
+    rates = QUICK_FLEET_RATES_HZ if quick else FLEET_RATES_HZ
+    rungs = asyncio.run(_ladder(rates, 2.0, 2.0 if quick else 4.0, FLEET_VEHICLES, "6"))
+    kept = [r for r in rungs if r.kept_up]
+    top = kept[-1] if kept else None
+    failed = rungs[-1] if not rungs[-1].kept_up else None
+    beyond = ("the whole ladder" if failed is None else
+              f"not {failed.offered_hz:g} (lost {failed.lost}, received "
+              f"{failed.received_hz:.0f}/s, age max {failed.age_max_ms:.0f} ms)")  # fmt: skip
+    n = FLEET_VEHICLES
+    return {
+        f"gcs_fleet{n}_max_rate_kept_up_msg_per_s": figure(
+            top.offered_hz if top else 0.0, "msg/s", n * vehicle_rate_msg_per_s,
+            f"{n} vehicles on one link, headless Fleet tab, same criteria; {beyond}; "
+            f"baseline: {n} vehicles' default telemetry"),
+        f"gcs_fleet{n}_cpu_at_max_percent": figure(
+            top.cpu_pct if top else math.nan, "% of a core", math.nan,
+            "GCS process (reader thread + UI)"),
     }  # fmt: skip
