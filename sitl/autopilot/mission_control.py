@@ -10,15 +10,14 @@ of shared/reference/missions.md). Sans I/O, ``now`` passed in, like the rest of 
 from __future__ import annotations
 
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
-from sitl.mission_executor import (
-    IDLE,
+from sitl.autopilot.mission_executor import (
     PX4_EXECUTION,
     ExecutionRules,
     MissionExecutor,
     MissionFrame,
     Target,
 )
-from sitl.mission_server import PX4_RULES, MissionRules, MissionServer, Reply
+from sitl.autopilot.missions import PX4_RULES, MissionRules, MissionServer, Reply
 
 M = mavlink2
 Position = tuple[float, float, float]
@@ -68,7 +67,8 @@ class VehicleMissions:
 
     def enter(self, now: float, position: Position, landed: bool,
               home_ned: tuple[float, float, float], *, first_seq: int | None = None,
-              acceptance_m: float, cruise_m_s: float, takeoff_alt_m: float) -> list[Reply]:  # fmt: skip
+              acceptance_m: float, cruise_m_s: float,
+              takeoff_alt_m: float) -> list[Reply]:  # fmt: skip
         """The mission mode is entered (check ``refusal`` first): resume where it was left
         (PX4), or start it, from ``first_seq`` (MISSION_START p1) or the current item."""
         ex = self.executor
@@ -105,10 +105,10 @@ class VehicleMissions:
         if self._flown_version != server.version:
             # A new mission while flying one: start it from the top (ArduCopter: "Auto
             # mission changed, restarted command"; PX4 resets to the first item too).
-            if server.count == 0:
+            if server.count == 0:  # cleared: PX4 loiters (landed: idles)
                 self._flown_version = server.version
-                ex.finished = True
-                return Target(IDLE, *position) if landed else ex.update(now, position, landed), []
+                ex.end_here(position)
+                return ex.update(now, position, landed), []
             assert ex.frame is not None
             ex.start(server.items, server.first_seq, ex.frame, now, position, landed)
             self._flown_version = server.version

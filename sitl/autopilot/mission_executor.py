@@ -192,6 +192,12 @@ class MissionExecutor:
         self._takeoff_first = False
         self._begin(seq, now, position_ned)
 
+    def end_here(self, position_ned: tuple[float, float, float]) -> None:
+        """The mission is gone (cleared in flight): over, loitering where the vehicle is."""
+        self._leg = None
+        self.finished = True
+        self._end_point = position_ned
+
     def stop(self) -> None:
         """Leave the mission (another mode); ``resume`` or ``start`` picks it up again."""
         self.active = False
@@ -253,7 +259,7 @@ class MissionExecutor:
             item = self.items[seq]
             c = item.command
             if c == M.MAV_CMD_DO_JUMP:
-                repeat = int(item.param2)
+                repeat = int(item.param2) if math.isfinite(item.param2) else 0
                 done = self.jumps.get(seq, 0)
                 if repeat < 0 or done < repeat:
                     self.jumps[seq] = done + 1
