@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from gcs_peer import HOME, FakeVehicle, VehiclesPeer, offset
 from gcs_pilot import press, until
-from sitl_harness import free_udp_port
+from sitl_harness import free_udp_port, start_sitl
 
 from gcs.app import GcsApp, GcsConfig, make_app
 from gcs.widgets.fleet import FleetView
@@ -219,5 +220,66 @@ def test_mission_tab_loads_uploads_starts_follows_downloads_and_clears(
             await press(pilot, "x")
             await until(pilot, lambda: not vehicle.mission, 5, "cleared on the vehicle")
             await until(pilot, lambda: "mission clear: done" in summary(), 5, "clear done")
+
+    asyncio.run(body())
+
+
+@pytest.fixture
+def sitl_port() -> Iterator[int]:
+    """A real ``quadlink sitl`` (PX4 flavour, twice real time) sending to a GCS port."""
+    port = free_udp_port()
+    sitl = start_sitl(["--gcs", f"127.0.0.1:{port}", "--gcs-local-port", "0", "--api", "none",
+                       "--bind", "127.0.0.1", "--speedup", "2"])  # fmt: skip
+    try:
+        yield port
+    finally:
+        sitl.stop()
+
+
+def test_mission_tab_flies_a_real_vehicle_through_its_mission(sitl_port: int,
+                                                              tmp_path: Path) -> None:  # fmt: skip
+    """Upload, download, start and follow to MISSION_STATE_COMPLETE against the SITL's own
+    mission server: takeoff to 5 m, a waypoint 5 m north, land (PX4 AUTO.MISSION)."""
+    wp = offset(5.0, 0.0)
+    path = tmp_path / "hop.plan"
+    items = [(M.MAV_CMD_NAV_TAKEOFF, HOME[0], HOME[1], 5.0), (M.MAV_CMD_NAV_WAYPOINT, *wp, 5.0),
+             (M.MAV_CMD_NAV_LAND, *wp, 0.0)]  # fmt: skip
+    path.write_text(json.dumps({"fileType": "Plan", "version": 1, "mission": {
+        "version": 2, "plannedHomePosition": list(HOME), "items": [
+            {"type": "SimpleItem", "command": c, "frame": M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+             "params": [0, 0, 0, None, lat, lon, alt], "autoContinue": True}
+            for c, lat, lon, alt in items]}}))  # fmt: skip
+
+    async def body() -> None:
+        app = _app(sitl_port)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await until(pilot, lambda: app.current_vehicle() is not None, 10, "the vehicle")
+            vehicle = app.current_vehicle()
+            table = app.main.query_one("#mission-table")
+            await press(pilot, "8")
+            await until(pilot, lambda: app.focused is table, 3, "the mission table focused")
+            await press(pilot, "o", *str(path), "enter")
+            await until(pilot, lambda: table.row_count == 3, 5, "three items listed")
+            summary = lambda: str(app.main.query_one("#mission-summary").render())  # noqa: E731
+            await press(pilot, "u")
+            await until(pilot, lambda: "mission upload: done" in summary(), 10, "uploaded")
+            await until(pilot, lambda: vehicle.nav.progress.total == 3, 10, "vehicle: 3 items")
+            await press(pilot, "g")
+            await until(pilot, lambda: "mission download: done" in summary(), 10, "downloaded")
+            got = [(i.command, i.x, i.y, i.z) for i in vehicle.nav.mission]
+            assert got == [(c, round(lat * 1e7), round(lon * 1e7), alt)
+                           for c, lat, lon, alt in items]  # fmt: skip
+            await press(pilot, "s")  # PX4: MISSION_START arms and flies AUTO.MISSION
+            await until(pilot, lambda: vehicle.armed and "AUTO.MISSION" in vehicle.mode, 10,
+                        "armed in AUTO.MISSION")  # fmt: skip
+            await until(pilot, lambda: vehicle.nav.progress.finished, 60, "mission complete")
+            assert {0, 1} <= vehicle.nav.progress.reached
+            await until(pilot, lambda: "complete" in summary(), 3, "shown complete")
+            states = [str(table.get_row_at(i)[6]) for i in range(3)]
+            assert states[:2] == ["reached", "reached"], states
+            # the vehicle flew to the waypoint: its track went 5 m north of home
+            norths = [(lat - HOME[0]) * math.radians(1) * 6378137.0
+                      for lat, _ in vehicle.nav.track]  # fmt: skip
+            assert max(norths) > 4.0
 
     asyncio.run(body())
