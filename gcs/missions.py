@@ -71,6 +71,14 @@ class MissionTransfers:
         self.fleet = fleet
         self._running: dict[int, MissionRequest] = {}
 
+    @property
+    def busy(self) -> bool:
+        """A transfer is running (the reader skips the lock otherwise: it polls per message)."""
+        return bool(self._running)
+
+    def wants(self, msg: Any) -> bool:
+        return msg.get_srcSystem() in self._running
+
     def start(self, request: MissionRequest) -> None:
         """A new request replaces the vehicle's running one (the user asked again)."""
         vehicle = self.fleet.by_sysid.get(request.system_id)

@@ -277,12 +277,16 @@ class Reader:
     # -- mission transfers (gcs/missions.py holds the logic; here only the sending) ------
 
     def _missions_receive(self, msg: Any, now_s: float) -> None:
+        if not self.missions.wants(msg):
+            return
         with self.lock:
             out = self.missions.on_message(msg, now_s)
         for reply in out:
             self._send(reply)
 
     def _missions_poll(self, now_s: float) -> None:
+        if not self.missions.busy:
+            return
         with self.lock:
             out = self.missions.poll(now_s)
         for msg in out:

@@ -51,9 +51,10 @@ class MissionView(Vertical):
         super().__init__(**kwargs)  # type: ignore[arg-type]
         self.plan: MissionPlan | None = None
         self.plan_name = ""
-        self._plan_over_items_version = -1
-        """The vehicle's ``items_version`` when the file was loaded: until it changes, the
-        table shows the file; after a transfer, the vehicle's mission."""
+        self._plan_over_items_version: int | None = -1
+        """The vehicle's ``items_version`` when the file was loaded (None: taken at the next
+        draw): until it changes, the table shows the file; after a transfer, the
+        vehicle's mission."""
         self._drawn: object = None
 
     def compose(self) -> ComposeResult:
@@ -100,7 +101,7 @@ class MissionView(Vertical):
                         else f"{path_text}: {exc.strerror}", severity="error")  # fmt: skip
             return False
         self.plan, self.plan_name = plan, Path(path_text).name
-        self._plan_over_items_version = -2  # set on the next show, for the shown vehicle
+        self._plan_over_items_version = None
         self._drawn = None
         self.notify(f"{self.plan_name}: {len(plan.items)} items loaded", timeout=2)
         return True
@@ -110,7 +111,7 @@ class MissionView(Vertical):
     def shown_items(self, vehicle: VehicleModel | None) -> tuple[tuple[MissionItem, ...], bool]:
         """(items, from the vehicle?): the file until a transfer changes the vehicle's."""
         nav = vehicle.nav if vehicle is not None else None
-        if nav is not None and self._plan_over_items_version == -2:
+        if nav is not None and self._plan_over_items_version is None:
             self._plan_over_items_version = nav.items_version
         if self.plan is not None and (nav is None
                                       or nav.items_version == self._plan_over_items_version):
