@@ -23,8 +23,8 @@ def _parser() -> argparse.ArgumentParser:
         prog="quadlink gcs",
         description="Terminal ground station: telemetry, plots, link health, commands, "
         "parameters, fleet table, map, missions. Keys: a arm, d disarm, t takeoff, l land, "
-        "h hold, m mode, r rate, v next vehicle, R record, 1-8 tabs (6 Fleet, 7 Map, 8 Mission), ctrl+p command "
-        "palette, q quit.",
+        "h hold, m mode, r rate, v next vehicle, R record, 1-8 tabs (6 Fleet, 7 Map, "
+        "8 Mission), ctrl+p command palette, q quit.",
     )
     p.add_argument(
         "--url",
