@@ -161,7 +161,7 @@ class MissionView(Vertical):
             done = len(p.reached)
             t.append(f"item {p.current_seq} of {p.total}, {p.state_name}", style="bold")
             t.append(f", {done}/{p.total} reached ({100 * done / p.total:.0f} %)")
-        t.append("  table: " + ("on the vehicle" if on_vehicle else "from the file"),
+        t.append("\ntable: " + ("what the vehicle holds" if on_vehicle else "the file"),
                  style="dim")  # fmt: skip
         transfer = nav.transfer
         if transfer is not None:
