@@ -4,7 +4,8 @@ The chain under test is the user's: ``quadlink sitl`` → UDP → a ``quadlink g
 started by the textual-serve server for the browser → websocket → xterm.js in Chromium.
 What the page received over its websocket (read through the DevTools protocol's Network
 events, i.e. what the terminal in the page was given to draw) must carry the vehicle's
-own mode and arming state; the screenshot is kept (docs/testing.md says where).
+own mode and arming state, and a key typed in the page must reach the app (``6``: the
+fleet table's header comes back); the screenshot is kept (docs/testing.md says where).
 """
 
 from __future__ import annotations
@@ -116,7 +117,15 @@ async def _load(endpoint: str, url: str, shot: Path) -> tuple[str, Path]:
         # rendering before the picture (requestAnimationFrame twice)
         await page.evaluate("new Promise(r => requestAnimationFrame(() => "
                             "requestAnimationFrame(() => r(1))))")  # fmt: skip
-        return text, await page.screenshot(shot)
+        shot = await page.screenshot(shot)
+        # a key typed in the page reaches the app: 6 shows the fleet table
+        seen = len(page.websocket_bytes())
+        await page.evaluate("document.querySelector('.xterm-helper-textarea').focus(), 1")
+        await page.call("Input.insertText", text="6")
+        while "warnings" not in terminal_text(page.websocket_bytes()[seen:]):
+            assert time.monotonic() < deadline + 30, "the key never reached the app"
+            await asyncio.sleep(0.2)
+        return text, shot
     finally:
         await page.close()
         await session.close()
