@@ -17,6 +17,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from gcs.nav import VehicleNav
 from quadlink.mavlink.client import NOT_VEHICLE_TYPES
 from quadlink.mavlink.codec import mavlink2
 from quadlink.mavlink.flavours import Flavour, flavour_of
@@ -212,6 +213,10 @@ class VehicleModel:
         self.series: dict[str, Series] = {
             name: Series() for group in PLOT_GROUPS.values() for name in group
         }
+        self.last_rx_s = math.nan
+        """When anything last came from this system (the fleet table's link age)."""
+        self.nav = VehicleNav(system_id)
+        """Home, track, heading, mission and its progress (the map and Mission tab)."""
 
     # -- input -------------------------------------------------------------------------------
 
@@ -223,6 +228,7 @@ class VehicleModel:
         stats.count += 1
         stats.last_s = now_s
         stats.last = msg
+        self.last_rx_s = now_s
         self.link.observe_seq(msg.get_srcComponent(), msg.get_seq())
         handler = _HANDLERS.get(kind)
         if handler is not None:
@@ -356,6 +362,7 @@ class VehicleModel:
         self.alt_amsl_m = msg.alt / 1000.0
         self.alt_m = msg.relative_alt / 1000.0
         self.series["alt_m"].add(now_s, self.alt_m)
+        self.nav.track_point(msg.lat, msg.lon)
 
     def _servo_output(self, msg: Any, now_s: float) -> None:
         self.rotor_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw)
@@ -453,6 +460,10 @@ _HANDLERS = {
     "NAMED_VALUE_FLOAT": VehicleModel._named_value,
     "NAMED_VALUE_INT": VehicleModel._named_value,
     "DEBUG_VECT": VehicleModel._debug_vect,
+    # the map and the Mission tab (gcs/nav.py)
+    "HOME_POSITION": lambda v, msg, now_s: v.nav.home_position(msg),
+    "MISSION_CURRENT": lambda v, msg, now_s: v.nav.mission_message(msg),
+    "MISSION_ITEM_REACHED": lambda v, msg, now_s: v.nav.mission_message(msg),
 }
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gcs.missions import MissionRequest, MissionTransfers
 from gcs.model import CommandRecord, Fleet, command_name
 from quadlink.mavlink.client import Command, MavClient, gcs_heartbeat
 from quadlink.mavlink.codec import mavlink2
@@ -67,7 +68,7 @@ class RecordRequest:
     path: Path | None
 
 
-Request = CommandRequest | ParamSetRequest | ParamFetchRequest | RecordRequest
+Request = CommandRequest | ParamSetRequest | ParamFetchRequest | RecordRequest | MissionRequest
 
 
 @dataclass(slots=True)
@@ -108,6 +109,7 @@ class Reader:
         self._pending: list[_Pending] = []
         self._param_fetched: set[int] = set()
         self._param_last_rx_s: dict[int, float] = {}
+        self.missions = MissionTransfers(fleet)
 
     # -- UI side -----------------------------------------------------------------------------
 
@@ -155,6 +157,7 @@ class Reader:
             vehicle = self.fleet.apply(msg, now_s)
         if vehicle is None:
             return
+        self._missions_receive(msg, now_s)
         kind = msg.get_type()
         if kind == "PARAM_VALUE":
             self._param_last_rx_s[vehicle.system_id] = now_s
@@ -194,6 +197,7 @@ class Reader:
                                             first.label, (*first.then, *rest)), now_s)  # fmt: skip
         with self.lock:
             self.fleet.tick(now_s)
+        self._missions_poll(now_s)
 
     def _handle(self, request: Request, now_s: float) -> None:
         if isinstance(request, CommandRequest):
@@ -232,6 +236,9 @@ class Reader:
                     vehicle.param_set_sent(request.name, request.value)
         elif isinstance(request, ParamFetchRequest):
             self._fetch_params(request.system_id, now_s)
+        elif isinstance(request, MissionRequest):
+            with self.lock:
+                self.missions.start(request)
         elif isinstance(request, RecordRequest):
             if self.tlog is not None:
                 self.tlog.close()
@@ -261,6 +268,24 @@ class Reader:
                 missing = [i for i in range(vehicle.param_count) if i not in have][:10]
             for index in missing:
                 self.client.request_param_index(index, system_id=system_id)
+
+    # -- mission transfers (gcs/missions.py holds the logic; here only the sending) ------
+
+    def _missions_receive(self, msg: Any, now_s: float) -> None:
+        if not self.missions.wants(msg):
+            return
+        with self.lock:
+            out = self.missions.on_message(msg, now_s)
+        for reply in out:
+            self._send(reply)
+
+    def _missions_poll(self, now_s: float) -> None:
+        if not self.missions.busy:
+            return
+        with self.lock:
+            out = self.missions.poll(now_s)
+        for msg in out:
+            self._send(msg)
 
     def _send(self, msg: Any) -> None:
         self.connection.send(msg)
