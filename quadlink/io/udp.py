@@ -13,7 +13,11 @@ import socket
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-Address = tuple[str, int]
+from quadlink.io.peers import Address, PeerTable
+from quadlink.mavlink.endpoints import parse_host_port
+
+__all__ = ["Address", "UdpEndpoint", "UdpEndpointSpec", "open_endpoint", "pack_datagrams",
+           "parse_host_port"]  # fmt: skip
 
 #: Bytes asyncio may hold back when the socket buffer is full before sends are dropped:
 #: a datagram link drops under overload instead of queueing without bound.
@@ -38,20 +42,6 @@ class UdpEndpointSpec:
     def describe(self, local_port: int) -> str:
         target = f"->{self.remote[0]}:{self.remote[1]}" if self.remote else ""
         return f"{self.name}={local_port}{target}"
-
-
-def parse_host_port(text: str) -> Address:
-    """``HOST:PORT`` (an empty host means 0.0.0.0); ValueError with a plain message."""
-    host, sep, port_text = text.rpartition(":")
-    if not sep:
-        raise ValueError(f"expected HOST:PORT, got {text!r}")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise ValueError(f"bad port in {text!r}") from None
-    if not 0 <= port <= 65535:
-        raise ValueError(f"port out of range in {text!r}")
-    return (host or "0.0.0.0"), port
 
 
 #: Largest datagram ``pack_datagrams`` builds by default: under Ethernet's 1500-byte MTU
@@ -91,7 +81,7 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         self._sock = sock
         """The bound (non-blocking) socket, for ``receive_waiting``."""
         self._transport: asyncio.DatagramTransport | None = None
-        self.peers: list[Address] = []
+        self._peers = PeerTable((spec.remote,) if spec.remote else (), max_learned=spec.max_peers)
         self.send_errors = 0
         """ICMP errors (nobody listening at a remote yet) and full socket buffers: normal
         for a vehicle that talks first, so counted and otherwise ignored."""
@@ -102,9 +92,7 @@ class UdpEndpoint(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         addr = (addr[0], addr[1])
-        if addr != self.spec.remote and addr not in self.peers:
-            self.peers.append(addr)
-            del self.peers[: -self.spec.max_peers]
+        self._peers.learn(addr)
         self._on_datagram(self.spec.name, data, addr)
 
     def error_received(self, exc: Exception) -> None:
@@ -134,8 +122,13 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         port: int = self._transport.get_extra_info("sockname")[1]
         return port
 
-    def destinations(self) -> list[Address]:
-        return ([self.spec.remote] if self.spec.remote else []) + self.peers
+    @property
+    def peers(self) -> tuple[Address, ...]:
+        """Peers learned from what arrived (the fixed remote not among them)."""
+        return self._peers.learned
+
+    def destinations(self) -> tuple[Address, ...]:
+        return self._peers.all
 
     def send(self, data: bytes) -> None:
         transport = self._transport
