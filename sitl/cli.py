@@ -23,6 +23,7 @@ from quadlink.cliutil import (
     run_main,
     signing_key_from_args,
 )
+from quadlink.io.tcp import TcpServerSpec
 from quadlink.io.udp import UdpEndpointSpec, parse_host_port
 from quadlink.mavlink.tlog import TlogWriter
 from quadlink.model import PAPER_INITIAL_STATE
@@ -34,6 +35,13 @@ GCS_REMOTE_PORT = 14550
 GCS_LOCAL_PORT = 18570
 API_REMOTE_PORT = 14540
 API_LOCAL_PORT = 14580
+#: ArduPilot SITL's TCP ports (sim_vehicle.py / SITL_cmdline.cpp): SERIAL0 on 5760,
+#: SERIAL1 on 5762, SERIAL2 on 5763, each plus 10 per --instance.
+ARDUPILOT_TCP_PORT = 5760
+ARDUPILOT_SERIAL_OFFSETS = (0, 2, 3)
+ARDUPILOT_INSTANCE_STRIDE = 10
+#: Default homes: PX4 SITL's Zurich; ArduPilot SITL's CMAC (Canberra, locations.txt).
+DEFAULT_HOMES = {"px4": "47.397742,8.545594,488.0", "ardupilot": "-35.363261,149.165230,584.0"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +57,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="offset every default port by N and use sysid N+1 (multi-vehicle)",
     )
     p.add_argument("--sysid", type=int, default=None, help="MAVLink system id (default N+1)")
+    p.add_argument(
+        "--autopilot", default="px4", metavar="px4|ardupilot",
+        help="the autopilot the vehicle shows itself as: PX4 (default) or ArduCopter "
+             "(its modes, parameters, GUIDED; TCP 5760/5762/5763+10N and UDP to 14550, as "
+             "ArduPilot SITL); same plant and loops",
+    )  # fmt: skip
+    p.add_argument(
+        "--tcp-port", type=int, default=None, metavar="PORT",
+        help="ardupilot: SERIAL0's TCP port (default 5760+10N; SERIAL1/2 at +2/+3; 0: any "
+             "free ports)",
+    )  # fmt: skip
     p.add_argument(
         "--gcs",
         default=None,
@@ -124,9 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
     p.add_argument(
         "--home",
-        default="47.397742,8.545594,488.0",
+        default=None,
         metavar="LAT,LON,ALT",
-        help="home position, degrees and metres AMSL (default PX4's Zurich)",
+        help="home position, degrees and metres AMSL (default PX4's Zurich; ardupilot: "
+             "ArduPilot SITL's CMAC)",
     )
     p.add_argument(
         "--no-mavlink1", action="store_true", help="drop (and count) incoming MAVLink 1 frames"
@@ -235,6 +255,16 @@ def _fixed_link(
     return UdpEndpointSpec(name, bind, local, remote)
 
 
+def ardupilot_tcp_links(instance: int, tcp_port: int | None, bind: str) -> list[TcpServerSpec]:
+    """SERIAL0..2 as ArduPilot SITL listens: TCP servers on 5760, 5762, 5763 (+10 N)."""
+    base = ARDUPILOT_TCP_PORT + ARDUPILOT_INSTANCE_STRIDE * instance if tcp_port is None \
+        else tcp_port
+    if not 0 <= base <= 65535 - max(ARDUPILOT_SERIAL_OFFSETS):
+        raise UsageError(f"--tcp-port out of range: {base}")
+    return [TcpServerSpec(f"serial{i}", bind, 0 if base == 0 else base + offset)
+            for i, offset in enumerate(ARDUPILOT_SERIAL_OFFSETS)]  # fmt: skip
+
+
 def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, params, tlog)
     from sitl.autopilot.config import VehicleConfig
     from sitl.runner import RunnerConfig
@@ -251,10 +281,16 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         raise UsageError(f"--speedup expects a number or 'max', got {args.speedup!r}") from None
     if not speedup > 0.0:
         raise UsageError("--speedup must be > 0")
+    if args.autopilot not in DEFAULT_HOMES:
+        raise UsageError(f"--autopilot must be px4 or ardupilot, got {args.autopilot!r}")
+    ardupilot = args.autopilot == "ardupilot"
+    if args.tcp_port is not None and not ardupilot:
+        raise UsageError("--tcp-port is for --autopilot ardupilot (ArduPilot SITL's TCP ports)")
+    home = DEFAULT_HOMES[args.autopilot] if args.home is None else args.home
     try:
-        lat, lon, alt = (float(v) for v in args.home.split(","))
+        lat, lon, alt = (float(v) for v in home.split(","))
     except ValueError:
-        raise UsageError(f"--home expects LAT,LON,ALT, got {args.home!r}") from None
+        raise UsageError(f"--home expects LAT,LON,ALT, got {home!r}") from None
     if not (-90 < lat < 90 and -180 <= lon <= 180 and math.isfinite(alt)):
         raise UsageError("--home out of range")
     if not 50.0 <= args.physics_hz <= 20000.0:
@@ -276,12 +312,16 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         raise UsageError(f"--seed expects an integer >= 0, got {args.seed!r}")
     world = world_from_args(args.world, args.wind)
 
-    specs = [s for s in (
+    # ArduPilot SITL has no offboard API port: off unless asked for.
+    api = "none" if ardupilot and args.api is None else args.api
+    specs: list[UdpEndpointSpec | TcpServerSpec] = [s for s in (
         _fixed_link("gcs", args.gcs, GCS_REMOTE_PORT, args.gcs_local_port, GCS_LOCAL_PORT,
                     args.instance, args.bind),
-        _fixed_link("api", args.api, API_REMOTE_PORT, args.api_local_port, API_LOCAL_PORT,
+        _fixed_link("api", api, API_REMOTE_PORT, args.api_local_port, API_LOCAL_PORT,
                     args.instance, args.bind),
     ) if s is not None]  # fmt: skip
+    if ardupilot:
+        specs = [*ardupilot_tcp_links(args.instance, args.tcp_port, args.bind), *specs]
     specs += [_endpoint(t, "udpout", f"out{i}") for i, t in enumerate(args.out)]
     specs += [_endpoint(t, "udpin", f"in{i}") for i, t in enumerate(args.inputs)]
     if not specs:
@@ -298,6 +338,7 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         lockstep_period_s=args.lockstep_period_ms / 1000.0 if args.lockstep else None,
         boot_unix_time_s=time.time(),
         world=world, world_seed=seed, controller=args.attitude_controller,
+        autopilot=args.autopilot,
     )  # fmt: skip
     runner_config = RunnerConfig(speedup=speedup, lockstep=args.lockstep,
                                  duration_s=args.duration,

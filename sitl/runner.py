@@ -32,7 +32,9 @@ from quadlink.io.udp import (
     open_endpoint,
     pack_datagrams,
 )
+from quadlink.io.tcp import TcpServerEndpoint, TcpServerSpec, open_tcp_server
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
 from sitl.autopilot.vehicle import Vehicle
@@ -89,10 +91,10 @@ class RunnerConfig:
 class Link:
     """One endpoint with its own codec (MAVLink sequence numbers count per link)."""
 
-    def __init__(self, spec: UdpEndpointSpec, codec: MavlinkCodec) -> None:
+    def __init__(self, spec: UdpEndpointSpec | TcpServerSpec, codec: MavlinkCodec) -> None:
         self.spec = spec
         self.codec = codec
-        self.endpoint: UdpEndpoint | None = None
+        self.endpoint: UdpEndpoint | TcpServerEndpoint | None = None
         self.encode_errors = 0
         """Messages pymavlink refused to pack (a field out of range): a vehicle bug, counted
         so that it never stops the vehicle."""
@@ -121,13 +123,23 @@ class Link:
             self.endpoint.send(data)
 
 
+async def open_link_endpoint(
+    spec: UdpEndpointSpec | TcpServerSpec, on_data: Callable[[str, bytes, Address], None]
+) -> UdpEndpoint | TcpServerEndpoint:
+    """A UDP endpoint, or a TCP server (ArduPilot SITL's SERIALn ports) whose stream is
+    cut into whole MAVLink frames per connection, so the codec sees what a datagram has."""
+    if isinstance(spec, TcpServerSpec):
+        return await open_tcp_server(spec, on_data, framer=lambda: StreamFramer().feed)
+    return await open_endpoint(spec, on_data)
+
+
 class Runner:
-    """Drives one ``Vehicle`` over UDP links."""
+    """Drives one ``Vehicle`` over UDP links (and TCP servers, ``open_link_endpoint``)."""
 
     def __init__(
         self,
         vehicle: Vehicle,
-        specs: list[UdpEndpointSpec],
+        specs: list[UdpEndpointSpec | TcpServerSpec],
         config: RunnerConfig,
         clock: Callable[[], float] = time.monotonic,
         tlog: TlogWriter | None = None,
@@ -173,7 +185,7 @@ class Runner:
         """Bind every endpoint; OSError if one cannot be bound (others are closed)."""
         try:
             for link in self.links:
-                link.endpoint = await open_endpoint(link.spec, self._on_datagram)
+                link.endpoint = await open_link_endpoint(link.spec, self._on_datagram)
         except OSError:
             self.close()
             raise

@@ -150,8 +150,9 @@ class Commander:
         previous = v.mode
         v.mode = mode
         v.navigator.enter_mode(previous, mode, v.estimate)
-        if announce:
-            v.statustext(SEV_INFO, f"Mode: {mode.name}")
+        text = v.face.mode_changed(previous, mode)
+        if announce and text is not None:
+            v.statustext(SEV_INFO, text)
 
     # ==== detectors, timers, failsafes ============================================
 
@@ -200,8 +201,10 @@ class Commander:
                 v.statustext(SEV_INFO, "Takeoff complete")
                 v.commands.forget_last()
                 self.set_mode(modes.AUTO_LOITER, announce=True)
-        if v.mode is modes.OFFBOARD and not self.offboard_signal_ok():
-            self.offboard_lost()
+        if v.mode is modes.OFFBOARD and v.face.watches_offboard_loss:
+            if not self.offboard_signal_ok():
+                self.offboard_lost()
+        v.face.check_timers()
 
     def offboard_signal_ok(self) -> bool:
         v = self.v

@@ -82,6 +82,8 @@ class CommandHandler:
     def on_set_mode(self, msg: MavlinkMessage, link: str) -> None:
         if not self.v.targets_us(msg.target_system):
             return
+        if self.v.face.on_set_mode(msg, link):
+            return
         # PX4 turns SET_MODE into a DO_SET_MODE command and ACKs it as one (contract §4).
         main, sub = modes.decode_custom_mode(msg.custom_mode)
         params = (float(msg.base_mode), float(main), float(sub), 0.0, 0.0, 0.0, 0.0)
@@ -120,6 +122,9 @@ class CommandHandler:
     def execute(self, cmd: Command) -> tuple[int, list[MavlinkMessage]]:
         """Run a command: (MAV_RESULT, messages to send after the ACK)."""
         v = self.v
+        flavoured = v.face.execute(cmd)
+        if flavoured is not None:
+            return flavoured
         commander = v.commander
         p = cmd.params
         c = cmd.command

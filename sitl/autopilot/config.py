@@ -89,6 +89,9 @@ class VehicleConfig:
     """Seed of the world's random streams (turbulence, sensor noise): same seed, same run."""
     controller: str = "hosmc"
     """Inner loop: 'hosmc' (the paper's) or 'pid' (the PX4-style baseline)."""
+    autopilot: str = "px4"
+    """The autopilot's face (``sitl.autopilot.flavours``): 'px4' or 'ardupilot'
+    (ArduCopter's heartbeat, modes, parameters and GUIDED); same plant and loops."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.system_id <= 254:
@@ -97,6 +100,8 @@ class VehicleConfig:
             raise ValueError("physics rate must be at least 50 Hz")
         if self.controller not in CONTROLLER_NAMES:
             raise ValueError(f"controller must be one of {sorted(CONTROLLER_NAMES)}")
+        if self.autopilot not in ("px4", "ardupilot"):
+            raise ValueError("autopilot must be 'px4' or 'ardupilot'")
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,6 +22,7 @@ from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, QuadParams, R, X, Y, Z
+from sitl.autopilot.flavours.face import AutopilotFace
 from sitl.autopilot.loops import Autopilot
 from sitl.autopilot.world_vehicle import VehicleWorld
 from sitl.plant.quadrotor import Quadrotor
@@ -112,6 +113,8 @@ class VehicleView(Protocol):
     @property
     def world(self) -> VehicleWorld: ...
     def prearm_failure(self) -> str | None: ...
+    @property
+    def face(self) -> AutopilotFace: ...
 
 
 class TelemetryBuilder:
@@ -199,7 +202,10 @@ class TelemetryBuilder:
         return M.MAV_LANDED_STATE_IN_AIR
 
     def heartbeat(self) -> MavlinkMessage:
-        """HEARTBEAT as PX4 encodes it (HEARTBEAT.hpp; contract §1.1)."""
+        """HEARTBEAT as PX4 encodes it (HEARTBEAT.hpp; contract §1.1), or the face's."""
+        own = self.v.face.heartbeat()
+        if own is not None:
+            return own
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.v.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
@@ -373,8 +379,9 @@ class TelemetryBuilder:
     def autopilot_version(self) -> MavlinkMessage:
         sysid = self.v.config.system_id
         uid = 0x51_4C_00_00_00_00_00_00 | sysid  # "QL" + sysid: stable per instance
+        capabilities, version = self.v.face.version() or (CAPABILITIES, FLIGHT_SW_VERSION)
         return M.MAVLink_autopilot_version_message(
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"quadlink"), [0] * 8, [0] * 8,
+            capabilities, version, 0, 0, 0, list(b"quadlink"), [0] * 8, [0] * 8,
             0, 0, uid)  # fmt: skip
 
 

@@ -64,6 +64,9 @@ class Navigator:
         self.offboard_thrust_fraction = 0.0
         self.offboard_kind = "attitude"
         self.offboard_ref_angles = (0.0, 0.0, 0.0)
+        self.offboard_climb_rate_m_s: float | None = None
+        """Attitude setpoints with a climb-rate demand instead of a thrust (ArduCopter's
+        GUIDED, ``flavours/ardupilot.py``), m/s up; None: the thrust is flown."""
         self._max_thrust_n = vehicle.config.quad.max_thrust_n  # a property: computed once
 
     # ==== setpoints ===============================================================
@@ -307,6 +310,14 @@ class Navigator:
             phi, theta = max(-limit, min(limit, phi)), max(-limit, min(limit, theta))
         self.offboard_ref_angles = (phi, theta, psi)
         rate_ff = (rates[0] or 0.0, rates[1] or 0.0, rates[2] or 0.0)
+        climb = self.offboard_climb_rate_m_s
+        if climb is not None:  # the z loop flies the climb rate
+            if v.landed and climb <= 0.0:
+                self.reset_hold(state)
+                return ap.idle()
+            self.z_ref.target_m = self.z_ref.z_m + climb * dt
+            self.z_ref.advance(abs(climb), abs(climb), dt)
+            return ap.track(state, phi, theta, psi, dt, z_ref=self.z_ref, rates_rad_s=rate_ff)
         thrust = self.offboard_thrust_fraction * self._max_thrust_n
         return ap.track(state, phi, theta, psi, dt, thrust_n=thrust, rates_rad_s=rate_ff)
 

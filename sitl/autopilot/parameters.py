@@ -131,10 +131,18 @@ class ParameterTable:
 
     # --- the PARAM protocol ------------------------------------------------------
 
+    # The wire encoding of integer values: PX4's bytewise here; a flavour that C-casts
+    # (ArduPilot) overrides these two.
+    def encode_wire(self, value: float, param_type: int) -> float:
+        return encode_param_value(value, param_type)
+
+    def decode_wire(self, wire: float, param_type: int) -> float:
+        return decode_param_value(wire, param_type)
+
     def value_message(self, index: int) -> mavlink2.MAVLink_param_value_message:
         spec = self._specs[index]
         return mavlink2.MAVLink_param_value_message(
-            spec.name.encode("ascii"), encode_param_value(self._values[index], spec.param_type),
+            spec.name.encode("ascii"), self.encode_wire(self._values[index], spec.param_type),
             spec.param_type, len(self._specs), index,
         )  # fmt: skip
 
@@ -165,7 +173,7 @@ class ParameterTable:
         else:
             spec = self.spec(name)
             if spec.param_type == INT32 and msg.param_type in _INT_TYPES:
-                value = decode_param_value(msg.param_value, msg.param_type)
+                value = self.decode_wire(msg.param_value, msg.param_type)
             elif spec.param_type == INT32 and msg.param_type == REAL32:
                 # A client that sent the number as a float (C-cast style): accept it.
                 value = float(msg.param_value)

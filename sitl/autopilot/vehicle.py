@@ -40,6 +40,7 @@ from quadlink.model import VX, VZ
 from sitl import world as worldlib
 from sitl.autopilot.commander import Commander
 from sitl.autopilot.commands import CommandHandler
+from sitl.autopilot.flavours import make_face
 from sitl.autopilot.config import (
     LANDED_MAX_VZ_M_S,
     STICK_TIMEOUT_S,
@@ -92,7 +93,11 @@ class Vehicle:
         """Streamed telemetry on its way out (the world's latency)."""
         self.autopilot = Autopilot(config.quad, config.gains, config.outer,
                                    controller=CONTROLLER_NAMES[config.controller])  # fmt: skip
-        self.params = ParameterTable(vehicle_parameter_specs(config))
+        self.face = make_face(self)
+        """What the vehicle shows itself as (PX4 or ArduCopter): data and small policies
+        over this one core (``sitl.autopilot.flavours``)."""
+        self.params = self.face.parameter_table() or ParameterTable(
+            vehicle_parameter_specs(config))
         self.params.observe(self._on_param_changed)
         self._outbox: list[Outgoing] = []
 
@@ -139,7 +144,9 @@ class Vehicle:
             "SET_POSITION_TARGET_LOCAL_NED": self._on_set_position_target_local_ned,
             "MANUAL_CONTROL": self._on_manual_control,
             "SETUP_SIGNING": self.signing.on_setup_signing,
+            **self.face.handlers(),
         }
+        self.face.start()
 
     # ==== what the telemetry and the clients read =================================
 
@@ -346,7 +353,12 @@ class Vehicle:
         self.emit(self.telemetry.heartbeat())
 
     def statustext(self, severity: int, text: str) -> None:
-        """STATUSTEXT to every link (50 chars; longer texts are cut, not chunked)."""
+        """STATUSTEXT to every link (50 chars; longer texts are cut, not chunked), in the
+        face's words (it may have none: then nothing is sent)."""
+        worded = self.face.reword(text)
+        if worded is None:
+            return
+        text = worded
         self.emit(M.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50]))
 
     # ==== incoming messages =======================================================
@@ -431,9 +443,11 @@ class Vehicle:
 
     def _receive_setpoint(self, kind: str, setpoint: AttitudeSetpoint | PositionSetpoint) -> None:
         """A valid setpoint: flown from this step on (a world's setpoint latency is on the
-        way from the controllers to the motors), proof of life, the lockstep grant."""
-        self.navigator.take_setpoint(kind, setpoint)
-        self.last_offboard_setpoint_s = self.now_s
+        way from the controllers to the motors), proof of life, the lockstep grant. The
+        face may take it its own way (ArduCopter's GUIDED)."""
+        if not self.face.take_setpoint(kind, setpoint):
+            self.navigator.take_setpoint(kind, setpoint)
+            self.last_offboard_setpoint_s = self.now_s
         if self.config.lockstep_period_s is not None:
             self._lockstep_request_s += self.config.lockstep_period_s
 
