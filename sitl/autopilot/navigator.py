@@ -53,6 +53,8 @@ class Navigator:
         self.hold_psi = float(state[PSI])
         self.rtl_phase = 0
         """0 climb to the return altitude, 1 fly home, 2 land (the telemetry shows it)."""
+        self._rtl_home_since_s: float | None = None
+        """When the return reached home (phase 1), for the face's loiter time."""
         self.takeoff_target_m = 0.0
         self.takeoff_rel_m: float | None = None
         self.home_ned_m = (0.0, 0.0, 0.0)
@@ -88,6 +90,7 @@ class Navigator:
                                         float(state[PSI]))  # fmt: skip
         if mode is modes.AUTO_RTL:
             self.rtl_phase = 0
+            self._rtl_home_since_s = None
 
     def start_takeoff(self, altitude_m: float | None) -> None:
         """Climb to ``altitude_m`` above home (None: MIS_TAKEOFF_ALT)."""
@@ -261,8 +264,13 @@ class Navigator:
             self.z_ref.advance(up, down, dt)
             phi, theta = self.hold_position_tilt(state, self.hold_psi, dt)
             if math.hypot(state[X] - home_xy[0], state[Y] - home_xy[1]) < RTL_HOME_RADIUS_M:
-                self.rtl_phase = 2
-                v.statustext(SEV_INFO, "RTL: landing at home")
+                # Hover above home for the face's loiter time first (PX4: none;
+                # ArduCopter: RTL_LOIT_TIME).
+                if self._rtl_home_since_s is None:
+                    self._rtl_home_since_s = v.now_s
+                if v.now_s - self._rtl_home_since_s >= v.face.rtl_loiter_s():
+                    self.rtl_phase = 2
+                    v.statustext(SEV_INFO, "RTL: landing at home")
         else:  # land
             if v.landed:
                 return ap.idle()

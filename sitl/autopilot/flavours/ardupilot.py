@@ -192,6 +192,10 @@ class ArduCopterFace(AutopilotFace):
     def version(self) -> tuple[int, int]:
         return CAPABILITIES, FLIGHT_SW_VERSION
 
+    def rtl_loiter_s(self) -> float:
+        """RTL_LOIT_TIME (ms): ArduCopter's RTL hovers above home before FinalDescent."""
+        return self.v.params["RTL_LOIT_TIME"] / 1000.0
+
     def reword(self, text: str) -> str | None:
         if text.startswith("Mode "):
             return None  # the core's "Mode X not available": the face words refusals

@@ -65,6 +65,10 @@ class AutopilotFace:
     def check_timers(self) -> None:
         """Once per physics step, after the commander's timers."""
 
+    def rtl_loiter_s(self) -> float:
+        """How long a return hovers above home before it lands (PX4: at once)."""
+        return 0.0
+
     def reword(self, text: str) -> str | None:
         """A core STATUSTEXT in the autopilot's words (None: the autopilot says nothing)."""
         return text
