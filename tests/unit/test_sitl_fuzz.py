@@ -75,14 +75,19 @@ def random_message(rng: random.Random, cls: type) -> M.MAVLink_message:  # noqa:
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 @pytest.mark.parametrize("lockstep", [False, True])
-def test_hostile_messages_never_break_the_vehicle(seed: int, lockstep: bool) -> None:
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_hostile_messages_never_break_the_vehicle(seed: int, lockstep: bool,
+                                                  autopilot: str) -> None:  # fmt: skip
     rng = random.Random(seed)
-    vehicle = Vehicle(VehicleConfig(lockstep_period_s=0.004 if lockstep else None))
+    vehicle = Vehicle(VehicleConfig(lockstep_period_s=0.004 if lockstep else None,
+                                    autopilot=autopilot))  # fmt: skip
     table_size = len(vehicle.params)
     client = MavlinkCodec(255, 190)
     vehicle_codec = MavlinkCodec(1, 1)
     by_name = {cls.msgname: cls for cls in M.mavlink_map.values()}
     handled = [by_name[name] for name in HANDLED]
+    if autopilot == "ardupilot":
+        handled.append(by_name["REQUEST_DATA_STREAM"])
     everything = list(by_name.values())
     sent = 0
     for i in range(1500):
