@@ -15,7 +15,7 @@ import sys
 from collections.abc import Iterator
 
 import pytest
-from sitl_harness import REPO, SitlProcess, start_sitl, wait_for
+from sitl_harness import REPO, SitlProcess, free_udp_port, start_sitl, wait_for
 from pymavlink import mavutil
 
 from studies.paper.paper import VARIANTS, run_variant
@@ -23,9 +23,9 @@ from studies.paper.paper import VARIANTS, run_variant
 LOCKSTEP_RATE_HZ = "250"  # the SITL's default 4 ms lockstep period
 
 
-def _run_offboard(port: int, *args: str, timeout_s: float = 240) -> dict:  # type: ignore[type-arg]
+def _run_offboard(url: str, *args: str, timeout_s: float = 240) -> dict:  # type: ignore[type-arg]
     proc = subprocess.run(
-        [sys.executable, "-m", "quadlink.cli", "offboard", "--url", f"tcp:127.0.0.1:{port}",
+        [sys.executable, "-m", "quadlink.cli", "offboard", "--url", url,
          *args, "--lockstep", "--rate", LOCKSTEP_RATE_HZ, "--json"],
         cwd=REPO, capture_output=True, text=True, timeout=timeout_s,
     )  # fmt: skip
@@ -34,10 +34,9 @@ def _run_offboard(port: int, *args: str, timeout_s: float = 240) -> dict:  # typ
 
 
 @pytest.fixture
-def copter(request: pytest.FixtureRequest) -> Iterator[SitlProcess]:
-    extra = list(getattr(request, "param", []))
+def copter() -> Iterator[SitlProcess]:
     sitl = start_sitl(["--autopilot", "ardupilot", "--tcp-port", "0", "--gcs", "none",
-                       "--bind", "127.0.0.1", "--lockstep", *extra])  # fmt: skip
+                       "--bind", "127.0.0.1", "--lockstep"])  # fmt: skip
     try:
         yield sitl
     finally:
@@ -59,17 +58,33 @@ def _observe(sitl: SitlProcess) -> tuple[str, float]:
 
 
 def test_offboard_hover_holds_within_5_cm_and_hands_back_in_loiter(copter) -> None:  # type: ignore[no-untyped-def]
-    flight = _run_offboard(copter.ports["serial0"], "--scenario", "hover", "--altitude",
-                           "2.5", "--duration", "42")  # fmt: skip
+    flight = _run_offboard(f"tcp:127.0.0.1:{copter.ports['serial0']}", "--scenario", "hover",
+                           "--altitude", "2.5", "--duration", "42")  # fmt: skip
     assert flight["altitude_error_last_30s_m"]["max"] < 0.05  # the stated band: +-5 cm
     assert flight["final"]["z_m"] == pytest.approx(2.5, abs=0.05)
     assert flight["handback"] == "LOITER"
     assert _observe(copter) == ("LOITER", 0.0)  # GUID_OPTIONS restored
 
 
-@pytest.mark.parametrize("copter", [["--initial", "paper"]], indirect=True)
-def test_the_paper_scenario_flies_an_ardupilot_flavour_as_it_flies_px4(copter) -> None:  # type: ignore[no-untyped-def]
-    flight = _run_offboard(copter.ports["serial0"], "--scenario", "paper")
+@pytest.fixture
+def paper_copter() -> Iterator[tuple[SitlProcess, int]]:
+    """From the paper's initial state, with the UDP link (ArduPilot SITL's 14550 role)
+    to a free port: (process, that port)."""
+    port = free_udp_port()
+    sitl = start_sitl(["--autopilot", "ardupilot", "--tcp-port", "0", "--bind", "127.0.0.1",
+                       "--lockstep", "--initial", "paper", "--gcs", f"127.0.0.1:{port}",
+                       "--gcs-local-port", "0"])  # fmt: skip
+    try:
+        yield sitl, port
+    finally:
+        sitl.stop()
+
+
+def test_the_paper_scenario_flies_an_ardupilot_flavour_as_it_flies_px4(paper_copter) -> None:  # type: ignore[no-untyped-def]
+    # Over UDP: 200 simulated seconds in lockstep take a fifth of the time they take over
+    # TCP (docs/sitl.md, Measured).
+    copter, port = paper_copter
+    flight = _run_offboard(f"udpin:127.0.0.1:{port}", "--scenario", "paper")
     in_process = run_variant(VARIANTS["paper-realizable"]).metrics
     # Same plant, same inner loop: the face changes nothing the paper's reading sees.
     assert flight["settle_2pct_s"]["z"] == pytest.approx(in_process["settle_2pct_s"]["z"], rel=0.02)
