@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from quadlink.io.tcp import TcpServerEndpoint, TcpServerSpec, open_tcp_server
 from quadlink.io.udp import (
     PACKED_DATAGRAM_BYTES,
     Address,
@@ -32,7 +33,6 @@ from quadlink.io.udp import (
     open_endpoint,
     pack_datagrams,
 )
-from quadlink.io.tcp import TcpServerEndpoint, TcpServerSpec, open_tcp_server
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
 from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey, SigningSession

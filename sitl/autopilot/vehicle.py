@@ -40,7 +40,6 @@ from quadlink.model import VX, VZ
 from sitl import world as worldlib
 from sitl.autopilot.commander import Commander
 from sitl.autopilot.commands import CommandHandler
-from sitl.autopilot.flavours import make_face
 from sitl.autopilot.config import (
     LANDED_MAX_VZ_M_S,
     STICK_TIMEOUT_S,
@@ -49,6 +48,7 @@ from sitl.autopilot.config import (
     SigningChange,
     VehicleConfig,
 )  # fmt: skip
+from sitl.autopilot.flavours import make_face
 from sitl.autopilot.loops import Autopilot
 from sitl.autopilot.messages import TelemetryBuilder
 from sitl.autopilot.navigator import Navigator

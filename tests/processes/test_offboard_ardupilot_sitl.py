@@ -15,8 +15,8 @@ import sys
 from collections.abc import Iterator
 
 import pytest
-from sitl_harness import REPO, SitlProcess, free_udp_port, start_sitl, wait_for
 from pymavlink import mavutil
+from sitl_harness import REPO, SitlProcess, free_udp_port, start_sitl, wait_for
 
 from studies.paper.paper import VARIANTS, run_variant
 
