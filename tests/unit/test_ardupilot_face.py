@@ -127,6 +127,20 @@ def test_request_data_stream_sets_the_rate_as_mavproxy_asks() -> None:
     assert c.take("GLOBAL_POSITION_INT") == []  # start_stop 0 stops it
 
 
+def test_a_data_stream_request_does_not_slow_a_message_a_client_set_the_interval_of() -> None:
+    """MAVProxy on one port, an offboard program on another: ArduPilot keeps each link's
+    SET_MESSAGE_INTERVAL (GCS_MAVLINK::set_message_interval is per link)."""
+    c = Copter()
+    assert c.cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 10_000) == 0
+    c.send(M.MAVLink_request_data_stream_message(1, 1, M.MAV_DATA_STREAM_ALL, 4, 1))
+    c.advance(0.5)
+    c.take("ATTITUDE")
+    c.take("GLOBAL_POSITION_INT")
+    c.advance(2.0)
+    assert len(c.take("ATTITUDE")) == pytest.approx(200, abs=2)  # still 100 Hz
+    assert len(c.take("GLOBAL_POSITION_INT")) == pytest.approx(8, abs=1)  # 4 Hz
+
+
 def test_arming_and_takeoff_follow_arducopter_rules() -> None:
     c = Copter()
     assert c.mode("LAND") == M.MAV_RESULT_ACCEPTED

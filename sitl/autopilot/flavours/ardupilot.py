@@ -150,6 +150,9 @@ class ArduCopterFace(AutopilotFace):
         self._velocity_at_s = -math.inf
         self._leveled = True
         """The last attitude target timed out and was replaced by level, climb 0."""
+        self._interval_hz: dict[int, float] = {}
+        """SET_MESSAGE_INTERVAL rates clients asked for: an SRn_ group change never
+        slows such a message below them (ArduPilot keeps them per link)."""
 
     # ==== set-up ==================================================================
 
@@ -259,6 +262,9 @@ class ArduCopterFace(AutopilotFace):
 
     def execute(self, cmd: Command) -> tuple[int, list[MavlinkMessage]] | None:
         c, p = cmd.command, cmd.params
+        if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._note_interval(int(_finite(p[0])), _finite(p[1]))
+            return None  # the core sets the rate
         if c == M.MAV_CMD_DO_SET_MODE:
             if not int(_finite(p[0])) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return M.MAV_RESULT_FAILED, []
@@ -391,6 +397,13 @@ class ArduCopterFace(AutopilotFace):
         for group in groups:
             v.params.set(stream_param(port, group), rate)
 
+    def _note_interval(self, msg_id: int, interval_us: float) -> None:
+        """A SET_MESSAGE_INTERVAL: > 0 a rate, -1 off, 0 back to the SRn_ rate."""
+        if interval_us > 0.0:
+            self._interval_hz[msg_id] = 1e6 / interval_us
+        else:
+            self._interval_hz.pop(msg_id, None)
+
     def _on_param_changed(self, name: str, value: float) -> None:
         if name.startswith("SR") and "_" in name:
             group = name.split("_", 1)[1]
@@ -403,7 +416,8 @@ class ArduCopterFace(AutopilotFace):
         v = self.v
         rate = max(v.params[stream_param(port, group)] for port in STREAM_PORTS)
         for msg_id in STREAM_GROUPS[group]:
-            v.streams.set_rate_hz(msg_id, rate, v.now_s)
+            v.streams.set_rate_hz(msg_id, max(rate, self._interval_hz.get(msg_id, 0.0)),
+                                  v.now_s)  # fmt: skip
 
 
 def _finite(value: float) -> float:
