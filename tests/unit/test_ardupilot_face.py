@@ -218,3 +218,37 @@ def test_gcs_failsafe_lands_after_fs_gcs_timeout() -> None:
     c.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
     c.airborne_in_guided()  # 8 s of silence from the GCS since its heartbeat
     assert c.shown_mode() == "LAND"  # FS_GCS_TIMEOUT (5 s) passed, armed: LAND
+
+
+def test_position_and_velocity_targets_in_guided() -> None:
+    """SET_POSITION_TARGET_LOCAL_NED in GUIDED: a position is flown to and held; a
+    velocity is flown until GUID_TIMEOUT, then the vehicle stops (contract §10)."""
+    c = Copter()
+    c.airborne_in_guided(3.0)
+    pos_only = 0b110111111000  # position x, y, z used; velocity, accel, yaw ignored
+    c.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, pos_only, 2.0, 0.0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    c.advance(12.0)
+    here = c.take("LOCAL_POSITION_NED")[-1]
+    assert (here.x, here.y, here.z) == pytest.approx((2.0, 0.0, -3.0), abs=0.1)
+    assert c.shown_mode() == "GUIDED"
+    vel_only = 0b110111000111  # velocity used
+    c.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, vel_only, 0, 0, 0, 0.0, 1.0, 0.0, 0, 0, 0, 0, 0))
+    c.advance(2.0)
+    assert c.take("LOCAL_POSITION_NED")[-1].vy == pytest.approx(1.0, abs=0.2)  # flying east
+    c.advance(GUID_TIMEOUT_S + 4.0)  # no new target: stopped and holding
+    assert abs(c.take("LOCAL_POSITION_NED")[-1].vy) < 0.05
+    assert c.shown_mode() == "GUIDED"
+
+
+def test_position_targets_are_ignored_in_guided_nogps() -> None:
+    c = Copter()
+    c.airborne_in_guided(3.0)
+    assert c.mode("GUIDED_NOGPS") == M.MAV_RESULT_ACCEPTED
+    c.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 5.0, 0.0, -3.0, 0, 0, 0, 0, 0, 0, 0,
+        0))  # fmt: skip
+    c.advance(5.0)
+    here = c.take("LOCAL_POSITION_NED")[-1]
+    assert abs(here.x) < 0.3 and here.z == pytest.approx(-3.0, abs=0.2)  # level, holding
