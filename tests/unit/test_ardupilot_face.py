@@ -216,8 +216,10 @@ def test_gcs_failsafe_lands_after_fs_gcs_timeout() -> None:
     c = Copter()
     c.set_param("FS_GCS_ENABLE", 5.0, M.MAV_PARAM_TYPE_INT32)  # 5: LAND
     c.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
+    c.texts()
     c.airborne_in_guided()  # 8 s of silence from the GCS since its heartbeat
     assert c.shown_mode() == "LAND"  # FS_GCS_TIMEOUT (5 s) passed, armed: LAND
+    assert c.texts() == ["GCS Failsafe"]  # ArduCopter/events.cpp's words, nothing of PX4's
 
 
 def test_position_and_velocity_targets_in_guided() -> None:

@@ -110,12 +110,17 @@ REWORDS: Mapping[str, str | None] = {
     "RTL: landing at home": None,
     "Arming denied: not in a valid mode": "Arm: Mode not armable",
     "Arming denied: vehicle not landed": "Arm: Vehicle not landed",
-    "Arming denied: failsafe active": "PreArm: Failsafe active",
+    # The one failsafe of this flavour is the GCS's (AP_Arming_Copter::gcs_failsafe_check).
+    "Arming denied: failsafe active": "PreArm: GCS failsafe on",
     "Arming denied: below ground": "PreArm: Below ground",
     "Disarming denied: not landed": "Disarm: Vehicle not landed",
+    # ArduCopter/events.cpp failsafe_gcs_on_event / failsafe_gcs_off_event.
     "Data link lost": "GCS Failsafe",
     "Data link regained": "GCS Failsafe Cleared",
 }
+#: Core texts that begin so are PX4's failsafe announcements: ArduCopter's mode change
+#: (shown by the heartbeat) is its announcement.
+SILENT_PREFIXES = ("Mode ", "Failsafe: ")
 
 
 def climb_rate_demand_m_s(thrust: float, speed_up_m_s: float, speed_down_m_s: float) -> float:
@@ -200,8 +205,8 @@ class ArduCopterFace(AutopilotFace):
         return self.v.params["RTL_LOIT_TIME"] / 1000.0
 
     def reword(self, text: str) -> str | None:
-        if text.startswith("Mode "):
-            return None  # the core's "Mode X not available": the face words refusals
+        if text.startswith(SILENT_PREFIXES):
+            return None  # "Mode X not available" (the face words refusals), PX4 failsafes
         return REWORDS.get(text, text)
 
     # ==== modes ===================================================================
