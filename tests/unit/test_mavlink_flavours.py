@@ -62,6 +62,15 @@ def test_do_set_mode_params_as_mavproxy_and_mavsdk_send_them() -> None:
     assert PX4.mode("AUTO.LOITER").set_mode_params() == (1.0, 4.0, 3.0)  # type: ignore[union-attr]
 
 
+def test_the_vehicle_reads_do_set_mode_back() -> None:
+    """MAVProxy's `mode LOITER` to ArduPilot is (1, 5); to PX4 Hold (1, 4, 3); without
+    CUSTOM_MODE_ENABLED there is no custom mode to read (both autopilots ignore it)."""
+    assert AP.mode_from_set_mode(1, 5).name == "LOITER"  # type: ignore[union-attr]
+    assert PX4.mode_from_set_mode(1, 4, 3).name == "AUTO.LOITER"  # type: ignore[union-attr]
+    assert PX4.mode_from_set_mode(129, 6, math.nan).name == "OFFBOARD"  # type: ignore[union-attr]
+    assert AP.mode_from_set_mode(0, 5) is None and AP.mode_from_set_mode(1, 12) is None
+
+
 def test_roles_per_flavour() -> None:
     assert (PX4.offboard_mode.name, PX4.hold_mode.name, PX4.land_mode.name,
             PX4.return_mode.name) == ("OFFBOARD", "AUTO.LOITER", "AUTO.LAND", "AUTO.RTL")
@@ -96,3 +105,16 @@ def test_parameter_encodings() -> None:
     with pytest.raises(ValueError):
         AP.encode_param(300, M.MAV_PARAM_TYPE_INT8)
     assert PX4.param_encoding_capability == 16 and AP.param_encoding_capability == 131072
+
+
+def test_arducopter_heartbeat_base_mode() -> None:
+    """STABILIZE(16) | MANUAL_INPUT(64) | CUSTOM_MODE(1) always, GUIDED(8) where the
+    position is held, ARMED(128) (ArduCopter GCS_MAVLINK_Copter::base_mode)."""
+    from quadlink.mavlink.ardupilot_modes import CopterMode, heartbeat_base_mode
+
+    assert heartbeat_base_mode(CopterMode.STABILIZE, armed=False) == 16 | 64 | 1
+    assert heartbeat_base_mode(CopterMode.LOITER, armed=True) == 16 | 64 | 1 | 8 | 128
+    assert heartbeat_base_mode(CopterMode.GUIDED_NOGPS, armed=True) == 16 | 64 | 1 | 128
+    # and pymavlink reads the mode back from it as MAVProxy shows it
+    assert mavutil.mode_string_v10(M.MAVLink_heartbeat_message(
+        2, 3, heartbeat_base_mode(CopterMode.LOITER, armed=False), 5, 3, 3)) == "LOITER"
