@@ -126,11 +126,12 @@ class Vehicle:
         self.counters: dict[str, int] = {"ignored_target": 0, "bad_setpoint": 0}
 
         # The rooms.
-        self.missions = VehicleMissions(system_id=config.system_id,
+        rules, execution = self.face.mission_rules()
+        self.missions = VehicleMissions(rules, execution, system_id=config.system_id,
                                         component_id=config.component_id,
                                         origin=(config.home_lat_deg, config.home_lon_deg,
                                                 config.home_alt_m))  # fmt: skip
-        """The mission: its protocol server and its executor (PX4 rules)."""
+        """The mission: its protocol server and its executor (the face's rules)."""
         self.navigator = Navigator(self)
         self.commander = Commander(self)
         self.commands = CommandHandler(self)

@@ -105,6 +105,9 @@ def test_parameters_are_arducopter_names_c_cast() -> None:
     assert c.set_param("FS_GCS_ENABLE", 5.0, M.MAV_PARAM_TYPE_INT32) == 5.0
     assert c.param("GUID_TIMEOUT") == pytest.approx(GUID_TIMEOUT_S)
     assert c.param("RTL_ALT") == 1500.0  # ArduCopter's default, cm
+    # A parameter changes what the vehicle flies: WPNAV_SPEED (cm/s) is the speed limit.
+    c.set_param("WPNAV_SPEED", 150.0, M.MAV_PARAM_TYPE_REAL32)
+    assert c.vehicle.autopilot.outer.max_speed_xy_m_s == pytest.approx(1.5)
     c.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
                                           M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
     caps = c.take("AUTOPILOT_VERSION")[-1].capabilities

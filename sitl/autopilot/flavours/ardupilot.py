@@ -26,9 +26,11 @@ from quadlink.mavlink.ardupilot_modes import (
     GUID_OPTIONS_THRUST_AS_THRUST,
     GUIDED_MODES,
     CopterMode,
+    heartbeat_base_mode,
     mode_from_number,
 )  # fmt: skip
 from quadlink.mavlink.codec import MavlinkMessage
+from quadlink.mavlink.flavours import Flavour
 from quadlink.model import PSI
 from sitl.autopilot.config import FORCE_MAGIC, SEV_CRITICAL, SEV_WARNING, SUPPORTED_MODES, M
 from sitl.autopilot.flavours.ardupilot_params import (
@@ -41,6 +43,8 @@ from sitl.autopilot.flavours.ardupilot_params import (
     stream_param,
 )  # fmt: skip
 from sitl.autopilot.flavours.face import AutopilotFace
+from sitl.autopilot.mission_executor import ARDUCOPTER_EXECUTION, ExecutionRules
+from sitl.autopilot.missions import ARDUCOPTER_RULES, MissionRules
 from sitl.autopilot.setpoints import AttitudeSetpoint, PositionSetpoint
 
 if TYPE_CHECKING:
@@ -64,6 +68,8 @@ BEHAVIOURS: Mapping[CopterMode, modes.Px4Mode] = {
 COVERS: Mapping[CopterMode, frozenset[modes.Px4Mode]] = {
     C.GUIDED: frozenset({modes.AUTO_LOITER, modes.AUTO_TAKEOFF, modes.OFFBOARD}),
     C.GUIDED_NOGPS: frozenset({modes.OFFBOARD}),
+    # A finished mission hovers (or has landed) and ArduCopter still shows AUTO.
+    C.AUTO: frozenset({modes.AUTO_LOITER, modes.AUTO_LAND}),
 }
 #: The ArduCopter mode a behaviour the core entered by itself (a failsafe, a command
 #: of the core's) shows as.
@@ -76,10 +82,6 @@ SHOWN_AS: Mapping[modes.Px4Mode, CopterMode] = {
 #: Modes whose ``allows_arming`` is false (ArduCopter mode.h: RTL, LAND, BRAKE; AUTO
 #: unless AUTO_OPTIONS allows it, which it does not by default).
 NOT_ARMABLE = frozenset({C.RTL, C.LAND, C.BRAKE, C.AUTO})
-#: Modes in which ArduCopter's position controller runs: base_mode GUIDED_ENABLED
-#: (GCS_MAVLINK_Copter::base_mode, ``pos_control->is_active_xy()``).
-POSITION_CONTROLLED = frozenset({C.LOITER, C.POSHOLD, C.BRAKE, C.GUIDED, C.RTL, C.LAND,
-                                 C.AUTO})  # fmt: skip
 #: ArduCopter boots in STABILIZE (FLTMODE/INITIAL_MODE default).
 BOOT_MODE = C.STABILIZE
 
@@ -161,6 +163,11 @@ class ArduCopterFace(AutopilotFace):
 
     # ==== set-up ==================================================================
 
+    def mission_rules(self) -> tuple[MissionRules, ExecutionRules]:
+        """ArduCopter's mission rules (home at 0, no inserted takeoff, disarm at the end
+        on the ground; docs/missions.md), switched on with the flavour."""
+        return ARDUCOPTER_RULES, ARDUCOPTER_EXECUTION
+
     def parameter_table(self) -> ArduPilotParameters:
         table = ArduPilotParameters(ardupilot_parameter_specs(self.v.config))
         table.observe(self._on_param_changed)
@@ -182,12 +189,7 @@ class ArduCopterFace(AutopilotFace):
         """HEARTBEAT as GCS_MAVLINK_Copter::base_mode encodes it: stabilise and manual
         input always, guided while the position controller runs, armed, custom mode."""
         v = self.v
-        base = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-                | M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)  # fmt: skip
-        if self.copter_mode in POSITION_CONTROLLED:
-            base |= M.MAV_MODE_FLAG_GUIDED_ENABLED
-        if v.armed:
-            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        base = heartbeat_base_mode(self.copter_mode, armed=v.armed)
         if not v.armed:
             status = M.MAV_STATE_STANDBY
         elif v.failsafe:
@@ -219,11 +221,28 @@ class ArduCopterFace(AutopilotFace):
             v.statustext(SEV_WARNING, "No such mode" if mode is None
                          else f"Mode change to {mode.name} failed: not emulated")  # fmt: skip
             return M.MAV_RESULT_FAILED
-        if mode is C.AUTO and BEHAVIOURS[mode] not in SUPPORTED_MODES:
-            # The hook for missions: AUTO flies once the core supports AUTO.MISSION.
+        if mode is C.AUTO:
+            return self._enter_auto()
+        self.enter(mode)
+        return M.MAV_RESULT_ACCEPTED
+
+    def _enter_auto(self) -> int:
+        """AUTO: the core's mission behaviour, with its checks (a mission, a flyable
+        first item); starts flying at once when armed (ModeAuto::init)."""
+        v = self.v
+        if BEHAVIOURS[C.AUTO] not in SUPPORTED_MODES:
             v.statustext(SEV_WARNING, "Mode change to AUTO failed: init failed")
             return M.MAV_RESULT_FAILED
-        self.enter(mode)
+        previous = self.copter_mode
+        self.copter_mode = C.AUTO
+        self._choosing = True
+        try:
+            result = v.commander.request_mode(modes.AUTO_MISSION)
+        finally:
+            self._choosing = False
+        if result != M.MAV_RESULT_ACCEPTED:
+            self.copter_mode = previous
+            return M.MAV_RESULT_FAILED
         return M.MAV_RESULT_ACCEPTED
 
     def enter(self, mode: CopterMode) -> None:
@@ -267,13 +286,22 @@ class ArduCopterFace(AutopilotFace):
 
     def execute(self, cmd: Command) -> tuple[int, list[MavlinkMessage]] | None:
         c, p = cmd.command, cmd.params
+        if c == M.MAV_CMD_MISSION_START:
+            # ArduCopter: AUTO and the mission from its current item; a first/last item
+            # (p1, p2) it does not take, and it does not arm (GCS_Mavlink.cpp).
+            if _finite(p[0]) != 0.0 or _finite(p[1]) != 0.0:
+                return M.MAV_RESULT_DENIED, []
+            return self.request_mode(C.AUTO), []
         if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             self._note_interval(int(_finite(p[0])), _finite(p[1]))
             return None  # the core sets the rate
         if c == M.MAV_CMD_DO_SET_MODE:
-            if not int(_finite(p[0])) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            wanted = Flavour.ARDUPILOT.mode_from_set_mode(p[0], p[1])
+            if wanted is None:  # no custom-mode flag, NaN, or a number ArduCopter lacks
+                v = self.v
+                v.statustext(SEV_WARNING, "No such mode")
                 return M.MAV_RESULT_FAILED, []
-            return self.request_mode(int(_finite(p[1]))), []
+            return self.request_mode(wanted.custom_mode), []
         if c == M.MAV_CMD_COMPONENT_ARM_DISARM and _finite(p[0]) >= 0.5:
             return self._arm(force=abs(_finite(p[1]) - FORCE_MAGIC[1]) < 0.5), []
         if c == M.MAV_CMD_NAV_TAKEOFF:

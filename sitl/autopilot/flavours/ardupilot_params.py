@@ -64,6 +64,9 @@ ALIASES: Mapping[str, Alias] = {
     "COM_DISARM_PRFLT": Alias("DISARM_DELAY", float),
     "MPC_THR_HOVER": Alias("MOT_THST_HOVER", float),
     "MAV_SYS_ID": Alias("SYSID_THISMAV", float),
+    # The mission executor's defaults (docs/missions.md, "switching the rules on").
+    "NAV_ACC_RAD": Alias("WPNAV_RADIUS", _scale(0.01)),
+    "MPC_XY_CRUISE": Alias("WPNAV_SPEED", _scale(0.01)),
 }
 
 #: Core settings ArduCopter has no parameter for, at the value that makes the core fly
@@ -134,6 +137,8 @@ def ardupilot_parameter_specs(config: VehicleConfig) -> list[ParamSpec]:
                   "and hold altitude", minimum=0.1, maximum=5.0, unit="s"),
         ParamSpec("WPNAV_SPEED", outer.max_speed_xy_m_s * 100.0, "Horizontal speed limit",
                   minimum=20.0, maximum=2000.0, unit="cm/s"),
+        ParamSpec("WPNAV_RADIUS", 200.0, "Mission waypoint acceptance radius (ArduCopter "
+                  "default)", minimum=5.0, maximum=1000.0, unit="cm"),
         ParamSpec("WPNAV_SPEED_UP", outer.climb_speed_m_s * 100.0,
                   "Climb speed (takeoff, GUIDED climb-rate demand 1.0)", minimum=10.0,
                   maximum=500.0, unit="cm/s"),
@@ -182,7 +187,9 @@ class ArduPilotParameters(ParameterTable):
 
     def __init__(self, specs: Iterable[ParamSpec]) -> None:
         super().__init__(specs)
-        self._public_to_core = {alias.public: core for core, alias in ALIASES.items()}
+        self._public_to_core: dict[str, list[str]] = {}
+        for core, alias in ALIASES.items():
+            self._public_to_core.setdefault(alias.public, []).append(core)
 
     def __getitem__(self, name: str) -> float:
         alias = ALIASES.get(name)
@@ -195,10 +202,10 @@ class ArduPilotParameters(ParameterTable):
 
     def observe(self, callback: Callable[[str, float], None]) -> None:
         def translated(name: str, value: float) -> None:
-            core = self._public_to_core.get(name)
-            if core is None:
+            cores = self._public_to_core.get(name)
+            if cores is None:
                 callback(name, value)
-            else:
+            for core in cores or ():
                 callback(core, ALIASES[core].to_core(value))
 
         super().observe(translated)

@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING
 
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage
+from sitl.autopilot.mission_executor import PX4_EXECUTION, ExecutionRules
+from sitl.autopilot.missions import PX4_RULES, MissionRules
 from sitl.autopilot.parameters import ParameterTable
 
 if TYPE_CHECKING:
@@ -32,6 +34,10 @@ class AutopilotFace:
 
     def start(self) -> None:
         """Once the core is built (its streams, its rooms)."""
+
+    def mission_rules(self) -> tuple[MissionRules, ExecutionRules]:
+        """How the mission protocol and its flight behave (docs/missions.md)."""
+        return PX4_RULES, PX4_EXECUTION
 
     def handlers(self) -> dict[str, Callable[[MavlinkMessage, str], None]]:
         """Extra message handlers (merged over the core's)."""
