@@ -54,6 +54,8 @@ class Navigator:
         self.hold_psi = float(state[PSI])
         self.rtl_phase = 0
         """0 climb to the return altitude, 1 fly home, 2 land (the telemetry shows it)."""
+        self._rtl_home_since_s: float | None = None
+        """When the return reached home (phase 1), for the face's loiter time."""
         self.takeoff_target_m = 0.0
         self.takeoff_rel_m: float | None = None
         self.home_ned_m = (0.0, 0.0, 0.0)
@@ -65,6 +67,9 @@ class Navigator:
         self.offboard_thrust_fraction = 0.0
         self.offboard_kind = "attitude"
         self.offboard_ref_angles = (0.0, 0.0, 0.0)
+        self.offboard_climb_rate_m_s: float | None = None
+        """Attitude setpoints with a climb-rate demand instead of a thrust (ArduCopter's
+        GUIDED, ``flavours/ardupilot.py``), m/s up; None: the thrust is flown."""
         self._max_thrust_n = vehicle.config.quad.max_thrust_n  # a property: computed once
         self.mission_kind = ""
         """The kind of the mission target flown last step (``mission_executor`` kinds)."""
@@ -88,6 +93,7 @@ class Navigator:
                                         float(state[PSI]))  # fmt: skip
         if mode is modes.AUTO_RTL:
             self.rtl_phase = 0
+            self._rtl_home_since_s = None
 
     def start_takeoff(self, altitude_m: float | None) -> None:
         """Climb to ``altitude_m`` above home (None: MIS_TAKEOFF_ALT)."""
@@ -276,8 +282,13 @@ class Navigator:
             self.z_ref.advance(up, down, dt)
             phi, theta = self.hold_position_tilt(state, self.hold_psi, dt)
             if math.hypot(state[X] - home_xy[0], state[Y] - home_xy[1]) < RTL_HOME_RADIUS_M:
-                self.rtl_phase = 2
-                v.statustext(SEV_INFO, "RTL: landing at home")
+                # Hover above home for the face's loiter time first (PX4: none;
+                # ArduCopter: RTL_LOIT_TIME).
+                if self._rtl_home_since_s is None:
+                    self._rtl_home_since_s = v.now_s
+                if v.now_s - self._rtl_home_since_s >= v.face.rtl_loiter_s():
+                    self.rtl_phase = 2
+                    v.statustext(SEV_INFO, "RTL: landing at home")
         else:  # land
             if v.landed:
                 return ap.idle()
@@ -362,6 +373,14 @@ class Navigator:
             phi, theta = max(-limit, min(limit, phi)), max(-limit, min(limit, theta))
         self.offboard_ref_angles = (phi, theta, psi)
         rate_ff = (rates[0] or 0.0, rates[1] or 0.0, rates[2] or 0.0)
+        climb = self.offboard_climb_rate_m_s
+        if climb is not None:  # the z loop flies the climb rate
+            if v.landed and climb <= 0.0:
+                self.reset_hold(state)
+                return ap.idle()
+            self.z_ref.target_m = self.z_ref.z_m + climb * dt
+            self.z_ref.advance(abs(climb), abs(climb), dt)
+            return ap.track(state, phi, theta, psi, dt, z_ref=self.z_ref, rates_rad_s=rate_ff)
         thrust = self.offboard_thrust_fraction * self._max_thrust_n
         return ap.track(state, phi, theta, psi, dt, thrust_n=thrust, rates_rad_s=rate_ff)
 
