@@ -166,7 +166,22 @@ def build_parser() -> argparse.ArgumentParser:
              "PX4-style PID cascade",
     )  # fmt: skip
     add_signing_arguments(p)
+    add_fleet_arguments(p)
     return p
+
+
+def add_fleet_arguments(p: argparse.ArgumentParser) -> None:
+    """``--count N`` and its layout (sitl/fleet.py; docs/sitl.md, Fleet)."""
+    fleet = p.add_argument_group("fleet: N vehicles in one process (docs/sitl.md, Fleet)")
+    fleet.add_argument(
+        "--count", type=int, default=None, metavar="N",
+        help="run N vehicles (1..1000), PX4's multi-vehicle ports: vehicle i's GCS link "
+             "from 18570+i to 14550, its API link from 14580+i to 14540+i (14549 from i=10)",
+    )  # fmt: skip
+    fleet.add_argument("--sysid-base", type=int, default=1, metavar="ID",
+                       help="system id of the first vehicle (default 1; then +1 each)")
+    fleet.add_argument("--spacing", type=float, default=5.0, metavar="M",
+                       help="spawn grid spacing, metres; homes shifted to match (default 5)")
 
 
 def world_from_args(world_text: str, wind_text: str | None):  # noqa: ANN201 - World
@@ -363,9 +378,21 @@ async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int
     return 0
 
 
+def _serve_fleet_or_one(argv: Sequence[str]):  # noqa: ANN202 - a coroutine giving the status
+    """``--count N``: the fleet (sitl/fleet.py); otherwise the one vehicle."""
+    count = build_parser().parse_args(list(argv)).count
+    if count is None:
+        return _serve(*parse_args(argv))
+    from sitl import fleet
+
+    layout = fleet.check_fleet_args(build_parser().parse_args(list(argv)))
+    vehicle_config, specs, runner_config, params, _ = parse_args(argv)
+    return fleet.serve_fleet(layout, vehicle_config, specs, runner_config, params)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    return run_main("quadlink sitl", lambda: _serve(*parse_args(args)), interrupted=0)
+    return run_main("quadlink sitl", lambda: _serve_fleet_or_one(args), interrupted=0)
 
 
 if __name__ == "__main__":

@@ -254,6 +254,12 @@ class Runner:
 
     # --- time ---
 
+    def start_clock(self, wall0_s: float) -> None:
+        """Simulated time starts now, at wall time ``wall0_s``: for a driver that runs its
+        own loop (sitl/fleet.py: many vehicles on one clock) instead of ``run()``."""
+        self._wall0 = wall0_s
+        self._sim0 = self.vehicle.now_s
+
     def _sim_target(self) -> float:
         return self._sim0 + (self._clock() - self._wall0) * self.config.speedup
 

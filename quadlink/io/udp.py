@@ -92,6 +92,8 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         """The bound (non-blocking) socket, for ``receive_waiting``."""
         self._transport: asyncio.DatagramTransport | None = None
         self.peers: list[Address] = []
+        self.datagrams_sent = 0
+        """Datagrams handed to the kernel (each destination counts), for a sender's stats."""
         self.send_errors = 0
         """ICMP errors (nobody listening at a remote yet) and full socket buffers: normal
         for a vehicle that talks first, so counted and otherwise ignored."""
@@ -148,6 +150,7 @@ class UdpEndpoint(asyncio.DatagramProtocol):
         for addr in self.destinations():
             try:
                 transport.sendto(data, addr)
+                self.datagrams_sent += 1
             except OSError:
                 self.send_errors += 1
 

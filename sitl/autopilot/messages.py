@@ -54,6 +54,16 @@ CAPABILITIES = (
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 
 
+def offset_lat_lon_deg(lat0_deg: float, lon0_deg: float, north_m: float,
+                       east_m: float) -> tuple[float, float]:  # fmt: skip
+    """The point ``north_m``/``east_m`` from (lat0, lon0), flat earth on the WGS-84
+    equatorial radius: the telemetry's positions around home, and a fleet's homes around
+    the first one (sitl/fleet.py), by the one formula."""
+    lat = lat0_deg + math.degrees(north_m / EARTH_RADIUS_M)
+    lon = lon0_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
+    return lat, lon
+
+
 #: NAMED_VALUE_FLOAT names of the HOSMC sliding variables, channel order z, phi, theta,
 #: psi (10 characters at most: the field is char[10]).
 SLIDING_VARIABLE_NAMES = (b"S_Z", b"S_PHI", b"S_THE", b"S_PSI")
@@ -180,11 +190,8 @@ class TelemetryBuilder:
         return float(s[VX]), float(-s[VY]), float(-s[VZ])
 
     def _latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
-        lat0 = self.v.config.home_lat_deg
-        lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
-        lon = self.v.config.home_lon_deg + math.degrees(
-            east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))
-        )
+        config = self.v.config
+        lat, lon = offset_lat_lon_deg(config.home_lat_deg, config.home_lon_deg, north_m, east_m)
         return int(round(lat * 1e7)), int(round(lon * 1e7))
 
     @property
