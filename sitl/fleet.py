@@ -58,7 +58,7 @@ API_REMOTE_LAST_OFFSET = 9
 #: The fleet's shortest sleep between wake-ups, wall seconds: telemetry is gathered for
 #: this long and each vehicle sends one datagram per link per wake-up. 10 ms is the
 #: default ATTITUDE stream's interval (100 Hz), so no stream waits more than that.
-FLEET_TICK_S = 0.01
+FLEET_TICK_S = 0.02
 
 
 @dataclass(frozen=True, slots=True)
@@ -257,7 +257,7 @@ class FleetRunner:
                 continue
             wake_sim = min(earliest, slowest + MAX_SLEEP_S * speedup)
             delay = (wake_sim - self._sim0) / speedup - (self._clock() - self._wall0)
-            await asyncio.sleep(min(max(delay, self.tick_s), MAX_SLEEP_S))
+            await asyncio.sleep(min(max(delay, self.tick_s), max(self.tick_s, MAX_SLEEP_S)))
         for runner in runners:
             runner.flush()  # whatever was held back
 

@@ -22,6 +22,8 @@ from typing import Any
 #: MAVLink 2 header after the marker: len, incompat, compat, seq, sysid, compid, msgid (24 bit).
 _HEADER = struct.Struct("<BBBBBBHB")
 _CRC = struct.Struct("<H")
+#: CRC_EXTRA as the one byte the CRC runs over last, by value.
+_EXTRA_BYTES = tuple(bytes((value,)) for value in range(256))
 
 Values = Callable[[Any], tuple[Any, ...]]
 
@@ -88,13 +90,13 @@ class FramePacker:
     def _wrap(self, plan: _Plan, msg: Any, mav: Any, payload: bytes) -> bytes:
         _, _, crc_extra, msg_id = plan
         seq, src, comp = mav.seq, mav.srcSystem, mav.srcComponent
-        body = _HEADER.pack(len(payload), 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16)
-        body += payload
-        mcrf4xx = self._dialect.mcrf4xx
-        crc = mcrf4xx(bytes((crc_extra,)), mcrf4xx(body))
+        length = len(payload)
+        body = _HEADER.pack(length, 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16) + payload
+        # One CRC pass over the header, the payload and CRC_EXTRA (the CRC runs on).
+        crc = self._dialect.mcrf4xx(body + _EXTRA_BYTES[crc_extra])
         frame = b"\xfd" + body + _CRC.pack(crc)
         msg._payload = payload
-        msg._header = self._dialect.MAVLink_header(msg_id, 0, 0, len(payload), seq, src, comp)
+        msg._header = self._dialect.MAVLink_header(msg_id, 0, 0, length, seq, src, comp)
         msg._msgbuf = frame
         msg._crc = crc
         return frame

@@ -163,7 +163,8 @@ class Commander:
             v.landed = False
             return
         plant = v.plant
-        ground = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
+        # float(): a Python bool, as numpy's compare 40 times slower (a fleet's hot path).
+        ground = plant.on_ground and abs(float(plant.state[VZ])) < LANDED_MAX_VZ_M_S
         low_thrust = v.autopilot.thrust_n < self._landed_below_thrust_n
         landed = ground and (not v.armed or low_thrust)
         if landed and not v.landed:

@@ -267,15 +267,23 @@ class Vehicle:
         elif world_on:
             return 1  # disarmed in a world: one ``_world_step`` at a time
         elif not self.held:
-            resting = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
+            resting = plant.on_ground and abs(float(plant.state[VZ])) < LANDED_MAX_VZ_M_S
             if self.landed != resting:
                 return 1  # the land detector changes its mind this step
         dt = self.dt_s
         count = self.step_count
         earliest = min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
         earliest -= DUE_TOLERANCE_S
-        n = 1
-        while (count + n) * dt < earliest and (count + n) * dt + 0.5 * dt <= t_s:
+        # The first n >= 1 where the step would pass a deadline or ``t_s``: guessed by
+        # division, then settled on the very comparisons a step-by-step count makes
+        # (they are monotone in n), so the count is the same, without a loop per step.
+        half = 0.5 * dt
+        bound = min(earliest, t_s - half)
+        n = max(1, int(bound / dt) - count) if bound < math.inf else 1
+        while n > 1 and not ((count + n - 1) * dt < earliest
+                             and (count + n - 1) * dt + half <= t_s):  # fmt: skip
+            n -= 1
+        while (count + n) * dt < earliest and (count + n) * dt + half <= t_s:
             n += 1
         return n
 
