@@ -56,9 +56,12 @@ MAX_SYSID = 254
 #: PX4 px4-rc.mavlink: instances from 10 on send their API link to 14540 + 9.
 API_REMOTE_LAST_OFFSET = 9
 #: The fleet's shortest sleep between wake-ups, wall seconds: telemetry is gathered for
-#: this long and each vehicle sends one datagram per link per wake-up. 10 ms is the
-#: default ATTITUDE stream's interval (100 Hz), so no stream waits more than that.
+#: this long and each vehicle sends one datagram per link per wake-up (50 Hz, a typical
+#: radio's packet rate). Two ATTITUDE messages (100 Hz) travel together; their stamps
+#: still say when each was built. Half the sends of a 10 ms tick (docs/benchmarks.md).
 FLEET_TICK_S = 0.02
+#: A wake-up runs at most this many ticks of simulated time (then the event loop turns).
+CATCH_UP_TICKS = 5
 
 
 @dataclass(frozen=True, slots=True)
@@ -235,7 +238,10 @@ class FleetRunner:
             runner.flush()
         speedup = self.config.speedup
         free_running = math.isinf(speedup)
-        batch = MAX_BATCH_SIM_S * (1.0 if free_running else max(1.0, speedup))
+        # Most simulated time one wake-up runs: a few ticks' worth, so a slow wake-up
+        # (a busy machine, a big fleet) catches up on the next instead of falling behind.
+        batch = max(MAX_BATCH_SIM_S, CATCH_UP_TICKS * self.tick_s) * (
+            1.0 if free_running else max(1.0, speedup))
         duration = self.config.duration_s
         runners = self.runners
         while not self._stop.is_set():

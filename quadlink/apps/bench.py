@@ -430,7 +430,15 @@ SECTIONS: dict[str, Callable[[bool, int], dict[str, Figure]]] = {
     "bridge": lambda quick, _repeats: bench_bridge(quick),
     "robustness": lambda quick, _repeats: _bench_robustness(quick),
     "sitl_users": lambda quick, _repeats: bench_sitl_as_users_run_it(quick),
+    "fleet": lambda quick, _repeats: _bench_fleet(quick),
 }
+
+
+def _bench_fleet(quick: bool) -> dict[str, Figure]:
+    """``--count 100`` at real time (quadlink/apps/fleet_bench.py; docs/benchmarks.md)."""
+    from quadlink.apps.fleet_bench import bench_fleet
+
+    return bench_fleet(quick)
 
 
 def bench_sitl_as_users_run_it(quick: bool) -> dict[str, Figure]:

@@ -37,7 +37,7 @@ from quadlink.bridge.keys import (
     mavlink2,
 )
 from quadlink.bridge.vehicles import VehicleTracker
-from quadlink.mavlink.codec import MavlinkCodec
+from quadlink.mavlink.codec import MavlinkCodec, mavlink2
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint
 from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing_key
 from quadlink.mavlink.tlog import TlogWriter
@@ -49,6 +49,8 @@ Address = tuple[str, int]
 _UDP_MAX = 65535
 #: Receive buffer asked for: about 4000 small datagrams on Linux.
 _RCVBUF = 4 * 1024 * 1024
+#: Peers a ``udpin`` link keeps: a whole ``quadlink sitl --count 1000`` fleet.
+MAX_UDP_PEERS = 1024
 
 
 class BridgeError(Exception):
@@ -113,14 +115,24 @@ class UdpLink:
     """A blocking UDP socket speaking to one or more MAVLink peers.
 
     ``udpin``: bound where a GCS listens; learns its peers from what arrives (up to
-    ``max_peers``, oldest forgotten) and sends every outgoing frame to all of them, so one
-    bridge serves several vehicles (each ignores frames targeted at another).
+    ``max_peers``, oldest forgotten), so one bridge serves a whole fleet. A frame for one
+    system (a nonzero ``target_system``) goes to the address that system's frames come
+    from; broadcasts, and frames for a system not heard yet, go to every peer (each
+    vehicle ignores frames targeted at another).
     ``udpout``: sends to a fixed address first, and answers whoever replies.
     """
 
-    def __init__(self, endpoint: Endpoint, max_peers: int = 16) -> None:
+    def __init__(self, endpoint: Endpoint, max_peers: int = MAX_UDP_PEERS) -> None:
         self.endpoint = endpoint
         self._max_peers = max_peers
+        self._by_sysid: dict[int, Address] = {}
+        """Where each system's frames last came from (written by ``read``'s thread)."""
+        self._last_addr: Address | None = None
+        self._router = mavlink2.MAVLink(None)
+        """Reads the target of outgoing frames (``send``'s thread only; verifies nothing)."""
+        self._router.robust_parsing = True
+        self.routed = 0
+        """Frames sent to their target system's address alone."""
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             # Room for a telemetry burst while Zenoh is busy (the kernel caps it at rmem_max).
@@ -154,10 +166,14 @@ class UdpLink:
         data = self.recv(timeout_s)
         if data is None:
             return None
-        if self._codec.signing is None:
-            return [data], self._codec.decode(data)
         dropped = self._codec.counters.dropped
         messages = self._codec.decode(data)
+        addr = self._last_addr
+        if addr is not None:
+            for msg in messages:
+                self._by_sysid[msg.get_srcSystem()] = addr
+        if self._codec.signing is None:
+            return [data], messages
         verified = messages and self._codec.counters.dropped == dropped
         return ([data] if verified else []), messages
 
@@ -174,15 +190,32 @@ class UdpLink:
             return None
         except OSError:
             return None  # e.g. ICMP port unreachable surfacing on Linux
+        self._last_addr = addr
         if addr not in self._peers:
             learned = tuple(p for p in self._peers if p not in self._fixed)
             learned = (learned + (addr,))[-self._max_peers :]
             self._peers = self._fixed + learned  # one assignment: the other thread sees a tuple
         return data
 
+    def _destinations(self, data: bytes) -> tuple[Address, ...]:
+        """The target system's address if every frame in ``data`` targets one system
+        heard from; else every peer."""
+        try:
+            messages = self._router.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - an unparsable frame still goes out, to everyone
+            messages = []
+        targets = {getattr(m, "target_system", 0) for m in messages if m.get_type() != "BAD_DATA"}
+        if len(targets) == 1:
+            addr = self._by_sysid.get(targets.pop())  # 0 (broadcast) is never a source
+            if addr is not None:
+                self.routed += 1
+                return (addr,)
+        return self._peers
+
     def send(self, data: bytes) -> int:
-        """Send to every known peer; the number of peers it went to (0: none known yet)."""
-        peers = self._peers
+        """Send to the target's peer or every known peer (``_destinations``); the number
+        of peers it went to (0: none known yet)."""
+        peers = self._destinations(data) if len(self._peers) > 1 else self._peers
         for addr in peers:
             try:
                 self._sock.sendto(data, addr)

@@ -65,7 +65,8 @@ class FleetGcs:
         self.addresses: dict[int, tuple[str, int]] = {}
         self.latest: dict[tuple[int, str], object] = {}
         self.sim_ms: dict[int, int] = defaultdict(int)
-        self.log: list[tuple[int, object]] = []
+        self.log: dict[str, list[tuple[int, object]]] = defaultdict(list)
+        """Every message by type, in arrival order (scanned from a mark, never whole)."""
 
     def pump(self, timeout_s: float = 0.2) -> None:
         self.sock.settimeout(timeout_s)
@@ -79,7 +80,7 @@ class FleetGcs:
             sysid = msg.get_srcSystem()
             self.addresses[sysid] = addr
             self.latest[(sysid, msg.get_type())] = msg
-            self.log.append((sysid, msg))
+            self.log[msg.get_type()].append((sysid, msg))
             stamp = getattr(msg, "time_boot_ms", None)
             if stamp is not None:
                 self.sim_ms[sysid] = max(self.sim_ms[sysid], stamp)
@@ -104,8 +105,11 @@ class FleetGcs:
                    and min(self.sim_ms.values()) > sim_s * 1000.0, 60,
                    f"every vehicle past t = {sim_s:.1f} s")  # fmt: skip
 
-    def messages(self, kind: str, since: int = 0) -> Iterator[tuple[int, object]]:
-        return ((s, m) for s, m in self.log[since:] if m.get_type() == kind)  # type: ignore[attr-defined]
+    def mark(self, kind: str) -> int:
+        return len(self.log[kind])
+
+    def messages(self, kind: str, since: int = 0) -> list[tuple[int, object]]:
+        return self.log[kind][since:]
 
     def armed(self, sysid: int) -> bool:
         hb = self.latest[(sysid, "HEARTBEAT")]
@@ -162,7 +166,7 @@ def test_a_command_to_vehicle_7_acts_on_vehicle_7_only(fleet) -> None:  # noqa: 
     gcs.until(lambda: all((s, "HEARTBEAT") in gcs.latest for s in range(1, COUNT + 1)),
               30, "every heartbeat")  # fmt: skip
     assert not any(gcs.armed(s) for s in range(1, COUNT + 1))
-    mark = len(gcs.log)
+    mark = gcs.mark("COMMAND_ACK")
     gcs.broadcast(M.MAVLink_command_long_message(7, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                                                  1, 0, 0, 0, 0, 0, 0))  # fmt: skip
     gcs.until(lambda: any(m.command == M.MAV_CMD_COMPONENT_ARM_DISARM  # type: ignore[attr-defined]
@@ -179,7 +183,7 @@ def test_a_command_to_vehicle_7_acts_on_vehicle_7_only(fleet) -> None:  # noqa: 
 
 
 def _read_param(gcs: FleetGcs, sysid: int, name: bytes) -> float:
-    mark = len(gcs.log)
+    mark = gcs.mark("PARAM_VALUE")
     gcs.broadcast(M.MAVLink_param_request_read_message(sysid, 1, name, -1))
     gcs.until(lambda: any(s == sysid for s, _ in gcs.messages("PARAM_VALUE", mark)), 20,
               f"PARAM_VALUE from {sysid}")  # fmt: skip
@@ -194,7 +198,7 @@ def test_parameters_are_per_vehicle(fleet) -> None:  # noqa: ANN001
     before = {s: _read_param(gcs, s, name) for s in (4, 5, 6)}
     assert before[4] == before[5] == before[6]
     new = before[5] + 0.25
-    mark = len(gcs.log)
+    mark = gcs.mark("PARAM_VALUE")
     gcs.broadcast(M.MAVLink_param_set_message(5, 1, name, new, M.MAV_PARAM_TYPE_REAL32))
     gcs.until(lambda: any(s == 5 for s, _ in gcs.messages("PARAM_VALUE", mark)), 20, "echo")
     assert {s for s, _ in gcs.messages("PARAM_VALUE", mark)} == {5}
@@ -215,10 +219,13 @@ def test_an_offboard_flight_of_vehicle_3_while_the_rest_hold(fleet) -> None:  # 
         preexec_fn=die_with_parent)  # fmt: skip
     try:
         highest: dict[int, float] = defaultdict(float)
+        cursor = gcs.mark("GLOBAL_POSITION_INT")
 
         def track() -> bool:
-            for s, m in gcs.messages("GLOBAL_POSITION_INT", max(0, len(gcs.log) - 200)):
+            nonlocal cursor
+            for s, m in gcs.messages("GLOBAL_POSITION_INT", cursor):
                 highest[s] = max(highest[s], m.relative_alt / 1000.0)  # type: ignore[attr-defined]
+            cursor = gcs.mark("GLOBAL_POSITION_INT")
             return proc.poll() is not None
 
         gcs.until(track, 120, "the offboard program's end")
