@@ -144,6 +144,8 @@ def _main(argv: Sequence[str] | None) -> int:
             conn.close()
             print(f"quadlink offboard: cannot write {args.tlog}: {exc.strerror}", file=sys.stderr)
             return 2
+    if args.url.startswith("udpout:"):
+        _say_hello(conn)
     program = OffboardProgram(conn, config)
     status = 0
     try:
@@ -166,3 +168,13 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"{scenario.name}: {summary['setpoints']} setpoints in {summary['wall_s']:.1f} s; "
               f"settle 2% {settle}; handed back in {summary['handback']}")  # fmt: skip
     return status
+
+
+def _say_hello(conn) -> None:  # noqa: ANN001 - a MavConnection
+    """One HEARTBEAT first on a ``udpout:`` link: a vehicle's link answers whoever talks
+    to it (PX4's, a fleet vehicle's own port past instance 9, docs/sitl.md Fleet), and
+    a program that only listens would never be heard; MAVSDK says hello the same way."""
+    from quadlink.mavlink.dialect import mavlink2
+
+    conn.mav.heartbeat_send(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+                            mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE)

@@ -287,3 +287,40 @@ def test_mavsdk_on_vehicle_2s_api_port_sees_only_vehicle_2(fleet) -> None:  # no
     first = gcs.latest[(1, "HOME_POSITION")].longitude / 1e7  # type: ignore[attr-defined]
     assert home_lon == pytest.approx(own, abs=1e-7)
     assert abs(home_lon - first) > 1e-5
+
+
+def test_two_offboard_programs_fly_two_vehicles_at_once(fleet) -> None:  # noqa: ANN001
+    """Vehicle 5 over its API remote (instance 4: its own port of the block), vehicle 12
+    over its own local port (instance 11 shares the 14549-like port with the rest, so
+    the program talks first: ``udpout``)."""
+    sitl, gcs, api = fleet
+    port5 = api[4].getsockname()[1]
+    api[4].close()
+    urls = {5: f"udpin:127.0.0.1:{port5}", 12: f"udpout:127.0.0.1:{sitl.ports['api.12']}"}
+    procs = {sysid: subprocess.Popen(
+        [sys.executable, "-m", "quadlink.cli", "offboard", "--url", url, "--sysid", str(sysid),
+         "--scenario", "hover", "--altitude", "2", "--duration", "4", "--timeout", "30"],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=die_with_parent) for sysid, url in urls.items()}  # fmt: skip
+    try:
+        highest: dict[int, float] = defaultdict(float)
+        cursor = gcs.mark("GLOBAL_POSITION_INT")
+
+        def track() -> bool:
+            nonlocal cursor
+            for s, m in gcs.messages("GLOBAL_POSITION_INT", cursor):
+                highest[s] = max(highest[s], m.relative_alt / 1000.0)  # type: ignore[attr-defined]
+            cursor = gcs.mark("GLOBAL_POSITION_INT")
+            return all(p.poll() is not None for p in procs.values())
+
+        gcs.until(track, 150, "both offboard programs' end")
+        for sysid, proc in procs.items():
+            _, err = proc.communicate()
+            assert proc.returncode == 0, (sysid, err)
+            assert highest[sysid] > 1.5, sysid
+        assert all(highest[s] < 0.05 for s in range(1, COUNT + 1) if s not in (3, 5, 12))
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
