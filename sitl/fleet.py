@@ -315,7 +315,9 @@ def build_fleet(
         for name, value in params:
             outcome = vehicle.params.set(name, value, force=True)
             if outcome != SetOutcome.OK:
-                raise ValueError(f"--param {name}={value:g}: {outcome.name.lower()}")
+                reasons = {SetOutcome.DOES_NOT_EXIST: "no such parameter",
+                           SetOutcome.OUT_OF_RANGE: "value out of range"}  # fmt: skip
+                raise ValueError(f"--param {name}={value:g}: {reasons.get(outcome, 'refused')}")
         if i == 0:
             vehicle.warm_up()  # the kernels are shared: compile/load them once
         vehicle.advance_to(vehicle.dt_s)

@@ -37,7 +37,7 @@ from quadlink.bridge.keys import (
     mavlink2,
 )
 from quadlink.bridge.vehicles import VehicleTracker
-from quadlink.mavlink.codec import MavlinkCodec, mavlink2
+from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint
 from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing_key
 from quadlink.mavlink.tlog import TlogWriter

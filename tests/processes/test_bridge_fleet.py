@@ -14,11 +14,11 @@ import time
 
 import pytest
 import zenoh
+from sitl_harness import start_sitl
 from test_bridge_process import Samples, start_bridge
 
 from quadlink.links import open_connection
 from quadlink.mavlink.codec import mavlink2 as M
-from sitl_harness import start_sitl
 
 pytestmark = pytest.mark.timeout(180)
 
