@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import math
 import resource
 import signal
@@ -263,7 +264,10 @@ class FleetRunner:
                 continue
             wake_sim = min(earliest, slowest + MAX_SLEEP_S * speedup)
             delay = (wake_sim - self._sim0) / speedup - (self._clock() - self._wall0)
-            await asyncio.sleep(min(max(delay, self.tick_s), max(self.tick_s, MAX_SLEEP_S)))
+            if delay <= 0.0:
+                await asyncio.sleep(0)  # behind: no tick to wait for, only the loop's turn
+            else:
+                await asyncio.sleep(min(max(delay, self.tick_s), max(self.tick_s, MAX_SLEEP_S)))
         for runner in runners:
             runner.flush()  # whatever was held back
 
@@ -347,6 +351,11 @@ async def serve_fleet(
         print(f"quadlink sitl: error: {exc}", file=sys.stderr)
         return 2
     _raise_file_limit(layout.count * len(specs))
+    # The fleet's long-lived objects (vehicles, tables, codecs) out of the cyclic GC's
+    # sight: a full collection would otherwise walk all of them, ever more often as the
+    # telemetry allocates, a cost that grows with N times the message rate.
+    gc.collect()
+    gc.freeze()
     try:
         await fleet.open()
     except OSError as exc:

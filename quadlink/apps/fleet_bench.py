@@ -40,7 +40,7 @@ ATTITUDE_ID = 30
 #: Streams fast enough to judge on a few wall seconds (one message more or less at
 #: the window's edges is under 3 % of their count).
 JUDGED_MIN_RATE_HZ = 10.0
-SETTLE_S = 1.0
+SETTLE_S = 2.0
 #: API remotes the fleet uses: 14540 + i up to i = 9 (sitl/fleet.py).
 API_PORTS = 10
 
@@ -91,17 +91,17 @@ def _rss_mb(pid: int) -> float:
     return int(match.group(1)) / 1024.0 if match else float("nan")
 
 
-def _count_frames(data: bytes, counts: Counter[tuple[int, int]],
+def _count_frames(data: bytes, vehicle: int, counts: Counter[tuple[int, int]],
                   stamps: dict[int, int]) -> None:  # fmt: skip
-    """Count the MAVLink 2 frames of one datagram by (sysid, msgid); note ATTITUDE stamps."""
+    """Count the MAVLink 2 frames of one datagram by (vehicle, msgid); note ATTITUDE
+    stamps. A vehicle is its GCS link's source port: past 254 vehicles ids repeat."""
     i, end = 0, len(data)
     while i + HEADER_BYTES <= end and data[i] == STX2:
         length = data[i + 1]
-        sysid = data[i + 5]
         msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
-        counts[(sysid, msgid)] += 1
+        counts[(vehicle, msgid)] += 1
         if msgid == ATTITUDE_ID and length >= 4:
-            stamps[sysid] = struct.unpack_from("<I", data, i + HEADER_BYTES)[0]
+            stamps[vehicle] = struct.unpack_from("<I", data, i + HEADER_BYTES)[0]
         i += HEADER_BYTES + length + CRC_BYTES + (SIGNATURE_BYTES if data[i + 2] & 1 else 0)
 
 
@@ -152,12 +152,12 @@ def measure_fleet(count: int, wall_s: float = 5.0, extra_args: Sequence[str] = (
             for s in readable:
                 while True:
                     try:
-                        data = s.recv(65536)
+                        data, addr = s.recvfrom(65536)
                     except BlockingIOError:
                         break
                     datagrams += 1
                     if s is gcs:
-                        _count_frames(data, counts, stamps)
+                        _count_frames(data, addr[1], counts, stamps)
         wall = time.monotonic() - t_start
         cpu = _cpu_s(proc.pid) - (cpu0 or 0.0)
         rss = _rss_mb(proc.pid)
@@ -178,7 +178,7 @@ def measure_fleet(count: int, wall_s: float = 5.0, extra_args: Sequence[str] = (
     per_vehicle = Counter[int]()
     for (sysid, _), n in counts.items():
         per_vehicle[sysid] += n
-    expected_ids = min(count, 254)
+    expected_ids = count
     vehicle_fractions = [per_vehicle[s] / nominal for s in sysids] + [0.0] * (
         expected_ids - len(sysids))
     assert stamps0 is not None

@@ -15,6 +15,7 @@ path. tests/unit/test_codec_fastpack.py compares every message the SITL sends.
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Callable
 from typing import Any
@@ -28,10 +29,12 @@ _EXTRA_BYTES = tuple(bytes((value,)) for value in range(256))
 Values = Callable[[Any], tuple[Any, ...]]
 
 
+@functools.cache
 def _values_function(cls: type[Any]) -> Values:
     """``lambda m: (m.a, m.b[0], m.b[1], m._c_raw, ...)``: the fields of ``cls`` in wire
     order as its generated ``pack`` passes them (numeric arrays element by element, char
-    arrays as their raw bytes)."""
+    arrays as their raw bytes). A pure function of the generated class, compiled once
+    per process: a fleet's 2000 codecs would otherwise compile it 2000 times."""
     terms = []
     for name, kind, length in zip(cls.ordered_fieldnames, _ordered_types(cls),
                                   cls.array_lengths, strict=True):  # fmt: skip
