@@ -106,7 +106,7 @@ class FramePacker:
 
     def _first(self, msg: Any, mav: Any) -> bytes | None:
         """Pack ``msg`` both ways; keep the plan only if the frames are equal."""
-        cls = type(msg)
+        cls: Any = type(msg)  # Any: a generated class, hashable as every class is
         try:
             plan = (_values_function(cls), cls.unpacker, cls.crc_extra, cls.id)
         except Exception:  # noqa: BLE001 - an unusual generated class: pymavlink's path

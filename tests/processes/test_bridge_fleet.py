@@ -39,7 +39,8 @@ def _peer(*endpoints: str) -> zenoh.Session:
 def _fleet_for(bridge, sysid_base: int):  # noqa: ANN001, ANN202
     return start_sitl(["--count", "3", "--sysid-base", str(sysid_base),
                        "--gcs", f"127.0.0.1:{bridge.udp_port}", "--gcs-local-port", "0",
-                       "--api", "none", "--bind", "127.0.0.1"], timeout_s=120)  # fmt: skip
+                       "--api", "none", "--bind", "127.0.0.1", "--param", "QL_SR_ATTQ=0",
+                       "--param", "QL_SR_IMU=0"], timeout_s=120)  # fmt: skip
 
 
 def test_two_fleets_through_two_bridges_seen_by_one_gcs() -> None:

@@ -31,6 +31,11 @@ COUNT = 20
 API_BLOCK = 10  # PX4: instances 0..9 send to 14540 + i, the rest to 14540 + 9
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius (as a flat-earth GCS map uses it)
 SPACING_M = 7.0
+#: Lighter streams (about 160 messages a simulated second instead of 372), so that the
+#: fleet and this test's parser keep up beside a busy core; the default rates at scale
+#: are the bench's business (quadlink/apps/fleet_bench.py).
+LIGHT_TELEMETRY = ("--param", "QL_SR_ATT=20", "--param", "QL_SR_ATTQ=0", "--param",
+                   "QL_SR_IMU=0", "--param", "QL_SR_GPOS=20")  # fmt: skip
 
 
 def bind_block(n: int) -> list[socket.socket]:
@@ -126,7 +131,8 @@ def fleet() -> Iterator[tuple[SitlProcess, FleetGcs, list[socket.socket]]]:
     sitl = start_sitl(["--count", str(COUNT), "--spacing", str(SPACING_M),
                        "--gcs", f"127.0.0.1:{gcs.port}", "--gcs-local-port", "0",
                        "--api", f"127.0.0.1:{api[0].getsockname()[1]}",
-                       "--api-local-port", "0", "--param", "COM_DISARM_PRFLT=0"],
+                       "--api-local-port", "0", "--param", "COM_DISARM_PRFLT=0",
+                       *LIGHT_TELEMETRY],
                       timeout_s=180)  # fmt: skip
     try:
         gcs.until(lambda: len(gcs.addresses) == COUNT, 60, "all 20 vehicles heard")
