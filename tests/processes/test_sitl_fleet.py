@@ -124,7 +124,7 @@ class FleetGcs:
         self.sock.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def fleet() -> Iterator[tuple[SitlProcess, FleetGcs, list[socket.socket]]]:
     gcs = FleetGcs()
     api = bind_block(API_BLOCK)
@@ -144,7 +144,7 @@ def fleet() -> Iterator[tuple[SitlProcess, FleetGcs, list[socket.socket]]]:
             s.close()
 
 
-def test_ready_line_lists_px4_ports_and_the_homes_lie_on_the_grid(fleet) -> None:  # noqa: ANN001
+def ready_line_lists_px4_ports_and_the_homes_lie_on_the_grid(fleet) -> None:  # noqa: ANN001
     sitl, gcs, api = fleet
     api_base = api[0].getsockname()[1]
     for i in range(COUNT):
@@ -167,7 +167,7 @@ def test_ready_line_lists_px4_ports_and_the_homes_lie_on_the_grid(fleet) -> None
         assert east == pytest.approx(column * SPACING_M, abs=0.02)
 
 
-def test_a_command_to_vehicle_7_acts_on_vehicle_7_only(fleet) -> None:  # noqa: ANN001
+def a_command_to_vehicle_7_acts_on_vehicle_7_only(fleet) -> None:  # noqa: ANN001
     _, gcs, _ = fleet
     gcs.until(lambda: all((s, "HEARTBEAT") in gcs.latest for s in range(1, COUNT + 1)),
               30, "every heartbeat")  # fmt: skip
@@ -198,7 +198,7 @@ def _read_param(gcs: FleetGcs, sysid: int, name: bytes) -> float:
     return float(values[0].param_value)  # type: ignore[attr-defined]
 
 
-def test_parameters_are_per_vehicle(fleet) -> None:  # noqa: ANN001
+def parameters_are_per_vehicle(fleet) -> None:  # noqa: ANN001
     _, gcs, _ = fleet
     name = b"MPC_XY_P"
     before = {s: _read_param(gcs, s, name) for s in (4, 5, 6)}
@@ -213,7 +213,7 @@ def test_parameters_are_per_vehicle(fleet) -> None:  # noqa: ANN001
     assert _read_param(gcs, 6, name) == before[6]
 
 
-def test_an_offboard_flight_of_vehicle_3_while_the_rest_hold(fleet) -> None:  # noqa: ANN001
+def an_offboard_flight_of_vehicle_3_while_the_rest_hold(fleet) -> None:  # noqa: ANN001
     _, gcs, api = fleet
     port = api[2].getsockname()[1]  # vehicle 3 (instance 2) sends its API link here
     api[2].close()
@@ -247,7 +247,7 @@ def test_an_offboard_flight_of_vehicle_3_while_the_rest_hold(fleet) -> None:  # 
             proc.communicate()
 
 
-def test_mavsdk_on_vehicle_2s_api_port_sees_only_vehicle_2(fleet) -> None:  # noqa: ANN001
+def mavsdk_on_vehicle_2s_api_port_sees_only_vehicle_2(fleet) -> None:  # noqa: ANN001
     from interop_peers import require
 
     require("mavsdk.asyncio", "pip install 'mavsdk>=4.1' (the test extra has it)")
@@ -295,7 +295,7 @@ def test_mavsdk_on_vehicle_2s_api_port_sees_only_vehicle_2(fleet) -> None:  # no
     assert abs(home_lon - first) > 1e-5
 
 
-def test_two_offboard_programs_fly_two_vehicles_at_once(fleet) -> None:  # noqa: ANN001
+def two_offboard_programs_fly_two_vehicles_at_once(fleet) -> None:  # noqa: ANN001
     """Vehicle 5 over its API remote (instance 4: its own port of the block), vehicle 12
     over its own local port (instance 11 shares the 14549-like port with the rest, so
     the program talks first: ``udpout``)."""
@@ -330,3 +330,15 @@ def test_two_offboard_programs_fly_two_vehicles_at_once(fleet) -> None:  # noqa:
             if proc.poll() is None:
                 proc.kill()
                 proc.communicate()
+
+
+def test_a_fleet_of_20_vehicles_in_one_process(fleet) -> None:  # noqa: ANN001
+    """One test over one fleet, the phases in order (each below says what it checks):
+    one function, so a parallel run (``pytest -n``) never starts a second fleet of 20
+    beside this one on a 2-core machine. Vehicle 3 stays in Hold after its flight."""
+    ready_line_lists_px4_ports_and_the_homes_lie_on_the_grid(fleet)
+    a_command_to_vehicle_7_acts_on_vehicle_7_only(fleet)
+    parameters_are_per_vehicle(fleet)
+    an_offboard_flight_of_vehicle_3_while_the_rest_hold(fleet)
+    mavsdk_on_vehicle_2s_api_port_sees_only_vehicle_2(fleet)
+    two_offboard_programs_fly_two_vehicles_at_once(fleet)
