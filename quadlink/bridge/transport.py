@@ -532,6 +532,8 @@ class Bridge:
             f"{c.raw_down} raw + {c.json_down} JSON down, {c.bad_json} bad JSON, "
             f"{self._inbound.dropped} inbound dropped, {c.no_peer} with no vehicle to send to, "
             f"{self._link.undecodable} undecodable, {c.key_frames_dropped} SETUP_SIGNING dropped"
+            + (f", {self._link.routed} routed to their target only"
+               if isinstance(self._link, UdpLink) else "")
             + ("" if self._signing is None else
                f", signing {self._signing.key.fingerprint}: "
                f"{self._signing.counters.rejected} refused")

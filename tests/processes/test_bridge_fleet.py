@@ -10,6 +10,7 @@ bridge does not know 12 and hands it to its own vehicles, which ignore it).
 from __future__ import annotations
 
 import json
+import re
 import time
 
 import pytest
@@ -97,6 +98,14 @@ def test_two_fleets_through_two_bridges_seen_by_one_gcs() -> None:
         assert set(armed) == ALL
         bits = lambda s: json.loads(s.payload.to_bytes())["message"]["base_mode"]["bits"]  # noqa: E731
         hb12.wait(lambda s: bits(s) & M.MAV_MODE_FLAG_SAFETY_ARMED, 10, "12 armed on its key")
+        # The bridge that knows 12 sent the command to 12's address only; the other knew
+        # no 12 and gave it to each of its vehicles (which ignored it).
+        link.close()
+        link = None
+        routed = [re.search(r"(\d+) routed to their target only", b.stop()[1]) for b in bridges]
+        assert routed[0] is not None and routed[1] is not None
+        assert int(routed[1].group(1)) >= 1
+        assert int(routed[0].group(1)) == 0
     finally:
         if link is not None:
             link.close()
