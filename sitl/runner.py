@@ -21,7 +21,7 @@ import asyncio
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from quadlink.io.tcp import TcpServerEndpoint, TcpServerSpec, open_tcp_server
@@ -139,7 +139,7 @@ class Runner:
     def __init__(
         self,
         vehicle: Vehicle,
-        specs: list[UdpEndpointSpec | TcpServerSpec],
+        specs: Sequence[UdpEndpointSpec | TcpServerSpec],
         config: RunnerConfig,
         clock: Callable[[], float] = time.monotonic,
         tlog: TlogWriter | None = None,
@@ -265,6 +265,12 @@ class Runner:
             self._set_signing(key, change.initial_timestamp)
 
     # --- time ---
+
+    def start_clock(self, wall0_s: float) -> None:
+        """Simulated time starts now, at wall time ``wall0_s``: for a driver that runs its
+        own loop (sitl/fleet.py: many vehicles on one clock) instead of ``run()``."""
+        self._wall0 = wall0_s
+        self._sim0 = self.vehicle.now_s
 
     def _sim_target(self) -> float:
         return self._sim0 + (self._clock() - self._wall0) * self.config.speedup

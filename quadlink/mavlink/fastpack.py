@@ -15,6 +15,7 @@ path. tests/unit/test_codec_fastpack.py compares every message the SITL sends.
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Callable
 from typing import Any
@@ -22,14 +23,18 @@ from typing import Any
 #: MAVLink 2 header after the marker: len, incompat, compat, seq, sysid, compid, msgid (24 bit).
 _HEADER = struct.Struct("<BBBBBBHB")
 _CRC = struct.Struct("<H")
+#: CRC_EXTRA as the one byte the CRC runs over last, by value.
+_EXTRA_BYTES = tuple(bytes((value,)) for value in range(256))
 
 Values = Callable[[Any], tuple[Any, ...]]
 
 
+@functools.cache
 def _values_function(cls: type[Any]) -> Values:
     """``lambda m: (m.a, m.b[0], m.b[1], m._c_raw, ...)``: the fields of ``cls`` in wire
     order as its generated ``pack`` passes them (numeric arrays element by element, char
-    arrays as their raw bytes)."""
+    arrays as their raw bytes). A pure function of the generated class, compiled once
+    per process: a fleet's 2000 codecs would otherwise compile it 2000 times."""
     terms = []
     for name, kind, length in zip(cls.ordered_fieldnames, _ordered_types(cls),
                                   cls.array_lengths, strict=True):  # fmt: skip
@@ -88,20 +93,20 @@ class FramePacker:
     def _wrap(self, plan: _Plan, msg: Any, mav: Any, payload: bytes) -> bytes:
         _, _, crc_extra, msg_id = plan
         seq, src, comp = mav.seq, mav.srcSystem, mav.srcComponent
-        body = _HEADER.pack(len(payload), 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16)
-        body += payload
-        mcrf4xx = self._dialect.mcrf4xx
-        crc = mcrf4xx(bytes((crc_extra,)), mcrf4xx(body))
+        length = len(payload)
+        body = _HEADER.pack(length, 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16) + payload
+        # One CRC pass over the header, the payload and CRC_EXTRA (the CRC runs on).
+        crc = self._dialect.mcrf4xx(body + _EXTRA_BYTES[crc_extra])
         frame = b"\xfd" + body + _CRC.pack(crc)
         msg._payload = payload
-        msg._header = self._dialect.MAVLink_header(msg_id, 0, 0, len(payload), seq, src, comp)
+        msg._header = self._dialect.MAVLink_header(msg_id, 0, 0, length, seq, src, comp)
         msg._msgbuf = frame
         msg._crc = crc
         return frame
 
     def _first(self, msg: Any, mav: Any) -> bytes | None:
         """Pack ``msg`` both ways; keep the plan only if the frames are equal."""
-        cls = type(msg)
+        cls: Any = type(msg)  # Any: a generated class, hashable as every class is
         try:
             plan = (_values_function(cls), cls.unpacker, cls.crc_extra, cls.id)
         except Exception:  # noqa: BLE001 - an unusual generated class: pymavlink's path
