@@ -25,6 +25,11 @@ from quadlink.cliutil import (
 )
 from quadlink.io.tcp import TcpServerSpec
 from quadlink.io.udp import UdpEndpointSpec, parse_host_port
+from quadlink.mavlink.endpoints import (
+    ARDUPILOT_INSTANCE_STRIDE,
+    ARDUPILOT_SERIAL_OFFSETS,
+    ARDUPILOT_TCP_PORT,
+)  # fmt: skip
 from quadlink.mavlink.tlog import TlogWriter
 from quadlink.model import PAPER_INITIAL_STATE
 from sitl.plant.quadrotor import ModelOptions
@@ -35,11 +40,6 @@ GCS_REMOTE_PORT = 14550
 GCS_LOCAL_PORT = 18570
 API_REMOTE_PORT = 14540
 API_LOCAL_PORT = 14580
-#: ArduPilot SITL's TCP ports (sim_vehicle.py / SITL_cmdline.cpp): SERIAL0 on 5760,
-#: SERIAL1 on 5762, SERIAL2 on 5763, each plus 10 per --instance.
-ARDUPILOT_TCP_PORT = 5760
-ARDUPILOT_SERIAL_OFFSETS = (0, 2, 3)
-ARDUPILOT_INSTANCE_STRIDE = 10
 #: Default homes: PX4 SITL's Zurich; ArduPilot SITL's CMAC (Canberra, locations.txt).
 DEFAULT_HOMES = {"px4": "47.397742,8.545594,488.0", "ardupilot": "-35.363261,149.165230,584.0"}
 

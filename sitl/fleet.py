@@ -44,7 +44,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 from quadlink.geo import ned_to_latlon_deg
+from quadlink.io.tcp import TcpServerSpec
 from quadlink.io.udp import UdpEndpoint, UdpEndpointSpec
+from quadlink.mavlink.endpoints import ARDUPILOT_INSTANCE_STRIDE
 from sitl.autopilot.config import VehicleConfig
 from sitl.autopilot.vehicle import Vehicle
 from sitl.runner import BEHIND_WARN_S, MAX_BATCH_SIM_S, MAX_SLEEP_S, Runner, RunnerConfig
@@ -112,12 +114,18 @@ def vehicle_configs(base: VehicleConfig, layout: FleetLayout) -> list[VehicleCon
     return configs
 
 
-def vehicle_specs(base: Sequence[UdpEndpointSpec], index: int) -> list[UdpEndpointSpec]:
+def vehicle_specs(base: Sequence[UdpEndpointSpec | TcpServerSpec], index: int
+                  ) -> list[UdpEndpointSpec | TcpServerSpec]:  # fmt: skip
     """Vehicle ``index``'s links from the single vehicle's (instance 0's) specs, numbered
     as PX4 numbers its instances: fixed local ports + index (0 stays 0: any), the API
-    remote + index up to 9, every other remote shared (the GCS, ``--out``)."""
-    specs = []
+    remote + index up to 9, every other remote shared (the GCS, ``--out``); the ArduPilot
+    flavour's TCP servers as ArduPilot SITL numbers its instances, + 10 per vehicle."""
+    specs: list[UdpEndpointSpec | TcpServerSpec] = []
     for spec in base:
+        if isinstance(spec, TcpServerSpec):
+            tcp_port = spec.bind_port + ARDUPILOT_INSTANCE_STRIDE * index if spec.bind_port else 0
+            specs.append(replace(spec, bind_port=tcp_port))
+            continue
         port = spec.bind_port + index if spec.bind_port else 0
         remote = spec.remote
         if spec.name == "api" and remote is not None:
@@ -304,7 +312,7 @@ def _raise_file_limit(sockets: int) -> None:
 def build_fleet(
     layout: FleetLayout,
     vehicle_config: VehicleConfig,
-    specs: Sequence[UdpEndpointSpec],
+    specs: Sequence[UdpEndpointSpec | TcpServerSpec],
     runner_config: RunnerConfig,
     params: Sequence[tuple[str, float]] = (),
     warn: Callable[[str], None] = lambda line: None,
@@ -333,7 +341,7 @@ def build_fleet(
 async def serve_fleet(
     layout: FleetLayout,
     vehicle_config: VehicleConfig,
-    specs: Sequence[UdpEndpointSpec],
+    specs: Sequence[UdpEndpointSpec | TcpServerSpec],
     runner_config: RunnerConfig,
     params: Sequence[tuple[str, float]],
 ) -> int:

@@ -15,6 +15,11 @@ EndpointKind = Literal["udpin", "udpout", "tcp", "tcpin", "serial", "zenoh"]
 
 #: Serial default: what PX4 and ArduPilot use on USB and telemetry radios.
 DEFAULT_BAUD = 57600
+#: ArduPilot SITL's TCP ports (sim_vehicle.py / SITL_cmdline.cpp): SERIAL0 on 5760,
+#: SERIAL1 on 5762, SERIAL2 on 5763, each plus 10 per instance (``-I N``).
+ARDUPILOT_TCP_PORT = 5760
+ARDUPILOT_SERIAL_OFFSETS = (0, 2, 3)
+ARDUPILOT_INSTANCE_STRIDE = 10
 
 _FORMS = (
     "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, "

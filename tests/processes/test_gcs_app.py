@@ -192,9 +192,18 @@ def test_link_panel_counts_messages_and_rates(rig: Rig) -> None:
             table = app.query_one("#link-types")
             await until(pilot, lambda: "ATTITUDE" in table.rows, 2, "ATTITUDE row")
             await until(pilot, lambda: int(table.get_row("ATTITUDE")[1]) > 250, 2, "drawn")
+            await until(pilot, lambda: "LOCAL_POSITION_NED" in table.rows, 2, "LPOS row")
             row = table.get_row("ATTITUDE")
             assert int(row[1]) <= vehicle().types["ATTITUDE"].count
-            assert 70 <= float(row[2]) <= 130, row  # the SITL streams ATTITUDE at 100 Hz
+            # The SITL streams ATTITUDE at 100 Hz and LOCAL_POSITION_NED at 30 Hz of its
+            # time (docs/sitl.md). The rates are counts over the same wall-clock second,
+            # so a stall of either process scales both alike: judge their ratio (the rate
+            # arithmetic itself is tested on injected time in tests/unit/test_gcs_model.py).
+            attitude_hz = float(row[2])
+            position_hz = float(table.get_row("LOCAL_POSITION_NED")[2])
+            assert attitude_hz > 0 and position_hz > 0, (row, position_hz)
+            assert attitude_hz / position_hz == pytest.approx(100 / 30, rel=0.2), (
+                attitude_hz, position_hz)
             heartbeats = vehicle().types["HEARTBEAT"].count
             assert 1 <= heartbeats <= 6
             summary = str(app.query_one("#link-summary").render())

@@ -11,6 +11,7 @@ import math
 
 import pytest
 
+from quadlink.io.tcp import TcpServerSpec
 from quadlink.io.udp import UdpEndpointSpec
 from sitl.autopilot.config import VehicleConfig
 from sitl.fleet import FleetLayout, vehicle_configs, vehicle_specs
@@ -28,6 +29,17 @@ def test_ports_follow_px4s_multi_vehicle_numbering(i: int, gcs_local: int, api_l
     gcs, api = vehicle_specs(PX4_SPECS, i)
     assert (gcs.bind_port, gcs.remote) == (gcs_local, ("127.0.0.1", 14550))
     assert (api.bind_port, api.remote) == (api_local, ("127.0.0.1", api_remote))
+
+
+def test_ardupilot_tcp_ports_step_ten_per_vehicle_as_sitl_instances() -> None:
+    """ArduPilot SITL's -I N listens on 5760 + 10 N (SERIAL0), 5762 + 10 N, 5763 + 10 N."""
+    base = [TcpServerSpec(f"serial{n}", "127.0.0.1", port)
+            for n, port in enumerate((5760, 5762, 5763))]  # fmt: skip
+    for i in (0, 1, 7):
+        ports = [s.bind_port for s in vehicle_specs(base, i) if isinstance(s, TcpServerSpec)]
+        assert ports == [5760 + 10 * i, 5762 + 10 * i, 5763 + 10 * i]
+    assert [s.bind_port for s in vehicle_specs([TcpServerSpec("serial0", "127.0.0.1", 0)], 5)
+            ] == [0]  # fmt: skip
 
 
 def test_port_zero_stays_any_port_for_every_vehicle() -> None:
