@@ -21,9 +21,10 @@ import asyncio
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from quadlink.io.tcp import TcpServerEndpoint, TcpServerSpec, open_tcp_server
 from quadlink.io.udp import (
     PACKED_DATAGRAM_BYTES,
     Address,
@@ -33,6 +34,7 @@ from quadlink.io.udp import (
     pack_datagrams,
 )
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
 from sitl.autopilot.vehicle import Vehicle
@@ -89,10 +91,10 @@ class RunnerConfig:
 class Link:
     """One endpoint with its own codec (MAVLink sequence numbers count per link)."""
 
-    def __init__(self, spec: UdpEndpointSpec, codec: MavlinkCodec) -> None:
+    def __init__(self, spec: UdpEndpointSpec | TcpServerSpec, codec: MavlinkCodec) -> None:
         self.spec = spec
         self.codec = codec
-        self.endpoint: UdpEndpoint | None = None
+        self.endpoint: UdpEndpoint | TcpServerEndpoint | None = None
         self.encode_errors = 0
         """Messages pymavlink refused to pack (a field out of range): a vehicle bug, counted
         so that it never stops the vehicle."""
@@ -121,13 +123,23 @@ class Link:
             self.endpoint.send(data)
 
 
+async def open_link_endpoint(
+    spec: UdpEndpointSpec | TcpServerSpec, on_data: Callable[[str, bytes, Address], None]
+) -> UdpEndpoint | TcpServerEndpoint:
+    """A UDP endpoint, or a TCP server (ArduPilot SITL's SERIALn ports) whose stream is
+    cut into whole MAVLink frames per connection, so the codec sees what a datagram has."""
+    if isinstance(spec, TcpServerSpec):
+        return await open_tcp_server(spec, on_data, framer=lambda: StreamFramer().feed)
+    return await open_endpoint(spec, on_data)
+
+
 class Runner:
-    """Drives one ``Vehicle`` over UDP links."""
+    """Drives one ``Vehicle`` over UDP links (and TCP servers, ``open_link_endpoint``)."""
 
     def __init__(
         self,
         vehicle: Vehicle,
-        specs: list[UdpEndpointSpec],
+        specs: Sequence[UdpEndpointSpec | TcpServerSpec],
         config: RunnerConfig,
         clock: Callable[[], float] = time.monotonic,
         tlog: TlogWriter | None = None,
@@ -173,7 +185,7 @@ class Runner:
         """Bind every endpoint; OSError if one cannot be bound (others are closed)."""
         try:
             for link in self.links:
-                link.endpoint = await open_endpoint(link.spec, self._on_datagram)
+                link.endpoint = await open_link_endpoint(link.spec, self._on_datagram)
         except OSError:
             self.close()
             raise
@@ -253,6 +265,12 @@ class Runner:
             self._set_signing(key, change.initial_timestamp)
 
     # --- time ---
+
+    def start_clock(self, wall0_s: float) -> None:
+        """Simulated time starts now, at wall time ``wall0_s``: for a driver that runs its
+        own loop (sitl/fleet.py: many vehicles on one clock) instead of ``run()``."""
+        self._wall0 = wall0_s
+        self._sim0 = self.vehicle.now_s
 
     def _sim_target(self) -> float:
         return self._sim0 + (self._clock() - self._wall0) * self.config.speedup

@@ -14,7 +14,8 @@ the telemetry: rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'.
 The core keeps the clock, the status the telemetry reports (armed, mode, landed, ...),
 the outbox and the message intake; its rooms do the rest: ``commander`` (arming, modes,
 failsafes, detectors), ``navigator`` (what each mode flies), ``commands`` (COMMAND_* and
-ACKs), ``services`` (parameters, FTP, time), ``signing``; ``setpoints`` decodes SET_*.
+ACKs), ``services`` (parameters, FTP, time), ``signing``, ``missions`` (the mission
+protocol and its executor, ``mission_control``); ``setpoints`` decodes SET_*.
 
 The world (``sitl.autopilot.world_vehicle``): a calm world steps the plant directly; any other
 world steps it through the world's kernels (both fused in Hold, see ``_quiet_steps``); the
@@ -36,7 +37,7 @@ from quadlink.control.pid import CONTROLLER_NAMES
 from quadlink.control.supertwisting import SuperTwistingGains
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage
-from quadlink.model import VX, VZ
+from quadlink.model import VX, VZ, X, Y, Z
 from sitl import world as worldlib
 from sitl.autopilot.commander import Commander
 from sitl.autopilot.commands import CommandHandler
@@ -48,8 +49,10 @@ from sitl.autopilot.config import (
     SigningChange,
     VehicleConfig,
 )  # fmt: skip
+from sitl.autopilot.flavours import make_face
 from sitl.autopilot.loops import Autopilot
 from sitl.autopilot.messages import TelemetryBuilder
+from sitl.autopilot.mission_control import VehicleMissions
 from sitl.autopilot.navigator import Navigator
 from sitl.autopilot.param_specs import STREAM_PARAMS, vehicle_parameter_specs
 from sitl.autopilot.parameters import ParameterTable, gain_param_names
@@ -92,7 +95,11 @@ class Vehicle:
         """Streamed telemetry on its way out (the world's latency)."""
         self.autopilot = Autopilot(config.quad, config.gains, config.outer,
                                    controller=CONTROLLER_NAMES[config.controller])  # fmt: skip
-        self.params = ParameterTable(vehicle_parameter_specs(config))
+        self.face = make_face(self)
+        """What the vehicle shows itself as (PX4 or ArduCopter): data and small policies
+        over this one core (``sitl.autopilot.flavours``)."""
+        self.params = self.face.parameter_table() or ParameterTable(
+            vehicle_parameter_specs(config))
         self.params.observe(self._on_param_changed)
         self._outbox: list[Outgoing] = []
 
@@ -119,6 +126,12 @@ class Vehicle:
         self.counters: dict[str, int] = {"ignored_target": 0, "bad_setpoint": 0}
 
         # The rooms.
+        rules, execution = self.face.mission_rules()
+        self.missions = VehicleMissions(rules, execution, system_id=config.system_id,
+                                        component_id=config.component_id,
+                                        origin=(config.home_lat_deg, config.home_lon_deg,
+                                                config.home_alt_m))  # fmt: skip
+        """The mission: its protocol server and its executor (the face's rules)."""
         self.navigator = Navigator(self)
         self.commander = Commander(self)
         self.commands = CommandHandler(self)
@@ -139,7 +152,9 @@ class Vehicle:
             "SET_POSITION_TARGET_LOCAL_NED": self._on_set_position_target_local_ned,
             "MANUAL_CONTROL": self._on_manual_control,
             "SETUP_SIGNING": self.signing.on_setup_signing,
+            **self.face.handlers(),
         }
+        self.face.start()
 
     # ==== what the telemetry and the clients read =================================
 
@@ -159,8 +174,20 @@ class Vehicle:
         return self.navigator.rtl_phase
 
     @property
+    def mission_landing(self) -> bool:
+        """A mission's NAV_LAND (or its return's landing) is descending."""
+        nav = self.navigator
+        return nav.mission_kind == "land" or (nav.mission_kind == "return"
+                                              and nav.rtl_phase == 2)  # fmt: skip
+
+    @property
     def home_ned_m(self) -> tuple[float, float, float]:
         return self.navigator.home_ned_m
+
+    def position_ned(self) -> tuple[float, float, float]:
+        """Where the controllers see the vehicle, NED metres from the local origin."""
+        s = self.estimate
+        return float(s[X]), float(-s[Y]), float(-s[Z])
 
     def prearm_failure(self) -> str | None:
         """Why arming would be refused now, or None."""
@@ -243,6 +270,8 @@ class Vehicle:
         commander = self.commander
         commander.detect_landing()
         commander.check_timers()
+        for message, link in self.missions.tick(self.now_s):
+            self.emit(message, link)
         delay = self._telemetry_delay
         if delay.active:
             for msg_id in self.streams.due(self.now_s):
@@ -274,15 +303,23 @@ class Vehicle:
         elif world_on:
             return 1  # disarmed in a world: one ``_world_step`` at a time
         elif not self.held:
-            resting = plant.on_ground and abs(plant.state[VZ]) < LANDED_MAX_VZ_M_S
+            resting = plant.on_ground and abs(float(plant.state[VZ])) < LANDED_MAX_VZ_M_S
             if self.landed != resting:
                 return 1  # the land detector changes its mind this step
         dt = self.dt_s
         count = self.step_count
         earliest = min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
         earliest -= DUE_TOLERANCE_S
-        n = 1
-        while (count + n) * dt < earliest and (count + n) * dt + 0.5 * dt <= t_s:
+        # The first n >= 1 where the step would pass a deadline or ``t_s``: guessed by
+        # division, then settled on the very comparisons a step-by-step count makes
+        # (they are monotone in n), so the count is the same, without a loop per step.
+        half = 0.5 * dt
+        bound = min(earliest, t_s - half)
+        n = max(1, int(bound / dt) - count) if bound < math.inf else 1
+        while n > 1 and not ((count + n - 1) * dt < earliest
+                             and (count + n - 1) * dt + half <= t_s):  # fmt: skip
+            n -= 1
+        while (count + n) * dt < earliest and (count + n) * dt + half <= t_s:
             n += 1
         if self.armed and self.mode is modes.OFFBOARD and n > 1:
             # The timers must have nothing to do before the last step: the GCS and
@@ -344,6 +381,10 @@ class Vehicle:
         scratch.autopilot.track_steps(scratch.plant, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
                                       scratch.dt_s, 2)  # OFFBOARD's fused attitude steps
         scratch.autopilot.tilt_for_acceleration(0.0, 0.0, 0.0)
+        # The position and velocity loops of RTL and AUTO.MISSION.
+        ap = scratch.autopilot
+        ap.velocity_to_tilt(scratch.estimate, *ap.position_to_velocity(scratch.estimate, 1.0, 1.0),
+                            0.0, scratch.dt_s)
 
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""
@@ -352,7 +393,8 @@ class Vehicle:
 
     def next_deadline_s(self) -> float:
         """The next simulated time something is due to go out (for a runner's sleep)."""
-        return min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
+        return min(self.streams.next_due_s, self._telemetry_delay.next_due_s,
+                   self.missions.server.next_deadline_s())
 
     def drain(self) -> list[Outgoing]:
         out, self._outbox = self._outbox, []
@@ -367,7 +409,12 @@ class Vehicle:
         self.emit(self.telemetry.heartbeat())
 
     def statustext(self, severity: int, text: str) -> None:
-        """STATUSTEXT to every link (50 chars; longer texts are cut, not chunked)."""
+        """STATUSTEXT to every link (50 chars; longer texts are cut, not chunked), in the
+        face's words (it may have none: then nothing is sent)."""
+        worded = self.face.reword(text)
+        if worded is None:
+            return
+        text = worded
         self.emit(M.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50]))
 
     # ==== incoming messages =======================================================
@@ -452,9 +499,11 @@ class Vehicle:
 
     def _receive_setpoint(self, kind: str, setpoint: AttitudeSetpoint | PositionSetpoint) -> None:
         """A valid setpoint: flown from this step on (a world's setpoint latency is on the
-        way from the controllers to the motors), proof of life, the lockstep grant."""
-        self.navigator.take_setpoint(kind, setpoint)
-        self.last_offboard_setpoint_s = self.now_s
+        way from the controllers to the motors), proof of life, the lockstep grant. The
+        face may take it its own way (ArduCopter's GUIDED)."""
+        if not self.face.take_setpoint(kind, setpoint):
+            self.navigator.take_setpoint(kind, setpoint)
+            self.last_offboard_setpoint_s = self.now_s
         if self.config.lockstep_period_s is not None:
             self._lockstep_request_s += self.config.lockstep_period_s
 

@@ -22,6 +22,8 @@ from sitl.autopilot.vehicle import Vehicle
 HANDLED = [
     "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ",
     "PARAM_SET", "MISSION_REQUEST_LIST", "MISSION_COUNT", "MISSION_CLEAR_ALL",
+    "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK",
+    "MISSION_SET_CURRENT",
     "FILE_TRANSFER_PROTOCOL", "SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED",
     "TIMESYNC", "PING", "MANUAL_CONTROL", "HEARTBEAT", "SETUP_SIGNING",
 ]  # fmt: skip
@@ -30,7 +32,8 @@ COMMANDS = [
     M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_SET_MESSAGE_INTERVAL,
     M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAV_CMD_REQUEST_MESSAGE,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_GET_HOME_POSITION,
-    M.MAV_CMD_RUN_PREARM_CHECKS, MAV_CMD_LOCKSTEP_STEP, 0, 65535,
+    M.MAV_CMD_RUN_PREARM_CHECKS, MAV_CMD_LOCKSTEP_STEP, M.MAV_CMD_MISSION_START,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT, M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_DO_JUMP, 0, 65535,
 ]  # fmt: skip
 _INT_RANGES = {
     "uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535),
@@ -75,14 +78,19 @@ def random_message(rng: random.Random, cls: type) -> M.MAVLink_message:  # noqa:
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 @pytest.mark.parametrize("lockstep", [False, True])
-def test_hostile_messages_never_break_the_vehicle(seed: int, lockstep: bool) -> None:
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_hostile_messages_never_break_the_vehicle(seed: int, lockstep: bool,
+                                                  autopilot: str) -> None:  # fmt: skip
     rng = random.Random(seed)
-    vehicle = Vehicle(VehicleConfig(lockstep_period_s=0.004 if lockstep else None))
+    vehicle = Vehicle(VehicleConfig(lockstep_period_s=0.004 if lockstep else None,
+                                    autopilot=autopilot))  # fmt: skip
     table_size = len(vehicle.params)
     client = MavlinkCodec(255, 190)
     vehicle_codec = MavlinkCodec(1, 1)
     by_name = {cls.msgname: cls for cls in M.mavlink_map.values()}
     handled = [by_name[name] for name in HANDLED]
+    if autopilot == "ardupilot":
+        handled.append(by_name["REQUEST_DATA_STREAM"])
     everything = list(by_name.values())
     sent = 0
     for i in range(1500):
