@@ -22,9 +22,9 @@ from typing import Any
 from quadlink.io.link import ConnectionStringError, LinkBase, LinkError
 from quadlink.mavlink.codec import decode_whole_frames
 from quadlink.mavlink.dialect import mavlink2, mavutil
+from quadlink.mavlink.endpoints import Endpoint
 from quadlink.mavlink.fastpack import FramePacker
 from quadlink.mavlink.fastunpack import FrameUnpacker
-from quadlink.mavlink.endpoints import Endpoint
 from quadlink.mavlink.signing import SigningKey
 
 __all__ = ["UDP_RCVBUF_BYTES", "ConnectionStringError", "LinkError", "MavConnection"]
