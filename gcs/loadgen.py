@@ -41,7 +41,8 @@ def _address(url: str) -> tuple[str, int]:
     kind, _, rest = url.partition(":")
     host, _, port = rest.rpartition(":")
     if kind != "udpout" or not host or not port.isdigit():
-        raise SystemExit(f"python -m gcs.loadgen: error: --to must be udpout:HOST:PORT, got {url!r}")
+        raise SystemExit(
+            f"python -m gcs.loadgen: error: --to must be udpout:HOST:PORT, got {url!r}")
     return host, int(port)
 
 
@@ -52,8 +53,9 @@ def _message(k: int, t: float, t0: float, vehicle: int) -> Any:
     ms = stamp_ms(t)
     phase = t - t0
     if k in (0, 2):
-        return M.MAVLink_attitude_message(ms, 0.2 * math.sin(phase), 0.1 * math.cos(1.3 * phase),
-                                          math.remainder(0.3 * phase, math.tau), 0.0, 0.0, 0.0)  # fmt: skip
+        roll, pitch = 0.2 * math.sin(phase), 0.1 * math.cos(1.3 * phase)
+        yaw = math.remainder(0.3 * phase, math.tau)
+        return M.MAVLink_attitude_message(ms, roll, pitch, yaw, 0.0, 0.0, 0.0)
     if k == 1:
         lat_e7 = 473977420 + 900 * (vehicle // 10)  # ~10 m grid (1e-7 deg ~ 1.1 cm)
         lon_e7 = 85455940 + 1300 * (vehicle % 10)

@@ -25,7 +25,14 @@ from typing import Any, Literal
 from quadlink.io.connection import LinkError
 from quadlink.links import Link
 from quadlink.mavlink.ardupilot_modes import GUID_OPTIONS_THRUST_AS_THRUST
-from quadlink.mavlink.client import DEFAULT_POLICY, Command, MavClient, ParamRequest, ParamValue
+from quadlink.mavlink.client import (
+    DEFAULT_POLICY,
+    Command,
+    MavClient,
+    ParamRequest,
+    ParamValue,
+    RetryPolicy,
+)  # fmt: skip
 from quadlink.mavlink.dialect import mavlink2
 from quadlink.mavlink.flavours import Flavour
 from quadlink.offboard.controller import Estimate, OffboardController, Setpoint, VehicleModel
@@ -98,6 +105,8 @@ class ProgramConfig:
     controller: Literal["hosmc", "pid"] = "hosmc"
     """The altitude loop: the paper's super-twisting 'hosmc' or PX4's vertical 'pid'."""
     target_system: int | None = None
+    command_policy: RetryPolicy = DEFAULT_POLICY
+    """Tries and timeout of each command and parameter request (MAVSDK's by default)."""
     link_timeout_s: float = 0.5
     """Wall seconds without telemetry after which the link counts as lost and is reported:
     half PX4's default COM_OF_LOSS_T (1 s), so we know before the vehicle acts."""
@@ -180,7 +189,8 @@ class OffboardProgram:
         after it is ours."""
         self._failsafe_since: float | None = None
         self._next_reentry_s = 0.0
-        self.client = MavClient(own_system=conn.mav.srcSystem, system_id=config.target_system)
+        self.client = MavClient(own_system=conn.mav.srcSystem, system_id=config.target_system,
+                                policy=config.command_policy)  # fmt: skip
         """Commands, retries, parameters and modes; fed every message ``pump`` reads."""
         self.flavour = Flavour.PX4
         self._offboard_mode = self.flavour.offboard_mode.name

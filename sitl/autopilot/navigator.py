@@ -263,8 +263,8 @@ class Navigator:
         """The attitude OFFBOARD flies when it is one fixed attitude for every step (an
         attitude setpoint with angles, flown last); None otherwise (position, rates only)."""
         att = self.offboard_attitude
-        if att is None or att.angles_rad is None or (
-                self.offboard_position is not None and self.offboard_kind == "position"):  # fmt: skip
+        position_last = self.offboard_position is not None and self.offboard_kind == "position"
+        if att is None or att.angles_rad is None or position_last:
             return None
         return att.angles_rad
 

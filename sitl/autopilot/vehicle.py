@@ -325,8 +325,8 @@ class Vehicle:
             # The timers must have nothing to do before the last step: the GCS and
             # offboard-loss deadlines stay beyond it (time only brings them closer).
             end = (count + n) * dt
-            if end > self.commander.gcs_deadline_s or (
-                    end - self.last_offboard_setpoint_s > self.params["COM_OF_LOSS_T"]):  # fmt: skip
+            offboard_due = end - self.last_offboard_setpoint_s > self.params["COM_OF_LOSS_T"]
+            if end > self.commander.gcs_deadline_s or offboard_due:
                 return 1
         return n
 
@@ -385,6 +385,12 @@ class Vehicle:
         ap = scratch.autopilot
         ap.velocity_to_tilt(scratch.estimate, *ap.position_to_velocity(scratch.estimate, 1.0, 1.0),
                             0.0, scratch.dt_s)
+        if scratch.world.calm:
+            # MAV_CMD_INJECT_FAILURE turns a calm world into a motor fault: the world's
+            # step and its fused Hold then run, so they are loaded now, not in flight.
+            scratch.world.set_motor_scale((0,), 0.5)
+            scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
+            scratch._hold_in_the_air(2)
 
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""

@@ -16,6 +16,7 @@ from sim_rig import SimLink, heartbeat_gcs, lines_starting, make_vehicle
 
 from quadlink.io.faults import LinkFaults
 from quadlink.mavlink import px4_modes
+from quadlink.mavlink.client import RetryPolicy
 from quadlink.offboard import scenarios
 from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig
 
@@ -141,10 +142,13 @@ def test_someone_elses_failsafe_is_not_overridden() -> None:
 
 
 def test_commands_complete_through_heavy_loss() -> None:
-    """Arm and mode changes get through 30 % loss each way on MAVSDK's retries."""
+    """Arm, mode changes and parameter reads get through 30 % loss each way when they are
+    retried: a round trip survives with p = 0.7 * 0.7 = 0.49, so 4 tries (MAVSDK's 0.5 s x
+    3 retries) fail a command with p = 0.51^4 = 6.8 %, the hand-shake's half-dozen requests
+    a third of the time; 12 tries fail one with p = 0.51^12 < 0.04 %."""
     loss = LinkFaults(drop=0.3)
     link = SimLink(make_vehicle(), up=loss, down=loss, seed=5)
-    program, said = _program(link, 5.0)
+    program, said = _program(link, 5.0, command_policy=RetryPolicy(timeout_s=0.5, retries=11))
     program.connect()
     flight = program.fly()
     assert flight["handback"] == "AUTO.LOITER", said
