@@ -79,6 +79,7 @@ class Session:
     api_port: int = 0
     gcs_port: int = 0
     recorder: Any = None
+    mission_recorder: Any = None
     cancelled: threading.Event = field(default_factory=threading.Event)
     lock: threading.Lock = field(default_factory=threading.Lock)
     """Starting a child and ``stop`` exclude each other: no child starts after a stop."""
@@ -146,6 +147,58 @@ class Session:
         plan.write_text(json.dumps(waypoint_plan(self.config.altitude_m), indent=2) + "\n")
         wp = self.fly("waypoints", ["--scenario", "waypoints", "--waypoints", str(plan)])
         self.say(f"waypoints: final z {wp['final']['z_m']:.3f} m, handed back in {wp['handback']}")
+        self.fly_mission()
+
+    def fly_mission(self) -> None:
+        """A second vehicle (system 2, free-running) flies the square mission of
+        ``demo_mission`` in AUTO.MISSION, uploaded and started with ``quadlink mission``."""
+        from quadlink.apps import demo_mission
+        from quadlink.logs.recorder import Recorder, RecorderConfig
+
+        out = self.config.out_dir
+        plan = demo_mission.write_square_plan(out / "mission.plan")
+        self.mission_recorder = Recorder(RecorderConfig(out / "mission.tlog", clock="vehicle"))
+        self.mission_recorder.start()
+        port = free_udp_port()
+        gcs = f"127.0.0.1:{self.gcs_port}" if self.gcs_port else "none"
+        sitl = self.spawn("mission-sitl", [
+            "sitl", "--sysid", "2", "--speedup", str(demo_mission.SPEEDUP), "--bind", "127.0.0.1",
+            "--api", f"127.0.0.1:{port}", "--api-local-port", "0",
+            "--gcs", gcs, "--gcs-local-port", "0",
+            "--out", f"udpout:127.0.0.1:{self.mission_recorder.port}"])  # fmt: skip
+        self.say(f"mission: a second vehicle (system 2, {demo_mission.SPEEDUP}x) for "
+                 f"{len(plan.items)} items in AUTO.MISSION ...")  # fmt: skip
+        try:
+            sitl.wait_ready(self.config.ready_timeout_s)
+        except ChildError as exc:
+            raise DemoError(f"mission vehicle: {exc}") from None
+        url = f"udpin:127.0.0.1:{port}"
+        wall0 = time.monotonic()
+        self._run("mission upload", ["mission", "upload", str(out / "mission.plan"), "--url", url])
+        self._run("mission start", ["mission", "start", "--wait", "--wait-timeout",
+                                    str(self.config.flight_timeout_s), "--url", url])  # fmt: skip
+        self.flights["mission"] = {"items": len(plan.items),
+                                   "wall_s": round(time.monotonic() - wall0, 2)}  # fmt: skip
+        sitl.stop()
+        self.say(f"mission: complete in {self.flights['mission']['wall_s']:.1f} s wall")
+
+    def _run(self, label: str, args: Sequence[str]) -> None:
+        """One short ``quadlink`` command to its end; DemoError with its last line if it failed."""
+        child = self.spawn(label, args, on_line=lambda line: self.say(f"  {label}: {line}"))
+        try:
+            child.proc.wait(timeout=self.config.flight_timeout_s)
+        except subprocess.TimeoutExpired:
+            limit = self.config.flight_timeout_s
+            raise DemoError(f"{label} took longer than {limit:g} s") from None
+        finally:
+            child.stop()
+        if self.cancelled.is_set():
+            raise DemoError(f"{label} stopped")
+        if child.proc.returncode != 0:
+            why = child.stderr[-1].strip() if child.stderr else f"exit {child.proc.returncode}"
+            raise DemoError(f"{label} failed: {why}")
+        for line in child.stdout:
+            self.say(f"  {label}: {line.rstrip()}")
 
     def stop(self) -> None:
         """Every child, newest first, then the recorder: always, and only once each."""
@@ -154,8 +207,9 @@ class Session:
             children = list(self.children)
         for child in reversed(children):
             child.stop()
-        if self.recorder is not None:
-            self.recorder.stop()
+        for recorder in (self.recorder, self.mission_recorder):
+            if recorder is not None:
+                recorder.stop()
 
 
 def hold_error(records: Sequence[Any], altitude_m: float, flight_index: int = 2
@@ -407,12 +461,18 @@ def _report(session: Session, out: Path, errors: list[str], wall_s: float) -> in
                 session.flights[label].setdefault("thrust_n", {})["delivered_peak"] = peak
     except TlogError as exc:
         errors.append(str(exc))
+    mission_rows: list[tuple[str, str, str, bool]] = []
+    if "mission" in session.flights:
+        try:
+            mission_rows = _mission_report(out, files, session.flights["mission"])
+        except TlogError as exc:
+            errors.append(str(exc))
     plan = out / "waypoints.json"
     if plan.exists():
         files.append(plan)
     summary = out / "summary.json"
-    rows = judge(session, hold)
-    ok = not errors and bool(rows) and all(r[3] for r in rows) and len(session.flights) == 2
+    rows = judge(session, hold) + mission_rows
+    ok = not errors and bool(rows) and all(r[3] for r in rows) and len(session.flights) == 3
     report = {"ok": ok, "wall_s": wall_s, "errors": errors, "hold": hold,
               "flights": session.flights, "checks": [list(r) for r in rows]}  # fmt: skip
     summary.write_text(json.dumps(report, indent=2) + "\n")
@@ -428,3 +488,23 @@ def _report(session: Session, out: Path, errors: list[str], wall_s: float) -> in
         print(f"quadlink demo: {err}", file=sys.stderr)
     print(f"demo {'PASSED' if ok else 'FAILED'} in {wall_s:.1f} s wall")
     return 0 if ok else 1
+
+
+def _mission_report(out: Path, files: list[Path], flight: dict[str, Any]
+                    ) -> list[tuple[str, str, str, bool]]:  # fmt: skip
+    """The mission's track plot, and a row per waypoint: the track came within the
+    plan's acceptance radius of it."""
+    from quadlink.apps import demo_mission
+    from quadlink.logs.tlogfile import read_tlog
+    from quadlink.mission.files import read_mission
+
+    records = read_tlog(out / "mission.tlog")
+    plan = read_mission(out / "mission.plan")
+    files += [out / "mission.plan", out / "mission.tlog",
+              demo_mission.write_track_plot(records, plan, out / "mission_track.png")]  # fmt: skip
+    closest = demo_mission.closest_approach_m(demo_mission.track_ned(records),
+                                              demo_mission.waypoints_ned(plan))  # fmt: skip
+    flight["closest_approach_m"] = {str(k): round(v, 3) for k, v in closest.items()}
+    radius = demo_mission.ACCEPT_RADIUS_M
+    return [(f"mission: waypoint {seq} passed within", f"{d:.2f} m", f"<= {radius:g} m",
+             d <= radius) for seq, d in closest.items()]  # fmt: skip

@@ -7,6 +7,7 @@ started (even ones in their own sessions) after it has exited.
 from __future__ import annotations
 
 import json
+import math
 import os
 import select
 import signal
@@ -98,6 +99,16 @@ def test_headless_demo_passes_and_leaves_log_plots_summary(demo) -> None:  # typ
     # ~25 s of wall time a lockstep run takes.
     span = records[-1].stamp_s - records[0].stamp_s
     assert 180 < span < 260, span
+    # The mission flight: a second vehicle flew the 10 m square in AUTO.MISSION; its
+    # track came within 1 m of each corner (north, east) = (10, 0), (10, 10), (0, 10).
+    mission = read_tlog(out / "mission.tlog")
+    track = [(r.msg.x, r.msg.y) for r in mission if r.msg.get_type() == "LOCAL_POSITION_NED"
+             and r.msg.get_srcSystem() == 2]  # fmt: skip
+    for corner in ((10.0, 0.0), (10.0, 10.0), (0.0, 10.0)):
+        assert min(math.dist(p, corner) for p in track) < 1.0, corner
+    assert max(-z for z in (r.msg.z for r in mission
+                            if r.msg.get_type() == "LOCAL_POSITION_NED")) > 4.5  # 5 m up
+    assert (out / "mission_track.png").stat().st_size > 10_000
 
 
 def test_ctrl_c_stops_everything(demo) -> None:  # type: ignore[no-untyped-def]
