@@ -67,6 +67,8 @@ LOCKSTEP_BUSY_WAIT_S = 0.002
 #: While the link is lost, wait this long for telemetry between setpoints resent: 20 Hz,
 #: well above the 2 Hz PX4 needs to count the stream as alive (docs "Offboard mode").
 LOST_POLL_S = 0.05
+#: Tries to enter OFFBOARD when the vehicle refuses it (a stale setpoint at its end).
+OFFBOARD_ENTRY_TRIES = 3
 #: Least wall time between two attempts to switch back to OFFBOARD after a failsafe.
 REENTRY_INTERVAL_S = 1.0
 #: A failsafe first seen within this long (wall) of a telemetry gap of ours is taken as
@@ -278,15 +280,19 @@ class OffboardProgram:
         if result != M.MAV_RESULT_ACCEPTED:
             raise FlightError(f"vehicle refused to arm (result {result})")
 
-    def _await(self, condition: Callable[[], bool], what: str, keep_streaming: bool) -> None:
-        deadline = self.clock() + 3.0  # three heartbeats
+    def _await(self, condition: Callable[[], bool], what: str, keep_streaming: bool,
+               timeout_s: float = 3.0) -> None:  # fmt: skip
+        """Pump (and stream) until ``condition()``; FlightError after ``timeout_s`` (three
+        heartbeats by default), or nothing when ``what`` is empty (a plain wait)."""
+        deadline = self.clock() + timeout_s
         while self.clock() < deadline:
             if condition():
                 return
             if keep_streaming:
                 self._keep_alive()
             self.pump(0.02)
-        raise FlightError(f"vehicle acknowledged but never reported {what}")
+        if what:
+            raise FlightError(f"vehicle acknowledged but never reported {what}")
 
     def request_interval(self, message_id: int, rate_hz: float) -> None:
         result = self._result(self.client.message_interval(message_id, rate_hz), False)
@@ -604,7 +610,20 @@ class OffboardProgram:
 
     def _enter_offboard(self) -> None:
         """The flavour's offboard mode; ArduCopter's GUIDED if GUIDED_NOGPS is refused
-        (both obey SET_ATTITUDE_TARGET, contract §10)."""
+        (both obey SET_ATTITUDE_TARGET, contract §10). PX4 refuses OFFBOARD when its last
+        setpoint is older than COM_OF_LOSS_T (1 s of its time: 0.125 s of ours at 8x), which
+        a lossy link or a busy host can cause once: a refusal is tried again, setpoints
+        streaming, up to ``OFFBOARD_ENTRY_TRIES`` times."""
+        for attempt in range(1, OFFBOARD_ENTRY_TRIES):
+            try:
+                self.set_mode(self._offboard_mode, keep_streaming=True)
+                self._in_offboard = True
+                return
+            except FlightError as exc:
+                if "refused" not in str(exc) or self.flavour is Flavour.ARDUPILOT:
+                    break
+                self.say(f"{exc} (try {attempt}); streaming setpoints and trying again")
+                self._await(lambda: False, "", keep_streaming=True, timeout_s=0.5)
         try:
             self.set_mode(self._offboard_mode, keep_streaming=True)
         except FlightError as exc:

@@ -260,11 +260,13 @@ class Navigator:
         return done, velocity_before
 
     def offboard_angles(self) -> tuple[float, float, float] | None:
-        """The attitude OFFBOARD flies when it is one fixed attitude for every step (an
-        attitude setpoint with angles, flown last); None otherwise (position, rates only)."""
+        """The attitude OFFBOARD flies when it is one fixed attitude and thrust for every
+        step (an attitude setpoint with angles, flown last, its thrust a thrust); None
+        otherwise (position, rates only, ArduCopter's thrust-as-climb-rate)."""
         att = self.offboard_attitude
         position_last = self.offboard_position is not None and self.offboard_kind == "position"
-        if att is None or att.angles_rad is None or position_last:
+        if (att is None or att.angles_rad is None or position_last
+                or self.offboard_climb_rate_m_s is not None):  # fmt: skip
             return None
         return att.angles_rad
 

@@ -179,3 +179,27 @@ def test_step_scenario_follows_altitude_and_yaw_steps() -> None:
     assert abs(at(yaw_err, 30.05)) > 40.0  # and back
     assert abs(at(yaw_err, 39.9)) < 2.0 and at(z, 39.9) == pytest.approx(2.5, abs=0.05)
     assert flight["handback"] == "AUTO.LOITER", said
+
+
+def test_a_refused_offboard_switch_is_tried_again_while_setpoints_stream() -> None:
+    """PX4 refuses OFFBOARD when its last setpoint is older than COM_OF_LOSS_T, which one
+    stalled or lost setpoint can cause at a high speed-up; the program streams on and asks
+    again instead of giving up the flight."""
+    vehicle = make_vehicle()
+    refusals: list[float] = []
+    request_mode = vehicle.commander.request_mode
+
+    def refuse_offboard_once(mode: Any) -> int:
+        if mode is px4_modes.OFFBOARD and not refusals:
+            refusals.append(vehicle.now_s)
+            return 1  # MAV_RESULT_DENIED, as commander.request_mode answers a stale stream
+        return request_mode(mode)
+
+    vehicle.commander.request_mode = refuse_offboard_once  # type: ignore[method-assign]
+    link = SimLink(vehicle)
+    program, said = _program(link, 3.0)
+    program.connect()
+    flight = program.fly()
+    assert refusals and flight["handback"] == "AUTO.LOITER", said
+    assert any("trying again" in line for line in said), said
+    assert max(program.flight.z_m) > 1.0  # it flew after the second request
