@@ -4,7 +4,8 @@ A composition root (like ``quadlink/cli.py``): it starts ``quadlink sitl --locks
 --initial paper`` and then two ``quadlink offboard`` flights against it as child
 processes, records the vehicle's telemetry to a ``.tlog`` (a ``Recorder`` on an extra
 SITL link, vehicle clock), plots it with ``quadlink plot``'s function, and judges the
-flight against its targets. Without ``--headless`` the terminal GCS is attached to the
+flight against its targets; then a second vehicle flies a mission by itself
+(``demo_mission``: ``quadlink mission upload`` and ``start --wait``). Without ``--headless`` the terminal GCS is attached to the
 SITL's GCS link in this terminal; quitting it stops everything.
 
 Lockstep makes the run deterministic and about ten times faster than real time (the
