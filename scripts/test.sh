@@ -15,4 +15,4 @@ if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/
 fi
 # Three workers on two cores: most process tests wait on sockets and children, so a third
 # keeps both cores busy (docs/testing.md has the timings). "-n 0" runs serially.
-python -m pytest -n 3 "$@"
+python -m pytest -n 3 --dist loadgroup "$@"

@@ -22,6 +22,10 @@ import pytest
 
 from quadlink.logs.tlogfile import read_tlog
 
+#: Long flights on the wall clock: one xdist worker runs every such file in turn, so they
+#: never starve each other (scripts/test.sh: --dist loadgroup; docs/testing.md).
+pytestmark = pytest.mark.xdist_group("wall-clock")
+
 REPO = Path(__file__).resolve().parents[2]
 
 

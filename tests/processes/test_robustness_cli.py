@@ -10,6 +10,10 @@ import sys
 import pytest
 from sitl_harness import REPO
 
+#: Long flights on the wall clock: one xdist worker runs every such file in turn, so they
+#: never starve each other (scripts/test.sh: --dist loadgroup; docs/testing.md).
+pytestmark = pytest.mark.xdist_group("wall-clock")
+
 SHORT = ["--runs", "3", "--duration", "11", "--worlds", "light_turb,noisy_sensors"]
 
 

@@ -25,7 +25,9 @@ from sitl_harness import REPO, SitlProcess, start_sitl
 from quadlink.io.process import die_with_parent
 from quadlink.mavlink.codec import mavlink2 as M
 
-pytestmark = pytest.mark.timeout(240)
+#: Long flights on the wall clock: one xdist worker runs every such file in turn, so they
+#: never starve each other (scripts/test.sh: --dist loadgroup; docs/testing.md).
+pytestmark = [pytest.mark.timeout(240), pytest.mark.xdist_group("wall-clock")]
 
 COUNT = 20
 API_BLOCK = 10  # PX4: instances 0..9 send to 14540 + i, the rest to 14540 + 9

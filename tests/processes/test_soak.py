@@ -13,7 +13,12 @@ import json
 import subprocess
 import sys
 
+import pytest
 from sitl_harness import REPO
+
+#: Long flights on the wall clock: one xdist worker runs every such file in turn, so they
+#: never starve each other (scripts/test.sh: --dist loadgroup; docs/testing.md).
+pytestmark = pytest.mark.xdist_group("wall-clock")
 
 #: Bytes a FlightLog keeps per setpoint: ten float64 columns (quadlink/offboard/metrics.py).
 FLIGHT_LOG_BYTES_PER_SETPOINT = 10 * 8
