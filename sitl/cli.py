@@ -8,9 +8,7 @@ on Ctrl-C/SIGTERM (or after ``--duration``). Bad input is one line on stderr and
 from __future__ import annotations
 
 import argparse
-import asyncio
 import math
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -376,7 +374,7 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
 async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int:  # noqa: ANN001
     from sitl.autopilot.parameters import SetOutcome
     from sitl.autopilot.vehicle import Vehicle
-    from sitl.runner import Runner
+    from sitl.runner import Runner, serve
 
     vehicle = Vehicle(vehicle_config)
     for name, value in params:
@@ -400,23 +398,7 @@ async def _serve(vehicle_config, specs, runner_config, params, tlog_path) -> int
     runner = Runner(vehicle, specs, runner_config, tlog=tlog,
                     warn=lambda line: print(f"quadlink sitl: warning: {line}", file=sys.stderr,
                                             flush=True))  # fmt: skip
-    try:
-        await runner.open()
-    except OSError as exc:
-        print(f"quadlink sitl: cannot bind: {exc.strerror or exc}", file=sys.stderr)
-        return 1
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, runner.stop)
-    print(runner.ready_line(), flush=True)
-    try:
-        await runner.run()
-    finally:
-        runner.close()
-        if tlog is not None:
-            tlog.close()
-        print(runner.summary_line(), flush=True)
-    return 0
+    return await serve(runner, after_close=None if tlog is None else tlog.close)
 
 
 def _serve_fleet_or_one(argv: Sequence[str]):  # noqa: ANN202 - a coroutine giving the status

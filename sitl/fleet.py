@@ -37,7 +37,6 @@ import asyncio
 import gc
 import math
 import resource
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -49,7 +48,14 @@ from quadlink.io.udp import UdpEndpoint, UdpEndpointSpec
 from quadlink.mavlink.endpoints import ARDUPILOT_INSTANCE_STRIDE
 from sitl.autopilot.config import VehicleConfig
 from sitl.autopilot.vehicle import Vehicle
-from sitl.runner import BEHIND_WARN_S, MAX_BATCH_SIM_S, MAX_SLEEP_S, Runner, RunnerConfig
+from sitl.runner import (
+    BEHIND_WARN_S,
+    MAX_BATCH_SIM_S,
+    MAX_SLEEP_S,
+    Runner,
+    RunnerConfig,
+    serve,
+)  # fmt: skip
 
 #: Largest fleet: 1000 vehicles are 2000 sockets, under the usual 1024-per-process file
 #: limit only once it is raised (``serve_fleet`` raises the soft limit to the hard one).
@@ -364,18 +370,4 @@ async def serve_fleet(
     # telemetry allocates, a cost that grows with N times the message rate.
     gc.collect()
     gc.freeze()
-    try:
-        await fleet.open()
-    except OSError as exc:
-        print(f"quadlink sitl: cannot bind: {exc.strerror or exc}", file=sys.stderr)
-        return 1
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, fleet.stop)
-    print(fleet.ready_line(), flush=True)
-    try:
-        await fleet.run()
-    finally:
-        fleet.close()
-        print(fleet.summary_line(), flush=True)
-    return 0
+    return await serve(fleet)

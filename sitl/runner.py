@@ -20,9 +20,12 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from quadlink.io.tcp import TcpServerEndpoint, TcpServerSpec, open_tcp_server
 from quadlink.io.udp import (
@@ -449,3 +452,36 @@ class Runner:
             last_sim = vehicle.now_s
             if self.config.duration_s is not None and vehicle.now_s >= self.config.duration_s:
                 break
+
+
+class Servable(Protocol):
+    """What ``serve`` drives: a ``Runner`` or a ``FleetRunner`` (sitl/fleet.py)."""
+
+    async def open(self) -> None: ...
+    def stop(self) -> None: ...
+    def ready_line(self) -> str: ...
+    async def run(self) -> None: ...
+    def close(self) -> None: ...
+    def summary_line(self) -> str: ...
+
+
+async def serve(server: Servable, after_close: Callable[[], None] | None = None) -> int:
+    """Bind, print READY, run until stopped (SIGINT/SIGTERM stop it cleanly), print
+    STOPPED: the exit status (1 when a port cannot be bound, one line on stderr)."""
+    try:
+        await server.open()
+    except OSError as exc:
+        print(f"quadlink sitl: cannot bind: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, server.stop)
+    print(server.ready_line(), flush=True)
+    try:
+        await server.run()
+    finally:
+        server.close()
+        if after_close is not None:
+            after_close()
+        print(server.summary_line(), flush=True)
+    return 0

@@ -5,8 +5,9 @@ A composition root (like ``quadlink/cli.py``): it starts ``quadlink sitl --locks
 processes, records the vehicle's telemetry to a ``.tlog`` (a ``Recorder`` on an extra
 SITL link, vehicle clock), plots it with ``quadlink plot``'s function, and judges the
 flight against its targets; then a second vehicle flies a mission by itself
-(``demo_mission``: ``quadlink mission upload`` and ``start --wait``). Without ``--headless`` the terminal GCS is attached to the
-SITL's GCS link in this terminal; quitting it stops everything.
+(``demo_mission``: ``quadlink mission upload`` and ``start --wait``). Without
+``--headless`` the terminal GCS is attached to the SITL's GCS link in this terminal;
+quitting it stops everything.
 
 Lockstep makes the run deterministic and about ten times faster than real time (the
 paper's 150 s descent in ~15 s). Every child runs in its own process group and is
@@ -123,19 +124,7 @@ class Session:
         child = self.spawn(label, ["offboard", "--url", f"udpin:127.0.0.1:{self.api_port}",
                                     "--json", *args],  # lockstep: the vehicle says so
                             on_line=lambda line: self.say(f"  {label}: {line}"))  # fmt: skip
-        try:
-            child.proc.wait(timeout=self.config.flight_timeout_s)
-        except subprocess.TimeoutExpired:
-            raise DemoError(f"{label} flight took longer than "
-                            f"{self.config.flight_timeout_s:g} s") from None  # fmt: skip
-        finally:
-            child.stop()
-        if self.cancelled.is_set():
-            raise DemoError(f"{label} flight stopped")
-        if child.proc.returncode != 0:
-            err = [ln for ln in child.stderr if ln.startswith("quadlink offboard:")]
-            why = err[-1].strip() if err else f"exit status {child.proc.returncode}"
-            raise DemoError(f"{label} flight failed: {why}")
+        self._finish(child, f"{label} flight", "quadlink offboard:")
         summary = json.loads("".join(child.stdout))
         self.flights[label] = summary
         return summary
@@ -186,20 +175,26 @@ class Session:
     def _run(self, label: str, args: Sequence[str]) -> None:
         """One short ``quadlink`` command to its end; DemoError with its last line if it failed."""
         child = self.spawn(label, args, on_line=lambda line: self.say(f"  {label}: {line}"))
+        self._finish(child, label, "quadlink mission:")
+        for line in child.stdout:
+            self.say(f"  {label}: {line.rstrip()}")
+
+    def _finish(self, child: Child, what: str, error_prefix: str) -> None:
+        """Wait for ``child`` (at most the flight timeout) and stop it; DemoError with its
+        last ``error_prefix`` line (or its exit status) unless it exited 0."""
         try:
             child.proc.wait(timeout=self.config.flight_timeout_s)
         except subprocess.TimeoutExpired:
-            limit = self.config.flight_timeout_s
-            raise DemoError(f"{label} took longer than {limit:g} s") from None
+            raise DemoError(f"{what} took longer than "
+                            f"{self.config.flight_timeout_s:g} s") from None  # fmt: skip
         finally:
             child.stop()
         if self.cancelled.is_set():
-            raise DemoError(f"{label} stopped")
+            raise DemoError(f"{what} stopped")
         if child.proc.returncode != 0:
-            why = child.stderr[-1].strip() if child.stderr else f"exit {child.proc.returncode}"
-            raise DemoError(f"{label} failed: {why}")
-        for line in child.stdout:
-            self.say(f"  {label}: {line.rstrip()}")
+            err = [ln for ln in child.stderr if ln.startswith(error_prefix)]
+            why = err[-1].strip() if err else f"exit status {child.proc.returncode}"
+            raise DemoError(f"{what} failed: {why}")
 
     def stop(self) -> None:
         """Every child, newest first, then the recorder: always, and only once each."""
