@@ -13,48 +13,30 @@ from __future__ import annotations
 
 import asyncio
 import os
-import resource
 import statistics
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
-from sitl_harness import free_udp_port
+from gcs_load import cpu_s, loadgen
 
 from gcs.app import GcsConfig, make_app
-from gcs.model import LINK_LOST_S
 from gcs.widgets.fleet import FleetView
 
-REPO = Path(__file__).resolve().parents[2]
 VEHICLES = 100
 RATE_HZ = float(os.environ.get("QUADLINK_GCS_FLEET_HZ", "1000"))
 #: The shown vehicle's ATTITUDE period: half of each vehicle's share is ATTITUDE (loadgen).
 ATTITUDE_PERIOD_S = 2.0 * VEHICLES / RATE_HZ
 MEASURE_S = 6.0
+#: QGroundControl's communication-lost timeout (three 1 Hz heartbeats and a half).
+LINK_LOST_S = 3.5
 
 
 @pytest.fixture
 def fleet_flood() -> Iterator[int]:
-    port = free_udp_port()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.loadgen", "--to", f"udpout:127.0.0.1:{port}", "--sysid", "1",
-         "--vehicles", str(VEHICLES), "--rate-hz", str(RATE_HZ), "--duration-s", "90"],
-        cwd=REPO, stdout=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    assert proc.stdout is not None and proc.stdout.readline().startswith("READY")
-    try:
+    with loadgen("--sysid", "1", "--vehicles", str(VEHICLES), "--rate-hz", str(RATE_HZ),
+                 "--duration-s", "90") as port:
         yield port
-    finally:
-        proc.terminate()
-        proc.communicate(timeout=10)
-
-
-def _cpu_s() -> float:
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    return usage.ru_utime + usage.ru_stime
 
 
 def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
@@ -77,7 +59,7 @@ def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
             catch_up_s = time.monotonic() - joined
             fleet = app.fleet
             rx0, lost0 = fleet.received, _lost(app)
-            cpu0, t0 = _cpu_s(), time.monotonic()
+            cpu0, t0 = cpu_s(), time.monotonic()
             app.shown_samples.clear()
             worst_link_age = 0.0
             while time.monotonic() - t0 < MEASURE_S:
@@ -85,7 +67,7 @@ def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
                 ages = [float(row[6].rstrip("s")) for row in table.rows]
                 worst_link_age = max(worst_link_age, *ages)
             dt = time.monotonic() - t0
-            rx, lost, cpu = fleet.received - rx0, _lost(app) - lost0, _cpu_s() - cpu0
+            rx, lost, cpu = fleet.received - rx0, _lost(app) - lost0, cpu_s() - cpu0
             ages_s = [((int(t * 1000) - ms) & 0xFFFFFFFF) / 1000 for t, ms, _ in app.shown_samples]
             third = max(1, len(ages_s) // 3)
             first, last = statistics.mean(ages_s[:third]), statistics.mean(ages_s[-third:])

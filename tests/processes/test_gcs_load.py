@@ -11,54 +11,23 @@ from __future__ import annotations
 
 import asyncio
 import os
-import resource
 import statistics
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
-from sitl_harness import free_udp_port
+from gcs_load import cpu_s, loadgen
 
 from gcs.app import GcsConfig, make_app
 
-REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = float(os.environ.get("QUADLINK_GCS_LOAD_HZ", "1000"))
 MEASURE_S = 6.0
 
 
 @pytest.fixture
 def flood() -> Iterator[int]:
-    port = free_udp_port()
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "gcs.loadgen",
-            "--to",
-            f"udpout:127.0.0.1:{port}",
-            "--rate-hz",
-            str(RATE_HZ),
-            "--duration-s",
-            "60",
-        ],
-        cwd=REPO,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    assert proc.stdout is not None and proc.stdout.readline().startswith("READY")
-    try:
+    with loadgen("--rate-hz", str(RATE_HZ), "--duration-s", "60") as port:
         yield port
-    finally:
-        proc.terminate()
-        proc.communicate(timeout=10)
-
-
-def _cpu_s() -> float:
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    return usage.ru_utime + usage.ru_stime
 
 
 def test_keeps_up_with_1000_messages_per_second(flood: int) -> None:
@@ -74,14 +43,14 @@ def test_keeps_up_with_1000_messages_per_second(flood: int) -> None:
             rx0, lost0, cpu0, t0 = (
                 vehicle.link.received,
                 vehicle.link.lost,
-                _cpu_s(),
+                cpu_s(),
                 time.monotonic(),
             )
             app.shown_samples.clear()
             while time.monotonic() - t0 < MEASURE_S:
                 await pilot.pause(0.1)
             dt = time.monotonic() - t0
-            rx, lost, cpu = vehicle.link.received - rx0, vehicle.link.lost - lost0, _cpu_s() - cpu0
+            rx, lost, cpu = vehicle.link.received - rx0, vehicle.link.lost - lost0, cpu_s() - cpu0
             ages_s = [((int(t * 1000) - ms) & 0xFFFFFFFF) / 1000 for t, ms, _ in app.shown_samples]
             third = max(1, len(ages_s) // 3)
             first, last = statistics.mean(ages_s[:third]), statistics.mean(ages_s[-third:])
