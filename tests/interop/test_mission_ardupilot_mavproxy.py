@@ -7,15 +7,13 @@ end of a mission on the ground).
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from interop_peers import require
 from sitl_harness import start_sitl
 from test_mission_mavproxy import HOME, plan
-from test_sitl_mavproxy import Console
+from test_sitl_mavproxy import mavproxy
 
 from quadlink.mission.files import write_waypoints
 
@@ -29,35 +27,26 @@ def test_mavproxy_wp_load_and_mode_auto_fly_the_mission(tmp_path: Path) -> None:
     write_waypoints(path, plan())  # takeoff to 5 m, three waypoints, RTL
     sitl = start_sitl(["--autopilot", "ardupilot", "--tcp-port", "0", "--gcs", "none",
                        "--home", ",".join(str(v) for v in HOME), "--speedup", "2"])  # fmt: skip
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "MAVProxy.mavproxy",
-         f"--master=tcp:127.0.0.1:{sitl.ports['serial0']}", f"--state-basedir={tmp_path}",
-         "--nowait"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path,
-    )  # fmt: skip
-    mp = Console(proc)
     try:
-        mp.expect("Detected vehicle 1:1")
-        mp.expect("STABILIZE")
-        mp.send(f"wp load {path}")
-        mp.expect_all(["Loaded 6 waypoints", "Sent all 6 waypoints"], 60)
-        mp.expect("TYPE_MISSION: ACCEPTED", 30)
-        mp.send("mode GUIDED")
-        mp.expect_all(["DO_SET_MODE: ACCEPTED", "GUIDED"])
-        mp.send("arm throttle")
-        mp.expect_all(["COMPONENT_ARM_DISARM: ACCEPTED", "ARMED"])
-        mp.send("mode AUTO")
-        mp.expect_all(["DO_SET_MODE: ACCEPTED", "AUTO"])
-        # MAVProxy prints "waypoint N" as MISSION_CURRENT moves on: past the takeoff (1)
-        # and the first waypoint (2), each waypoint, then the RTL item (5).
-        for seq in (3, 4, 5):
-            mp.expect(f"waypoint {seq}", 120)
-        mp.expect_all(["Mission finished, landed", "DISARMED"], 180)  # at home, disarmed
-        mp.send("status GLOBAL_POSITION_INT")
-        mp.expect("relative_alt : ")
-        assert abs(int(mp.text.split(",", 1)[0])) < 100  # on the ground at home, mm
+        with mavproxy(f"tcp:127.0.0.1:{sitl.ports['serial0']}", tmp_path) as mp:
+            mp.expect("Detected vehicle 1:1")
+            mp.expect("STABILIZE")
+            mp.send(f"wp load {path}")
+            mp.expect_all(["Loaded 6 waypoints", "Sent all 6 waypoints"], 60)
+            mp.expect("TYPE_MISSION: ACCEPTED", 30)
+            mp.send("mode GUIDED")
+            mp.expect_all(["DO_SET_MODE: ACCEPTED", "GUIDED"])
+            mp.send("arm throttle")
+            mp.expect_all(["COMPONENT_ARM_DISARM: ACCEPTED", "ARMED"])
+            mp.send("mode AUTO")
+            mp.expect_all(["DO_SET_MODE: ACCEPTED", "AUTO"])
+            # MAVProxy prints "waypoint N" as MISSION_CURRENT moves on: past the takeoff (1)
+            # and the first waypoint (2), each waypoint, then the RTL item (5).
+            for seq in (3, 4, 5):
+                mp.expect(f"waypoint {seq}", 120)
+            mp.expect_all(["Mission finished, landed", "DISARMED"], 180)  # at home, disarmed
+            mp.send("status GLOBAL_POSITION_INT")
+            mp.expect("relative_alt : ")
+            assert abs(int(mp.text.split(",", 1)[0])) < 100  # on the ground at home, mm
     finally:
-        proc.kill()
-        proc.communicate()
         sitl.kill()

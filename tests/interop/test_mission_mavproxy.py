@@ -10,14 +10,12 @@ the list, and ``wp clear``. Flying the file with ``mode AUTO`` needs the ArduPil
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from interop_peers import require
 from sitl_harness import free_udp_port, start_sitl
-from test_sitl_mavproxy import Console
+from test_sitl_mavproxy import mavproxy
 
 from quadlink.geo import ned_to_latlon_deg
 from quadlink.mavlink.dialect import mavlink2 as M
@@ -48,37 +46,29 @@ def test_mavproxy_wp_load_list_clear(tmp_path: Path) -> None:
     write_waypoints(path, plan())
     port = free_udp_port()
     sitl = start_sitl(["--gcs", f"127.0.0.1:{port}", "--gcs-local-port", "0", "--api", "none"])
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}",
-         f"--state-basedir={tmp_path}", "--nowait"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path,
-    )  # fmt: skip
-    mp = Console(proc)
     try:
-        mp.expect("Detected vehicle 1:1")
-        mp.send(f"wp load {path}")
-        mp.expect_all(["Loaded 6 waypoints", "Sent all 6 waypoints"], 60)
-        mp.expect("TYPE_MISSION: ACCEPTED", 30)
-        mp.send(f"wp save {tmp_path / 'back.waypoints'}")  # the local copy, for comparison
-        mp.send("wp list")
-        mp.expect("Saved 6 waypoints", 60)
-        saved = sorted(tmp_path.rglob("way.txt"))
-        assert saved, "MAVProxy saved no way.txt"
-        back = read_mission(saved[-1])
-        sent = read_mission(path)
-        # PX4 returns frames 0/3 as 5/6 (its INT mode, §3); everything else as sent, but
-        # MAVProxy writes degrees with 6 decimals (pymavlink's %f): 5 x 1e-7 deg of rounding.
-        assert [(i.command, i.z) for i in back.items] == [(i.command, i.z) for i in sent.items]
-        for got, want in zip(back.items, sent.items, strict=True):
-            assert abs(got.x - want.x) <= 5 and abs(got.y - want.y) <= 5
-        assert back.home is not None and math.isclose(back.home.alt_m, HOME[2])
-        assert {i.frame for i in back.items} == {M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                                                 M.MAV_FRAME_MISSION}  # fmt: skip
-        mp.send("wp clear")
-        mp.send("wp list")
-        mp.expect("Requesting 0 waypoints", 30)
+        with mavproxy(f"udpin:127.0.0.1:{port}", tmp_path) as mp:
+            mp.expect("Detected vehicle 1:1")
+            mp.send(f"wp load {path}")
+            mp.expect_all(["Loaded 6 waypoints", "Sent all 6 waypoints"], 60)
+            mp.expect("TYPE_MISSION: ACCEPTED", 30)
+            mp.send(f"wp save {tmp_path / 'back.waypoints'}")  # the local copy, for comparison
+            mp.send("wp list")
+            mp.expect("Saved 6 waypoints", 60)
+            saved = sorted(tmp_path.rglob("way.txt"))
+            assert saved, "MAVProxy saved no way.txt"
+            back = read_mission(saved[-1])
+            sent = read_mission(path)
+            # PX4 returns frames 0/3 as 5/6 (its INT mode, §3); everything else as sent, but
+            # MAVProxy writes degrees with 6 decimals (pymavlink's %f): 5 x 1e-7 deg of rounding.
+            assert [(i.command, i.z) for i in back.items] == [(i.command, i.z) for i in sent.items]
+            for got, want in zip(back.items, sent.items, strict=True):
+                assert abs(got.x - want.x) <= 5 and abs(got.y - want.y) <= 5
+            assert back.home is not None and math.isclose(back.home.alt_m, HOME[2])
+            assert {i.frame for i in back.items} == {M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                     M.MAV_FRAME_MISSION}  # fmt: skip
+            mp.send("wp clear")
+            mp.send("wp list")
+            mp.expect("Requesting 0 waypoints", 30)
     finally:
-        proc.kill()
-        proc.communicate()
         sitl.kill()

@@ -11,15 +11,13 @@ machine); the default 5760 is checked in tests/unit/test_ardupilot_links.py.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from interop_peers import require
 from sitl_harness import SitlProcess, start_sitl
-from test_sitl_mavproxy import Console
+from test_sitl_mavproxy import Console, mavproxy
 
 from sitl.autopilot.config import VehicleConfig
 from sitl.autopilot.vehicle import Vehicle
@@ -34,17 +32,10 @@ def copter_and_mavproxy(tmp_path: Path) -> Iterator[tuple[SitlProcess, Console]]
     sitl = start_sitl(["--autopilot", "ardupilot", "--tcp-port", "0", "--gcs", "none",
                        "--speedup", "1"])  # fmt: skip
     port = sitl.ports["serial0"]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}",
-         f"--state-basedir={tmp_path}", "--nowait"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path,
-    )  # fmt: skip
     try:
-        yield sitl, Console(proc)
+        with mavproxy(f"tcp:127.0.0.1:{port}", tmp_path) as console:
+            yield sitl, console
     finally:
-        proc.kill()
-        proc.communicate()
         sitl.kill()
 
 

@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -86,22 +87,31 @@ class Console:
         self.expect(needle, 1.0)
 
 
+@contextmanager
+def mavproxy(master: str, workdir: Path) -> Iterator[Console]:
+    """Headless MAVProxy on ``master`` (its state in ``workdir``) until the block ends."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master={master}",
+         f"--state-basedir={workdir}", "--nowait"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=workdir,
+    )  # fmt: skip
+    try:
+        yield Console(proc)
+    finally:
+        proc.kill()
+        proc.communicate()
+
+
 @pytest.fixture
 def vehicle_and_mavproxy(tmp_path: Path) -> Iterator[tuple[SitlProcess, Console]]:
     port = free_udp_port()
     sitl = start_sitl(["--gcs", f"127.0.0.1:{port}", "--gcs-local-port", "0", "--api", "none",
                        "--speedup", "2"])  # fmt: skip
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}",
-         f"--state-basedir={tmp_path}", "--nowait"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path,
-    )  # fmt: skip
     try:
-        yield sitl, Console(proc)
+        with mavproxy(f"udpin:127.0.0.1:{port}", tmp_path) as console:
+            yield sitl, console
     finally:
-        proc.kill()
-        proc.communicate()
         sitl.kill()
 
 
