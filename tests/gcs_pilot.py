@@ -55,3 +55,25 @@ async def press(pilot: object, *keys: str) -> None:
 
 def text_of(app: GcsApp, widget_type: type) -> str:
     return str(app.query_one(widget_type).render())
+
+
+#: ArduCopter's everyday modes (contract §1.3): the GCS's picker must list them all for an
+#: ArduPilot vehicle.
+ARDUCOPTER_PICKABLE = ("STABILIZE", "ALT_HOLD", "LOITER", "POSHOLD", "GUIDED", "GUIDED_NOGPS",
+                       "BRAKE", "RTL", "LAND")  # fmt: skip
+
+
+async def pick_mode(pilot: object, app: GcsApp, name: str) -> list[str]:
+    """Open the mode picker (m), choose ``name`` and confirm; the modes it listed."""
+    from textual.widgets import OptionList
+
+    from gcs.widgets.dialogs import PickScreen
+
+    await press(pilot, "m")
+    await until(pilot, lambda: isinstance(app.screen, PickScreen), 5, "mode picker")
+    options = app.screen.query_one(OptionList)
+    names = [str(options.get_option_at_index(i).prompt) for i in range(options.option_count)]
+    assert name in names, names
+    options.highlighted = names.index(name)
+    await press(pilot, "enter")
+    return names

@@ -12,14 +12,12 @@ import asyncio
 from collections.abc import Iterator
 
 import pytest
-from gcs_pilot import press, text_of, until
+from gcs_pilot import ARDUCOPTER_PICKABLE, pick_mode, press, text_of, until
 from pymavlink import mavutil
 from sitl_harness import SitlProcess, start_sitl, wait_for
-from textual.widgets import OptionList
 
 from gcs.app import GcsConfig, make_app
 from gcs.widgets.dashboard import StatusPanel
-from gcs.widgets.dialogs import PickScreen
 
 
 @pytest.fixture
@@ -48,16 +46,8 @@ def test_gcs_switches_arducopter_modes_takes_off_and_lands(copter) -> None:  # n
         app = make_app(GcsConfig(url=f"tcp:127.0.0.1:{sitl.ports['serial0']}"))
         async with app.run_test(size=(80, 24)) as pilot:
             await until(pilot, lambda: "STABILIZE" in text_of(app, StatusPanel), 10, "STABILIZE")
-            await press(pilot, "m")
-            await until(pilot, lambda: isinstance(app.screen, PickScreen), 5, "mode picker")
-            options = app.screen.query_one(OptionList)
-            names = [str(options.get_option_at_index(i).prompt)
-                     for i in range(options.option_count)]  # fmt: skip
-            for name in ("STABILIZE", "ALT_HOLD", "LOITER", "POSHOLD", "GUIDED",
-                         "GUIDED_NOGPS", "BRAKE", "RTL", "LAND"):  # fmt: skip
-                assert name in names, names
-            options.highlighted = names.index("ALT_HOLD")
-            await press(pilot, "enter")
+            names = await pick_mode(pilot, app, "ALT_HOLD")
+            assert set(ARDUCOPTER_PICKABLE) <= set(names), names
             await until(pilot, lambda: app.current_vehicle().mode == "ALT_HOLD", 5, "ALT_HOLD")
             observed_mode(observer, "ALT_HOLD")
             await press(pilot, "t", "y")  # take-off: GUIDED, arm, NAV_TAKEOFF(param7)

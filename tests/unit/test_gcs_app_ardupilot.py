@@ -12,13 +12,11 @@ import asyncio
 import time
 from typing import Any
 
-from gcs_pilot import press, text_of, until
+from gcs_pilot import ARDUCOPTER_PICKABLE, pick_mode, press, text_of, until
 from scripted_copter import ALT_HOLD, LOITER, ScriptedCopter
-from textual.widgets import OptionList
 
 from gcs.app import GcsConfig, make_app
 from gcs.widgets.dashboard import StatusPanel
-from gcs.widgets.dialogs import PickScreen
 
 #: Wall seconds the copter's link yields per empty receive: a peer paced so it does not
 #: take a whole core from the UI thread (pacing, not synchronisation).
@@ -40,17 +38,9 @@ def test_mode_picker_lists_arducopter_modes_and_switches_them() -> None:
     async def body() -> None:
         async with app.run_test(size=(80, 24)) as pilot:
             await until(pilot, lambda: "STABILIZE" in text_of(app, StatusPanel), 10, "STABILIZE")
-            await press(pilot, "m")
-            await until(pilot, lambda: isinstance(app.screen, PickScreen), 5, "mode picker")
-            options = app.screen.query_one(OptionList)
-            names = [str(options.get_option_at_index(i).prompt)
-                     for i in range(options.option_count)]  # fmt: skip
-            for name in ("STABILIZE", "ALT_HOLD", "LOITER", "POSHOLD", "GUIDED",
-                         "GUIDED_NOGPS", "BRAKE", "RTL", "LAND"):  # fmt: skip
-                assert name in names, names
+            names = await pick_mode(pilot, app, "ALT_HOLD")
+            assert set(ARDUCOPTER_PICKABLE) <= set(names), names
             assert "OFFBOARD" not in names and "AUTO.LOITER" not in names  # PX4's, not its own
-            options.highlighted = names.index("ALT_HOLD")
-            await press(pilot, "enter")
             await until(pilot, lambda: app.current_vehicle().mode == "ALT_HOLD", 5, "ALT_HOLD")
             assert copter.state.mode == ALT_HOLD
             await press(pilot, "h")  # Hold is LOITER on ArduCopter
