@@ -89,6 +89,10 @@ class FlightError(Exception):
     """The vehicle refused or never confirmed a step; str() is one line for the user."""
 
 
+class ModeRefused(FlightError):
+    """The vehicle answered a mode change with a refusal (its COMMAND_ACK result)."""
+
+
 @dataclass(frozen=True, slots=True)
 class ProgramConfig:
     scenario: Scenario
@@ -270,7 +274,7 @@ class OffboardProgram:
         the heartbeat."""
         result = self._result(self.client.set_mode(mode), keep_streaming)
         if result != M.MAV_RESULT_ACCEPTED:
-            raise FlightError(f"vehicle refused mode {mode} (result {result})")
+            raise ModeRefused(f"vehicle refused mode {mode} (result {result})")
         self._await(lambda: self.tm.mode == mode, f"mode {mode}", keep_streaming)
 
     def arm(self) -> None:
@@ -614,24 +618,22 @@ class OffboardProgram:
         setpoint is older than COM_OF_LOSS_T (1 s of its time: 0.125 s of ours at 8x), which
         a lossy link or a busy host can cause once: a refusal is tried again, setpoints
         streaming, up to ``OFFBOARD_ENTRY_TRIES`` times."""
-        for attempt in range(1, OFFBOARD_ENTRY_TRIES):
+        attempt = 1
+        while True:
             try:
                 self.set_mode(self._offboard_mode, keep_streaming=True)
-                self._in_offboard = True
-                return
+                break
             except FlightError as exc:
-                if "refused" not in str(exc) or self.flavour is Flavour.ARDUPILOT:
-                    break
+                if self.flavour is Flavour.ARDUPILOT and self._offboard_mode != "GUIDED":
+                    self.say(f"{exc}; trying GUIDED")
+                    self._offboard_mode = "GUIDED"
+                    continue
+                refused = isinstance(exc, ModeRefused) and self.flavour is not Flavour.ARDUPILOT
+                if not refused or attempt >= OFFBOARD_ENTRY_TRIES:
+                    raise
                 self.say(f"{exc} (try {attempt}); streaming setpoints and trying again")
                 self._await(lambda: False, "", keep_streaming=True, timeout_s=0.5)
-        try:
-            self.set_mode(self._offboard_mode, keep_streaming=True)
-        except FlightError as exc:
-            if self.flavour is not Flavour.ARDUPILOT or self._offboard_mode == "GUIDED":
-                raise
-            self.say(f"{exc}; trying GUIDED")
-            self._offboard_mode = "GUIDED"
-            self.set_mode(self._offboard_mode, keep_streaming=True)
+                attempt += 1
         self._in_offboard = True
 
     def _thrust_as_thrust(self) -> None:
