@@ -70,7 +70,9 @@ async def pick_mode(pilot: object, app: GcsApp, name: str) -> list[str]:
     from gcs.widgets.dialogs import PickScreen
 
     await press(pilot, "m")
-    await until(pilot, lambda: isinstance(app.screen, PickScreen), 5, "mode picker")
+    # The screen is pushed before its widgets are mounted: wait for the list itself.
+    await until(pilot, lambda: isinstance(app.screen, PickScreen)
+                and bool(app.screen.query(OptionList)), 5, "mode picker")  # fmt: skip
     options = app.screen.query_one(OptionList)
     names = [str(options.get_option_at_index(i).prompt) for i in range(options.option_count)]
     assert name in names, names

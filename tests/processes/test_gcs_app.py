@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from gcs_pilot import press, text_of, until
+from gcs_pilot import pick_mode, press, text_of, until
 from pymavlink import mavutil
 from sitl_harness import SitlProcess, free_udp_port, start_sitl, wait_for
 
@@ -426,9 +426,8 @@ def test_keys_disarm_mode_hold_tabs_and_quit(fast_rig: Rig) -> None:
     """The footer's keys a pilot uses besides arm/takeoff/land: d (asks; n keeps it armed),
     m (the mode picker), h (Hold), 1-4 (tabs), q (quit). Each is checked against the
     vehicle's own heartbeats on the independent observer link."""
-    from textual.widgets import OptionList, TabbedContent
+    from textual.widgets import TabbedContent
 
-    from gcs.widgets.dialogs import PickScreen
 
     def vehicle_armed() -> bool:
         return bool(fresh(fast_rig.observer, "HEARTBEAT").base_mode & 128)  # type: ignore[attr-defined]
@@ -455,13 +454,7 @@ def test_keys_disarm_mode_hold_tabs_and_quit(fast_rig: Rig) -> None:
             await press(pilot, "d", "y")
             await until(pilot, lambda: not app.current_vehicle().armed, 5, "disarmed")
             assert not vehicle_armed()
-            await press(pilot, "m")
-            await until(pilot, lambda: isinstance(app.screen, PickScreen), 5, "mode picker")
-            options = app.screen.query_one(OptionList)
-            names = [str(options.get_option_at_index(i).prompt)
-                     for i in range(options.option_count)]  # fmt: skip
-            options.highlighted = names.index("ALTCTL")
-            await press(pilot, "enter")
+            await pick_mode(pilot, app, "ALTCTL")
             await until(pilot, lambda: app.current_vehicle().mode == "ALTCTL", 5, "ALTCTL")
             await press(pilot, "h")
             await until(pilot, lambda: app.current_vehicle().mode == "AUTO.LOITER", 5, "Hold")
