@@ -14,6 +14,7 @@ import io
 import os
 import select
 import socket
+import struct
 import sys
 import time
 from collections import deque
@@ -25,12 +26,20 @@ from quadlink.mavlink.dialect import mavlink2, mavutil
 from quadlink.mavlink.endpoints import Endpoint
 from quadlink.mavlink.fastpack import FramePacker
 from quadlink.mavlink.fastunpack import FrameUnpacker
+from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey
+from quadlink.mavlink.valuepack import ValuePacker
 
 __all__ = ["UDP_RCVBUF_BYTES", "ConnectionStringError", "LinkError", "MavConnection"]
 
 #: Receive buffer asked for on UDP links (the kernel may cap it at net.core.rmem_max).
 UDP_RCVBUF_BYTES = 4 << 20
+#: Largest UDP payload (IPv4): a datagram is always read whole.
+UDP_MAX_DATAGRAM = 65535
+#: Bytes read off a TCP link at a time: a lockstep step's telemetry in one read.
+TCP_READ_BYTES = 65536
+#: ``struct timeval`` for SO_RCVTIMEO (seconds, microseconds; native longs).
+_TIMEVAL = struct.Struct("@ll")
 
 
 class MavConnection(LinkBase):
@@ -68,10 +77,18 @@ class MavConnection(LinkBase):
             # the kernel's default buffer drops datagrams above ~6000 msg/s.
             with contextlib.suppress(OSError):
                 self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
+            # Blocking, so a wait is one recvfrom with a kernel timeout (see _recv_datagram);
+            # sends stay what they were: a loopback or LAN UDP send does not wait.
+            self._conn.port.setblocking(True)
         """UDP: read whole datagrams off the socket ourselves (see ``_recv_datagram``)."""
+        self._rcvtimeo_s = -1.0
+        """The SO_RCVTIMEO last set (s): set again only when a wait's length changes."""
+        self._framer = StreamFramer() if isinstance(self._conn, mavutil.mavtcp) else None
+        """TCP: whole frames cut out of the byte stream ourselves (see ``_recv_stream``)."""
         self._pending: deque[mavlink2.MAVLink_message] = deque()
         self._unpacker = FrameUnpacker(mavlink2)
         self._packer = FramePacker(mavlink2)
+        self._value_packer = ValuePacker(mavlink2)
         self._pymavlink_send = self.mav.send
         dialect = sys.modules[type(self.mav).__module__]
         self._v2 = float(getattr(dialect, "WIRE_PROTOCOL_VERSION", "1.0")) == 2.0
@@ -95,6 +112,25 @@ class MavConnection(LinkBase):
                 mav.send_callback_kwargs is not None):  # fmt: skip
             mav.send_callback(mavmsg, *mav.send_callback_args, **mav.send_callback_kwargs)
 
+    def send_fields(self, cls: type[mavlink2.MAVLink_message], *values: Any) -> None:
+        """``send(cls(*values))`` framed from the values by ``ValuePacker`` (the same
+        bytes; no message object) when it can: unsigned MAVLink 2, and nobody but this
+        link watching sends (a foreign send callback wants the object)."""
+        mav = self.mav
+        buf = None
+        if self._v2 and not mav.signing.sign_outgoing and mav.send_callback == self._on_sent:
+            buf = self._value_packer.frame(cls, values, mav)
+        if buf is None:
+            self.send(cls(*values))
+            return
+        mav.file.write(buf)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+        self._sent += 1
+        if self._tlog is not None:
+            self._tlog.write_frame(buf, time.time())
+
     def enable_signing(self, key: SigningKey, *, link_id: int = 0) -> None:
         """As every link; and mavutil's switch to MAVLink 1 on a MAVLink 1 peer is off."""
         super().enable_signing(key, link_id=link_id)
@@ -103,51 +139,119 @@ class MavConnection(LinkBase):
     def _recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         if self._datagrams:
             return self._recv_datagram(timeout_s)
+        if self._framer is not None:
+            return self._recv_stream(timeout_s)
         msg = self._conn.recv_match(blocking=True, timeout=timeout_s)
         if msg is None or msg.get_type() == "BAD_DATA" or self._refused_v1(msg):
             return None
         return msg
 
     def _recv_datagram(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
-        """UDP's receive path without ``recv_match``: one non-blocking read per datagram,
-        a ``select`` only when nothing is waiting, and a one-frame datagram decoded in one
-        go. mavutil's receive loop (a select and a time check per message, the parser fed
-        byte runs) cost most of a lockstep client's time. What mavutil does per datagram is
-        still done through its own methods (peer learning, version switch); per message
-        only what a reader of the message sees (``_posted``, ``_timestamp``): mavutil's
-        ``post_message`` tables (latest message per type, loss counts, a parameter cache)
-        cost as much as decoding and nothing reads them here. recv(0) reads what is
-        already waiting instead of returning at once."""
-        conn = self._conn
+        """UDP's receive path without ``recv_match``: one read per datagram, a one-frame
+        or packed datagram decoded in one go. mavutil's receive loop (a select and a time
+        check per message, the parser fed byte runs) cost most of a lockstep client's
+        time. The socket blocks in the kernel for the wait (``SO_RCVTIMEO``: one system
+        call, as a bare ping-pong waits), what is already there is read without waiting
+        (``MSG_DONTWAIT``). What mavutil does per datagram is still done through its own
+        methods and tables (peer learning, version switch); per message only what a
+        reader of the message sees (``_posted``, ``_timestamp``): mavutil's
+        ``post_message`` tables cost as much as decoding and nothing reads them here.
+        recv(0) reads what is already waiting instead of returning at once."""
         pending = self._pending
-        deadline = spin_until = 0.0
-        first = True
+        if pending:
+            return pending.popleft()
+        conn = self._conn
+        port = conn.port
+        deadline = spin_until = -1.0
         while not pending:
-            data = conn.recv()
+            try:
+                data, addr = port.recvfrom(UDP_MAX_DATAGRAM, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                data = None
+            except ConnectionRefusedError:  # udpout: an ICMP for an earlier send
+                data = None
+            if data is None:
+                if timeout_s <= 0.0:
+                    return None
+                now = time.monotonic()
+                if deadline < 0.0:
+                    deadline = now + timeout_s
+                    spin_until = now + min(self.busy_wait_s, timeout_s)
+                if now >= deadline:
+                    return None
+                if now < spin_until:
+                    os.sched_yield()  # the peer may share this CPU: let it run
+                    continue
+                data, addr = self._wait_datagram(port, deadline - now)
+                if data is None:
+                    continue  # the timeout (or a signal): the deadline decides
+            self._learn_peer(addr)
+            self._parse_datagram(data)
+        return pending.popleft()
+
+    def _wait_datagram(self, port: socket.socket, wait_s: float) -> tuple[bytes | None, Any]:
+        """Block in ``recvfrom`` for up to ``wait_s`` (kernel timeout, whole jiffies)."""
+        if wait_s != self._rcvtimeo_s:
+            self._rcvtimeo_s = wait_s
+            whole = int(wait_s)
+            port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                            _TIMEVAL.pack(whole, max(1, int((wait_s - whole) * 1e6))))
+        try:
+            return port.recvfrom(UDP_MAX_DATAGRAM)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            return None, None
+
+    def _learn_peer(self, addr: Any) -> None:
+        """What ``mavudp.recv`` notes of each datagram's sender (a udpin link answers all)."""
+        conn = self._conn
+        if conn.udp_server:
+            conn.clients.add(addr)
+            conn.clients_last_alive[addr] = time.time()
+        elif conn.broadcast:
+            conn.last_address = addr
+
+    def _recv_stream(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
+        """TCP's receive path without ``recv_match`` (which reads the few bytes the parser
+        asks for at a time, with a select and a time check each): read what the socket
+        has, cut it into whole frames (``StreamFramer``) and decode them as a packed
+        datagram is. mavutil's own ``recv`` still reads (reconnects, end of stream)."""
+        pending = self._pending
+        if pending:
+            return pending.popleft()
+        conn = self._conn
+        framer = self._framer
+        assert framer is not None
+        deadline = -1.0
+        while not pending:
+            data = conn.recv(TCP_READ_BYTES) if conn.port is not None else b""
             if data:
-                self._parse_datagram(data)
+                frames = framer.feed(data)
+                if frames:
+                    self._parse_datagram(frames)
                 continue
+            if timeout_s <= 0.0:
+                return None
             now = time.monotonic()
-            if first:
-                first = False
+            if deadline < 0.0:
                 deadline = now + timeout_s
-                spin_until = now + min(self.busy_wait_s, timeout_s)
             if now >= deadline:
                 return None
-            if now < spin_until:
-                os.sched_yield()  # the peer may share this CPU: let it run
-                continue
+            if conn.port is None:
+                return None
             select.select([conn.port], [], [], deadline - now)
         return pending.popleft()
 
     def _parse_datagram(self, data: bytes) -> None:
-        """The messages of one datagram onto ``_pending``."""
+        """The messages of one datagram (or of whole frames off a stream) onto ``_pending``."""
         conn = self._conn
-        conn.pre_message()
         if conn.first_byte:
             conn.auto_mavlink_version(data)
         mav = conn.mav
-        whole = decode_whole_frames(mav, data, self._unpacker) if mav.buf_len() == 0 else None
+        whole = None
+        if mav.buf_len() == 0:
+            # A recording keeps every message; otherwise frames nobody reads stay undecoded.
+            wanted = self.wanted if self._tlog is None else None
+            whole = self._unpacker.decode_frames(mav, data, wanted)
         messages = whole if whole is not None else (mav.parse_buffer(data) or [])
         now = time.time()
         pending = self._pending

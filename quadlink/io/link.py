@@ -75,6 +75,8 @@ class LinkBase:
     busy_wait_s: float = 0.0
     """How long ``recv`` may poll before it sleeps (UDP uses it for lockstep; see
     ``quadlink.io.connection``). 0: sleep at once."""
+    wanted: frozenset[int] | None = None
+    """Set by ``read_only``: the message ids the client reads (None: all)."""
 
     def __init__(self, endpoint: Any, mav: mavlink2.MAVLink) -> None:
         self.endpoint = endpoint
@@ -124,6 +126,11 @@ class LinkBase:
     def send(self, message: mavlink2.MAVLink_message) -> None:
         self.mav.send(message)
 
+    def send_fields(self, cls: type[mavlink2.MAVLink_message], *values: Any) -> None:
+        """``send(cls(*values))``; a link may frame the values without the object
+        (``MavConnection`` does, for a message sent every lockstep step)."""
+        self.send(cls(*values))
+
     def recv(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         """The next valid message, or None after ``timeout_s`` seconds without one."""
         msg = self._recv(timeout_s)
@@ -132,6 +139,12 @@ class LinkBase:
             if self._tlog is not None:
                 self._tlog.write(msg, time.time())
         return msg
+
+    def read_only(self, message_ids: frozenset[int] | None) -> None:
+        """A hint: the client reads only these message ids (None: all), so a link may
+        leave the others undecoded and unreturned (and uncounted); a link need not. A
+        recording (``record``) still gets every message."""
+        self.wanted = message_ids
 
     def stats(self) -> LinkStats:
         return LinkStats(self._received, self._sent, self._dropped() + self._refused)

@@ -58,6 +58,13 @@ class RetryPolicy:
 
 DEFAULT_POLICY = RetryPolicy()
 
+#: The messages ``MavClient.on_message`` reads; a link may leave others undecoded
+#: (``quadlink.io.link.LinkBase.read_only``).
+CLIENT_READS = frozenset({
+    M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_COMMAND_ACK, M.MAVLINK_MSG_ID_PARAM_VALUE,
+    M.MAVLINK_MSG_ID_PARAM_ERROR,
+})  # fmt: skip
+
 
 def is_vehicle_heartbeat(msg: Any) -> bool:
     """A HEARTBEAT from an autopilot: compid 1 (MAVSDK and QGC count only it), a vehicle

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Container
 from typing import Any
 
 #: MAVLink 2 header after the marker: len, incompat, compat, seq, sysid, compid, msgid (24 bit).
@@ -29,6 +29,9 @@ _HEADER = struct.Struct("<BBBBBBHB")
 #: Marker + header, and the CRC after the payload (MAVLink 2, unsigned).
 _HEADER_LEN = 10
 _CRC_LEN = 2
+#: A MAVLink 2 frame with an empty payload; its first byte.
+_MIN_FRAME = _HEADER_LEN + _CRC_LEN
+_MARKER_V2 = 0xFD
 
 Build = Callable[[tuple[Any, ...]], Any]
 #: (unpacker, payload size, CRC_EXTRA as one byte, build)
@@ -124,6 +127,51 @@ class FrameUnpacker:
         if plan is _UNCHECKED:
             return self._first(mav, frame, msg_id)
         return self._decode(plan, frame, msg_id)
+
+    def decode_frames(self, mav: Any, data: bytes, wanted: Container[int] | None = None
+                      ) -> list[Any] | None:  # fmt: skip
+        """The messages of ``data`` if it is whole unsigned MAVLink 2 frames back to back
+        (a packed datagram, or whole frames cut from a stream), else None: then the caller
+        gives all of ``data`` to pymavlink's parser and nothing has been counted.
+
+        ``codec.decode_whole_frames`` with a filter: a frame whose id is not in ``wanted``
+        (None: every id is) is passed over undecoded, its CRC unchecked: nobody reads it,
+        so nothing is decided on bytes left unverified. ``mav`` counts what was returned."""
+        if mav.signing.secret_key is not None or mav.callback is not None or not self.enabled:
+            return None
+        n, i = len(data), 0
+        out: list[Any] = []
+        plans = self._plans
+        while i < n:
+            if n - i < _MIN_FRAME or data[i] != _MARKER_V2 or data[i + 2]:
+                return None
+            end = i + data[i + 1] + _MIN_FRAME
+            if end > n:
+                return None
+            msg_id = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+            if wanted is not None and msg_id not in wanted:
+                i = end
+                continue
+            frame = data[i:end]
+            plan = plans.get(msg_id, _UNCHECKED)
+            if plan is _UNCHECKED:
+                msg = self._first(mav, frame, msg_id)
+            elif plan is None:
+                msg = None
+            else:
+                msg = self._decode(plan, frame, msg_id)
+            if msg is None:
+                try:
+                    msg = mav.decode(bytearray(frame))
+                except Exception:  # noqa: BLE001 - MAVError, struct.error: for the full parser
+                    return None
+                if msg.get_type().startswith("UNKNOWN_"):
+                    return None
+            out.append(msg)
+            i = end
+        mav.total_packets_received += len(out)
+        mav.total_bytes_received += n
+        return out
 
     def _decode(self, plan: _Plan, frame: bytes, msg_id: int) -> Any:
         unpacker, size, crc_extra, build = plan

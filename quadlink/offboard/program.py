@@ -23,9 +23,11 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 from quadlink.io.connection import LinkError
+from quadlink.io.link import LinkBase
 from quadlink.links import Link
 from quadlink.mavlink.ardupilot_modes import GUID_OPTIONS_THRUST_AS_THRUST
 from quadlink.mavlink.client import (
+    CLIENT_READS,
     DEFAULT_POLICY,
     Command,
     MavClient,
@@ -83,6 +85,12 @@ GAP_S = 0.2
 LOCKSTEP_PARAM = "QL_LOCKSTEP_US"
 #: Setpoint rate against a free-running vehicle when none is given.
 DEFAULT_RATE_HZ = 100.0
+#: The messages ``_apply`` reads (the client core reads its own, ``CLIENT_READS``): a
+#: link may leave the rest of a step's telemetry undecoded.
+PROGRAM_READS = frozenset({
+    M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_HEARTBEAT,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, M.MAVLINK_MSG_ID_TIMESYNC, M.MAVLINK_MSG_ID_STATUSTEXT,
+})  # fmt: skip
 
 
 class FlightError(Exception):
@@ -136,6 +144,9 @@ class Telemetry:
     timesync_rtt_ns: float = math.inf
     flavour: Flavour = Flavour.PX4
     """Whose mode numbers the heartbeat carries (set from it by ``connect``)."""
+    _mode_of: tuple[Any, Flavour | None, str] = (None, None, "?")
+    """(heartbeat, flavour, its mode's name): the loop asks every step, a heartbeat
+    comes once a second."""
 
     @property
     def armed(self) -> bool:
@@ -144,9 +155,14 @@ class Telemetry:
 
     @property
     def mode(self) -> str:
-        hb = self.heartbeat
-        mode = None if hb is None else self.flavour.decode_mode(hb.base_mode, hb.custom_mode)
-        return "?" if mode is None else mode.name
+        hb, flavour = self.heartbeat, self.flavour
+        seen_hb, seen_flavour, name = self._mode_of
+        if hb is seen_hb and flavour is seen_flavour:
+            return name
+        mode = None if hb is None else flavour.decode_mode(hb.base_mode, hb.custom_mode)
+        name = "?" if mode is None else mode.name
+        self._mode_of = (hb, flavour, name)
+        return name
 
     def estimate(self) -> Estimate:
         p, a = self.position, self.attitude
@@ -208,6 +224,12 @@ class OffboardProgram:
         self.offboard_reentries = 0
         if config.lockstep:
             conn.busy_wait_s = LOCKSTEP_BUSY_WAIT_S
+        self._send_fields: Callable[..., None] = (
+            conn.send_fields if isinstance(conn, LinkBase)
+            else lambda cls, *values: conn.send(cls(*values)))  # fmt: skip
+        """``send(cls(*values))``; a real link frames the values without the object."""
+        if isinstance(conn, LinkBase):
+            conn.read_only(PROGRAM_READS | CLIENT_READS)  # the rest is left undecoded
 
     # --- receiving ---------------------------------------------------------------
 
@@ -324,10 +346,10 @@ class OffboardProgram:
     # --- setpoints ----------------------------------------------------------------
 
     def _send(self, sp: Setpoint, stamp_ms: int) -> None:
-        self.conn.mav.set_attitude_target_send(
-            stamp_ms, self.conn.target_system, self.conn.target_component, IGNORE_BODY_RATES,
-            sp.quaternion, 0.0, 0.0, 0.0, sp.thrust_norm,
-        )  # fmt: skip
+        conn = self.conn
+        self._send_fields(M.MAVLink_set_attitude_target_message, stamp_ms, conn.target_system,
+                          conn.target_component, IGNORE_BODY_RATES, sp.quaternion, 0.0, 0.0,
+                          0.0, sp.thrust_norm)  # fmt: skip
         self._last_setpoint = sp
 
     def _keep_alive(self) -> None:
