@@ -41,7 +41,7 @@ def _order_function(cls: type[Any]) -> Order:
     params = list(inspect.signature(cls.__init__).parameters.values())[1:]
     if [p.name for p in params] != list(cls.fieldnames):
         raise ValueError(f"{cls.__name__}'s constructor is not its fieldnames")
-    lengths = dict(zip(cls.fieldnames, cls.array_lengths, strict=True))
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
     args = []
     for p in params:
         args.append(p.name if p.default is inspect.Parameter.empty else f"{p.name}={p.default!r}")
@@ -73,7 +73,10 @@ class ValuePacker:
             return None
         if plan is _UNCHECKED:
             return self._first(cls, values, mav)
-        return self._pack(plan, values, mav)
+        try:
+            return self._pack(plan, values, mav)
+        except (struct.error, TypeError, IndexError):
+            return None  # a value out of its field's range: pymavlink's pack says why
 
     def _pack(self, plan: _Plan, values: Sequence[Any], mav: Any) -> bytes:
         order, packer, crc_extra, id_low, id_high = plan
@@ -87,10 +90,13 @@ class ValuePacker:
         try:
             plan: _Plan = (_order_function(cls), cls.unpacker, bytes((cls.crc_extra,)),
                            cls.id & 0xFFFF, cls.id >> 16)  # fmt: skip
-            ours: bytes | None = self._pack(plan, values, mav)
-        except Exception:  # noqa: BLE001 - an unusual class or a value struct refuses
+        except Exception:  # noqa: BLE001 - an unusual generated class: pymavlink's path
             self._plans[cls] = None
             return None
+        try:
+            ours = self._pack(plan, values, mav)
+        except (struct.error, TypeError, IndexError):
+            return None  # these values tell nothing about the class: check the next ones
         seq = mav.seq
         try:
             reference = bytes(cls(*values).pack(mav))
