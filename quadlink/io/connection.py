@@ -160,19 +160,17 @@ class MavConnection(LinkBase):
         pending = self._pending
         if pending:
             return pending.popleft()
-        conn = self._conn
-        port = conn.port
+        port = self._conn.port
         deadline = spin_until = -1.0
         while not pending:
-            try:
-                data, addr = port.recvfrom(UDP_MAX_DATAGRAM, socket.MSG_DONTWAIT)
-            except BlockingIOError:
-                data = None
-            except ConnectionRefusedError:  # udpout: an ICMP for an earlier send
-                data = None
+            data = None
+            if timeout_s <= 0.0 or self.busy_wait_s > 0.0:
+                try:
+                    data, addr = port.recvfrom(UDP_MAX_DATAGRAM, socket.MSG_DONTWAIT)
+                except (BlockingIOError, ConnectionRefusedError):  # refused: an ICMP (udpout)
+                    if timeout_s <= 0.0:
+                        return None
             if data is None:
-                if timeout_s <= 0.0:
-                    return None
                 now = time.monotonic()
                 if deadline < 0.0:
                     deadline = now + timeout_s
@@ -182,6 +180,7 @@ class MavConnection(LinkBase):
                 if now < spin_until:
                     os.sched_yield()  # the peer may share this CPU: let it run
                     continue
+                # Returns at once with a datagram already waiting: no poll first.
                 data, addr = self._wait_datagram(port, deadline - now)
                 if data is None:
                     continue  # the timeout (or a signal): the deadline decides

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from quadlink.control.cascade import tilt_for_acceleration_kernel
 from quadlink.control.hosmc import PAPER_GAINS
@@ -68,9 +68,10 @@ class PositionGains:
     """MPC_TILTMAX_AIR."""
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
-    """The vehicle's state as telemetry gives it (NED/FRD, SI)."""
+class Estimate(NamedTuple):
+    """The vehicle's state as telemetry gives it (NED/FRD, SI). A named tuple, not a
+    frozen dataclass: one is made every lockstep step, and a tuple is made in a third
+    of the time."""
 
     north_m: float
     east_m: float
@@ -83,12 +84,11 @@ class Estimate:
     yaw_rad: float
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(getattr(self, name)) for name in self.__slots__)
+        return all(map(math.isfinite, self))
 
 
-@dataclass(frozen=True, slots=True)
-class Setpoint:
-    """One SET_ATTITUDE_TARGET worth of command."""
+class Setpoint(NamedTuple):
+    """One SET_ATTITUDE_TARGET worth of command (a named tuple, as ``Estimate``)."""
 
     roll_rad: float
     pitch_rad: float

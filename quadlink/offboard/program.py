@@ -512,7 +512,8 @@ class OffboardProgram:
                 elif not got and cfg.lockstep:
                     self._resend_setpoint()  # a lost datagram must not stall lockstep
                 continue
-            t_s = (tm.stamp_ms - start_ms) / 1000.0
+            stamp_ms = tm.stamp_ms
+            t_s = (stamp_ms - start_ms) / 1000.0
             if self._lost_since is not None:
                 self._link_back(t_s)
             if t_s > duration:
@@ -530,8 +531,8 @@ class OffboardProgram:
                 raise FlightError(f"vehicle left OFFBOARD at t = {t_s:.1f} s (now {tm.mode}, "
                                   f"{'armed' if tm.armed else 'disarmed'})")  # fmt: skip
             self._failsafe_since = None
-            dt = (tm.stamp_ms - used_ms) / 1000.0 if used_ms >= 0 else period_ms / 1000.0
-            used_ms = tm.stamp_ms
+            dt = (stamp_ms - used_ms) / 1000.0 if used_ms >= 0 else period_ms / 1000.0
+            used_ms = stamp_ms
             used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
             est = tm.estimate()
             if not est.is_finite():
