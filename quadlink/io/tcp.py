@@ -10,6 +10,8 @@ framer per connection, that turns the stream's chunks into whole frames.
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
 import socket
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,6 +44,65 @@ class TcpServerSpec:
         return f"{self.name}={local_port}"
 
 
+class _Connection(asyncio.Protocol):
+    """One client: its bytes through its framer to the endpoint's owner, in order, read by
+    the event loop or by ``receive_waiting`` (a protocol, not a stream: no buffer between
+    the socket and the owner, so a read outside the loop cannot overtake one inside)."""
+
+    def __init__(self, endpoint: TcpServerEndpoint) -> None:
+        self.endpoint = endpoint
+        self.frame = endpoint._framer()
+        self.transport: asyncio.Transport | None = None
+        self.addr: Address = ("", 0)
+        self.sock: socket.socket | None = None
+        """A duplicate of the connection's socket (same file, non-blocking) for reads
+        outside the loop: asyncio hands out only a wrapper that cannot ``recv``."""
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        assert isinstance(transport, asyncio.Transport)
+        endpoint = self.endpoint
+        self.transport = transport
+        peer = transport.get_extra_info("peername")
+        self.addr = (str(peer[0]), int(peer[1]))
+        if len(endpoint._clients) >= endpoint.spec.max_clients:
+            transport.close()
+            return
+        wrapped = transport.get_extra_info("socket")
+        if wrapped is not None:  # telemetry is many small writes: no Nagle delay
+            wrapped.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            with contextlib.suppress(OSError):
+                self.sock = socket.socket(fileno=os.dup(wrapped.fileno()))
+        endpoint._clients[self.addr] = self
+
+    def data_received(self, data: bytes) -> None:
+        frames = self.frame(data)
+        if frames:
+            endpoint = self.endpoint
+            endpoint._on_data(endpoint.spec.name, frames, self.addr)
+
+    def receive_waiting(self) -> bool:
+        """Read what the socket already holds, outside the loop; False if nothing was."""
+        sock, transport = self.sock, self.transport
+        if sock is None or transport is None or transport.is_closing():
+            return False
+        try:
+            data = sock.recv(READ_BYTES)
+        except (BlockingIOError, InterruptedError, OSError):
+            return False  # nothing yet, or an error the loop's own read will report
+        if not data:
+            return False  # end of stream: the loop sees it too and closes the connection
+        self.data_received(data)
+        return True
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        endpoint = self.endpoint
+        if endpoint._clients.get(self.addr) is self:
+            del endpoint._clients[self.addr]
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+
 class TcpServerEndpoint:
     """One listening socket and its connected clients; ``on_data(name, frames, addr)``
     is called with each chunk's whole frames (per the connection's framer)."""
@@ -52,8 +113,7 @@ class TcpServerEndpoint:
         self._on_data = on_data
         self._framer = framer
         self._server: asyncio.Server | None = None
-        self._clients: dict[Address, asyncio.StreamWriter] = {}
-        self._tasks: set[asyncio.Task[None]] = set()
+        self._clients: dict[Address, _Connection] = {}
         self.send_errors = 0
         """Writes dropped: a client gone or too far behind."""
 
@@ -65,37 +125,8 @@ class TcpServerEndpoint:
         except OSError:
             sock.close()
             raise
-        self._server = await asyncio.start_server(self._serve, sock=sock)
-
-    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        peer = writer.get_extra_info("peername")
-        addr: Address = (str(peer[0]), int(peer[1]))
-        if len(self._clients) >= self.spec.max_clients:
-            writer.close()
-            return
-        sock = writer.get_extra_info("socket")
-        if sock is not None:  # telemetry is many small writes: no Nagle delay
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._clients[addr] = writer
-        frame = self._framer()
-        task = asyncio.current_task()
-        if task is not None:
-            self._tasks.add(task)
-        try:
-            while True:
-                data = await reader.read(READ_BYTES)
-                if not data:
-                    break
-                frames = frame(data)
-                if frames:
-                    self._on_data(self.spec.name, frames, addr)
-        except (ConnectionError, OSError):
-            pass
-        finally:
-            self._clients.pop(addr, None)
-            if task is not None:
-                self._tasks.discard(task)
-            writer.close()
+        loop = asyncio.get_running_loop()
+        self._server = await loop.create_server(lambda: _Connection(self), sock=sock)
 
     @property
     def local_port(self) -> int:
@@ -107,26 +138,30 @@ class TcpServerEndpoint:
         return tuple(self._clients)
 
     def receive_waiting(self) -> bool:
-        """Nothing to poll outside the event loop (the UDP endpoint's lockstep fast path)."""
-        return False
+        """Read what a client has already sent, outside the event loop, and hand it on as
+        the loop would (the UDP endpoint's lockstep fast path); False if nothing was."""
+        got = False
+        for conn in list(self._clients.values()):
+            got = conn.receive_waiting() or got
+        return got
 
     def send(self, data: bytes) -> None:
-        for writer in list(self._clients.values()):
-            transport = writer.transport
-            if transport.is_closing() or transport.get_write_buffer_size() > MAX_BUFFERED_BYTES:
+        for conn in list(self._clients.values()):
+            transport = conn.transport
+            if transport is None or transport.is_closing() or (
+                    transport.get_write_buffer_size() > MAX_BUFFERED_BYTES):  # fmt: skip
                 self.send_errors += 1
                 continue
             try:
-                writer.write(data)
+                transport.write(data)
             except (ConnectionError, OSError, RuntimeError):
                 self.send_errors += 1
 
     def close(self) -> None:
-        for writer in self._clients.values():
-            writer.close()
+        for conn in list(self._clients.values()):
+            if conn.transport is not None:
+                conn.transport.close()
         self._clients.clear()
-        for task in self._tasks:
-            task.cancel()
         if self._server is not None:
             self._server.close()
 
