@@ -21,7 +21,6 @@ from collections import deque
 from typing import Any
 
 from quadlink.io.link import ConnectionStringError, LinkBase, LinkError
-from quadlink.mavlink.codec import decode_whole_frames
 from quadlink.mavlink.dialect import mavlink2, mavutil
 from quadlink.mavlink.endpoints import Endpoint
 from quadlink.mavlink.fastpack import FramePacker
