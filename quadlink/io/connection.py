@@ -45,8 +45,8 @@ class MavConnection(LinkBase):
     """One MAVLink link (UDP, TCP or serial) from this program's (system, component) to
     whatever is on the far side: the ``Link`` of quadlink.io.link over mavutil.
 
-    ``busy_wait_s`` (UDP): how long ``recv`` polls the socket before it sleeps in
-    ``select``. 0 (the default): sleep at once. A lockstep client sets it: its peer
+    ``busy_wait_s`` (UDP, TCP): how long ``recv`` polls the socket before it sleeps in
+    the kernel. 0 (the default): sleep at once. A lockstep client sets it: its peer
     answers within a fraction of a millisecond, and on a virtual machine waking a
     sleeping CPU costs more than the answer (see docs/offboard.md)."""
 
@@ -219,7 +219,7 @@ class MavConnection(LinkBase):
         conn = self._conn
         framer = self._framer
         assert framer is not None
-        deadline = -1.0
+        deadline = spin_until = -1.0
         while not pending:
             data = conn.recv(TCP_READ_BYTES) if conn.port is not None else b""
             if data:
@@ -232,10 +232,12 @@ class MavConnection(LinkBase):
             now = time.monotonic()
             if deadline < 0.0:
                 deadline = now + timeout_s
-            if now >= deadline:
+                spin_until = now + min(self.busy_wait_s, timeout_s)
+            if now >= deadline or conn.port is None:
                 return None
-            if conn.port is None:
-                return None
+            if now < spin_until:
+                os.sched_yield()  # as on UDP: the peer may share this CPU
+                continue
             select.select([conn.port], [], [], deadline - now)
         return pending.popleft()
 
