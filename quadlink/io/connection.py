@@ -37,8 +37,11 @@ UDP_RCVBUF_BYTES = 4 << 20
 UDP_MAX_DATAGRAM = 65535
 #: Bytes read off a TCP link at a time: a lockstep step's telemetry in one read.
 TCP_READ_BYTES = 65536
-#: ``struct timeval`` for SO_RCVTIMEO (seconds, microseconds; native longs).
+#: ``struct timeval`` for SO_RCVTIMEO / SO_SNDTIMEO (seconds, microseconds; native longs).
 _TIMEVAL = struct.Struct("@ll")
+#: Longest a UDP send may wait for room in the socket's send buffer before the datagram
+#: is dropped: a 250 Hz lockstep step is 4 ms, so a stall stays below one step.
+SEND_TIMEOUT_S = 0.002
 
 
 class MavConnection(LinkBase):
@@ -76,9 +79,14 @@ class MavConnection(LinkBase):
             # the kernel's default buffer drops datagrams above ~6000 msg/s.
             with contextlib.suppress(OSError):
                 self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
-            # Blocking, so a wait is one recvfrom with a kernel timeout (see _recv_datagram);
-            # sends stay what they were: a loopback or LAN UDP send does not wait.
+            # Blocking, so a wait is one recvfrom with a kernel timeout (see _recv_datagram).
+            # A send waits at most SEND_TIMEOUT_S for a full send buffer (a congested real
+            # network), then fails and is dropped, as on the non-blocking socket before:
+            # mavutil's write swallows the socket.error.
             self._conn.port.setblocking(True)
+            with contextlib.suppress(OSError):
+                self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO,
+                                           _TIMEVAL.pack(0, int(SEND_TIMEOUT_S * 1e6)))
         """UDP: read whole datagrams off the socket ourselves (see ``_recv_datagram``)."""
         self._rcvtimeo_s = -1.0
         """The SO_RCVTIMEO last set (s): set again only when a wait's length changes."""
