@@ -3,22 +3,33 @@
 A composition root like ``quadlink demo``: it starts ``quadlink lossy``, ``quadlink sitl
 --speedup X`` (default telemetry rates, its offboard link through the proxy) and
 ``quadlink offboard --scenario hover`` for the given simulated minutes, samples each
-child's resident memory (``VmRSS`` in ``/proc/PID/status``) once a wall second, and
+child's resident memory (``VmRSS`` in ``/proc/PID/status``) twice a wall second, and
 reports the flight's bands, the proxy's counts (its queue is bounded) and the memory
 figures as JSON. The verdict is the caller's (``tests/processes/test_soak.py`` states the bounds).
 Children run in their own process groups and are stopped in a ``finally``.
+
+The offboard program runs on the wall clock, so a host stall of S wall seconds holds its
+last setpoint for ``speedup`` x S simulated ones. The SITL records its link (``--tlog``,
+stamped on the vehicle's clock); from it the report gives, per simulated minute, the age
+of the setpoint the vehicle held (its arrival time minus the stamp of the telemetry it
+was computed from, both on the vehicle's clock) and the altitude the vehicle reported:
+a minute where every setpoint was fresh judges the controller, one with a stale setpoint
+judges the host.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from quadlink.apps.demo import DemoError
@@ -26,12 +37,29 @@ from quadlink.cliutil import ArgumentParser, run_main
 from quadlink.io.process import Child, ChildError, counts, free_udp_port
 
 #: Wall seconds between memory samples.
-SAMPLE_PERIOD_S = 1.0
+SAMPLE_PERIOD_S = 0.5
 #: The baseline sample is taken this long (wall) after the offboard starts flying, once
 #: imports, kernel compilation and socket buffers have settled.
 WARMUP_S = 5.0
 #: Memory samples left out at the end of a child's run (its summary, its shut-down).
-TAIL_SAMPLES = 3
+TAIL_SAMPLES = 6
+#: Oldest setpoint (simulated s) a minute may hold to count as fresh. Physics: the hover's
+#: chattering super-twisting thrust is within ~10 % of the weight (~1 m/s^2), so a 0.25 s
+#: hold of one setpoint moves the vehicle by at most 1/2 a t^2 ~ 3 cm; the offboard's
+#: nominal setpoint age is 10-40 ms (its 100 Hz telemetry plus the link's latency).
+FRESH_SETPOINT_S = 0.25
+#: Simulated seconds before a minute that must be fresh too: the hover's recovery from a
+#: stale stretch (the super-twisting loop settles within ~10 s; docs/offboard.md).
+RECOVERY_S = 20.0
+#: PX4's offboard-loss timeout COM_OF_LOSS_T (default 1 s; its maximum 60 s), simulated s.
+#: The soak scales it by the speed-up so the vehicle's watchdog allows the wall-clock
+#: offboard program the same wall second it allows it at 1x: a host stall is then a stale
+#: stretch (judged on the vehicle's clock), not a failsafe that ends the soak.
+OFFBOARD_LOSS_S, OFFBOARD_LOSS_MAX_S = 1.0, 60.0
+
+#: MAVLink message ids read from the vehicle's log (common.xml).
+_SET_ATTITUDE_TARGET, _LOCAL_POSITION_NED = 82, 32
+_STAMP = struct.Struct(">Q")
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +104,63 @@ def _slope_kb_per_min(samples: list[tuple[float, int]]) -> float:
     return 60.0 * sum((t - mt) * (r - mr) for t, r in samples) / var if var else math.nan
 
 
+def _frames(data: bytes) -> Iterator[tuple[float, int, bytes]]:
+    """(stamp s, message id, payload) of each record of a ``.tlog`` (quadlink/mavlink/tlog.py:
+    an 8-byte big-endian microsecond stamp, then one MAVLink 1 or 2 frame)."""
+    i, n = 0, len(data)
+    while i + 8 + 8 <= n:
+        stamp = _STAMP.unpack_from(data, i)[0] * 1e-6
+        j = i + 8
+        magic, length = data[j], data[j + 1]
+        if magic == 0xFD:  # MAVLink 2: 10-byte header, CRC, 13-byte signature if flagged
+            msgid = data[j + 7] | data[j + 8] << 8 | data[j + 9] << 16
+            payload = data[j + 10 : j + 10 + length]
+            size = 12 + length + (13 if data[j + 2] & 1 else 0)
+        elif magic == 0xFE:  # MAVLink 1: 6-byte header, CRC
+            msgid, payload, size = data[j + 5], data[j + 6 : j + 6 + length], 8 + length
+        else:
+            return  # not a frame: a torn or foreign file ends the scan
+        yield stamp, msgid, payload
+        i = j + size
+
+
+def vehicle_clock_minutes(tlog: Path, altitude_m: float) -> dict[str, Any]:
+    """Per simulated minute of the flight (after the first), from the vehicle's own log:
+    the oldest setpoint it held and its worst altitude error; ``fresh`` when every
+    setpoint of the minute and of the RECOVERY_S before it was at most FRESH_SETPOINT_S old.
+    """
+    data = tlog.read_bytes() if tlog.is_file() else b""
+    offset = math.inf  # tlog stamp - vehicle time since boot (both on the vehicle's clock)
+    arrivals: list[tuple[float, float]] = []  # (stamp, stamp of the setpoint's telemetry)
+    altitude: list[tuple[float, float]] = []
+    for stamp, msgid, payload in _frames(data):
+        if msgid == _LOCAL_POSITION_NED:
+            payload = payload.ljust(16, b"\0")  # MAVLink 2 trims trailing zeros
+            boot_ms, z_down = struct.unpack_from("<I8xf", payload)
+            offset = min(offset, stamp - boot_ms / 1000.0)
+            altitude.append((stamp, -z_down))
+        elif msgid == _SET_ATTITUDE_TARGET:
+            arrivals.append((stamp, struct.unpack_from("<I", payload.ljust(4, b"\0"))[0] / 1000))
+    if not arrivals or not math.isfinite(offset):
+        return {"minutes": [], "fresh_minutes": 0}
+    t0, t_end = arrivals[0][0], arrivals[-1][0]
+    # Age of the setpoint in force just before the next one arrives (and at the end).
+    ages = [(t_next, t_next - offset - made) for (_, made), (t_next, _) in
+            zip(arrivals, arrivals[1:] + [(t_end, 0.0)], strict=True)]  # fmt: skip
+    minutes: list[dict[str, Any]] = []
+    for m in range(1, int((t_end - t0) // 60.0)):
+        start, stop = t0 + 60.0 * m, t0 + 60.0 * (m + 1)
+        held = [age for t, age in ages if start - RECOVERY_S <= t < stop]
+        errors = [abs(alt - altitude_m) for t, alt in altitude if start <= t < stop]
+        if held and errors:
+            oldest = max(held)
+            minutes.append({"minute": m, "oldest_setpoint_s": round(oldest, 3),
+                            "fresh": oldest <= FRESH_SETPOINT_S,
+                            "altitude_error_max_m": round(max(errors), 4)})  # fmt: skip
+    return {"minutes": minutes, "fresh_minutes": sum(m["fresh"] for m in minutes),
+            "fresh_setpoint_s": FRESH_SETPOINT_S, "recovery_s": RECOVERY_S}
+
+
 def _stderr(line: str) -> None:
     print(line, file=sys.stderr)
 
@@ -86,6 +171,9 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
     listen, offboard_port = free_udp_port(), free_udp_port()
     children: list[Child] = []
     flying = threading.Event()
+    logs = tempfile.TemporaryDirectory(prefix="quadlink-soak-")
+    tlog = Path(logs.name) / "vehicle.tlog"
+    loss_s = min(OFFBOARD_LOSS_S * config.speedup, OFFBOARD_LOSS_MAX_S)
 
     def on_offboard_line(line: str) -> None:
         if line.startswith("OFFBOARD: flying"):
@@ -105,7 +193,9 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
         say(lossy.wait_ready(config.ready_timeout_s))
         sitl = Child.start("sitl", ["sitl", "--api", f"127.0.0.1:{listen}", "--gcs", "none",
                                     "--api-local-port", "0", "--bind", "127.0.0.1",
-                                    "--speedup", f"{config.speedup:g}"])  # fmt: skip
+                                    "--speedup", f"{config.speedup:g}",
+                                    "--param", f"COM_OF_LOSS_T={loss_s:g}",
+                                    "--tlog", str(tlog)])  # fmt: skip
         children.append(sitl)
         say(sitl.wait_ready(config.ready_timeout_s))
         offboard = Child.start("offboard", ["offboard", "--url", f"udpin:127.0.0.1:{offboard_port}",
@@ -140,6 +230,10 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
     finally:
         for child in reversed(children):
             child.stop()
+    try:
+        vehicle_clock = vehicle_clock_minutes(tlog, config.altitude_m)
+    finally:
+        logs.cleanup()
     stopped = {c.name: next((line for line in c.stdout if line.startswith("STOPPED ")), "")
                for c in children if c.name != "offboard"}  # fmt: skip
     memory = {}
@@ -163,6 +257,7 @@ def run(config: SoakConfig, say: Callable[[str], None] = _stderr) -> dict[str, A
         "memory": memory,
         "proxy": counts(stopped.get("lossy", "")),
         "sitl": counts(stopped.get("sitl", "")),
+        "vehicle_clock": vehicle_clock,
         "flight": {k: flight.get(k) for k in ("sim_s", "setpoints", "settle_2pct_s",
                                                "settle_band_s", "altitude_error_last_30s_m",
                                                "altitude_error_per_minute_m",
