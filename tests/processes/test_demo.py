@@ -22,9 +22,9 @@ import pytest
 
 from quadlink.logs.tlogfile import read_tlog
 
-#: Long flights on the wall clock: one xdist worker runs every such file in turn, so they
-#: never starve each other (scripts/test.sh: --dist loadgroup; docs/testing.md).
-pytestmark = pytest.mark.xdist_group("wall-clock")
+# Not in the "wall-clock" xdist group: the demo's flights are lockstep (the SITL steps on
+# setpoints) and the mission vehicle flies its own mission, so no assertion here depends
+# on the host keeping pace; waits are on lines, exits and the process table.
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -67,25 +67,31 @@ def _start(marker: str, *args: str) -> subprocess.Popen[str]:
 
 
 def _until_flying(proc: subprocess.Popen[str]) -> str:
-    """The demo's output up to its first offboard flight (its line on stdout)."""
+    """The demo's output up to its first offboard flight (its line on stdout).
+
+    Read from the pipe's descriptor, not through the text wrapper: the wrapper reads
+    ahead, and a line already in its buffer would wait for the next ``select`` wake-up,
+    which can be the end of the flight."""
     assert proc.stdout is not None
-    deadline = time.monotonic() + 90
-    seen = ""
-    while "OFFBOARD: flying paper" not in seen and time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stdout], [], [], 0.5)
+    fd = proc.stdout.fileno()
+    deadline = time.monotonic() + 90  # a stuck start, not a pace
+    seen = b""
+    while b"OFFBOARD: flying paper" not in seen:
+        left = deadline - time.monotonic()
+        assert left > 0, seen.decode(errors="replace")
+        ready, _, _ = select.select([fd], [], [], left)
         if ready:
-            line = proc.stdout.readline()
-            assert line, "demo exited before flying"
-            seen += line
-    assert "OFFBOARD: flying paper" in seen, seen
-    return seen
+            chunk = os.read(fd, 65536)
+            assert chunk, f"demo exited before flying: {seen.decode(errors='replace')}"
+            seen += chunk
+    return seen.decode(errors="replace")
 
 
 def test_headless_demo_passes_and_leaves_log_plots_summary(demo) -> None:  # type: ignore[no-untyped-def]
     marker, out, started = demo
     proc = _start(marker, "--headless", "--out", str(out))
     started.append(proc)
-    stdout, stderr = proc.communicate(timeout=150)
+    stdout, stderr = proc.communicate(timeout=280)  # a stuck run, not a pace
     assert proc.returncode == 0, stdout + stderr
     assert _marked(marker) == []  # the SITL and both flights are gone
     assert "demo PASSED" in stdout and f"folder: {out}" in stdout

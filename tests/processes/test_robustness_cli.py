@@ -10,9 +10,8 @@ import sys
 import pytest
 from sitl_harness import REPO
 
-#: Long flights on the wall clock: one xdist worker runs every such file in turn, so they
-#: never starve each other (scripts/test.sh: --dist loadgroup; docs/testing.md).
-pytestmark = pytest.mark.xdist_group("wall-clock")
+# Not in the "wall-clock" xdist group: the study is CPU-bound and in-process on simulated
+# time (seeded), so a busy host makes it slower, never different.
 
 SHORT = ["--runs", "3", "--duration", "11", "--worlds", "light_turb,noisy_sensors"]
 
