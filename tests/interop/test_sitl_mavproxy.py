@@ -133,7 +133,15 @@ def test_mavproxy_connects_arms_takes_off_sets_params_and_lands(vehicle_and_mavp
     assert relative_alt_mm == pytest.approx(4000, abs=250)
     mp.send("long DO_SET_MODE 1 4 6")  # AUTO.LAND
     mp.expect("Mode LAND")
-    mp.expect_all(["Disarmed by landing", "DISARMED"], 120)
+    # Judged on state the vehicle repeats, not on its one-shot "Disarmed by landing"
+    # STATUSTEXT (one UDP datagram: under load MAVProxy once showed "Landing detected"
+    # and DISARMED without it): the heartbeat's armed flag, then EXTENDED_SYS_STATE's
+    # landed_state = MAV_LANDED_STATE_ON_GROUND (1, common.xml) and the altitude.
+    mp.expect("DISARMED", 120)
+    mp.poll("status EXTENDED_SYS_STATE", "landed_state : 1", tries=30)
+    mp.send("status GLOBAL_POSITION_INT")
+    mp.expect("relative_alt : ")
+    assert abs(int(mp.text.split(",", 1)[0])) < 250, mp.text  # on the ground, mm
 
 
 def test_mavproxy_sets_up_signing_and_then_commands_signed(vehicle_and_mavproxy) -> None:  # noqa: ANN001
