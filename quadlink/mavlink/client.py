@@ -419,6 +419,12 @@ class MavClient:
         """Conversations still waiting for an answer."""
         return [*self._commands, *self._param_requests]
 
+    def track(self, cmd: Command) -> Command:
+        """Run a command its owner built (explicit target and params, no heartbeat needed:
+        the mission protocol's) under this client's retry policy."""
+        self._commands.append(cmd)
+        return cmd
+
 
 def gcs_heartbeat() -> Any:
     """The 1 Hz heartbeat every client sends (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, §1)."""

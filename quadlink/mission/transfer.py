@@ -22,6 +22,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from quadlink.mavlink import client
 from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
 from quadlink.mission.items import MISSION, MissionItem
 
@@ -339,8 +340,10 @@ class Clear(Transfer):
 
 
 class Command(Transfer):
-    """COMMAND_LONG until its COMMAND_ACK (IN_PROGRESS waits on); re-sends count up in
-    ``confirmation`` as the spec asks."""
+    """COMMAND_LONG until its COMMAND_ACK (IN_PROGRESS waits on, without re-sending);
+    re-sends count up in ``confirmation`` as the spec asks. The sends and re-sends are
+    ``quadlink.mavlink.client``'s (one retry policy for every command), with the mission
+    protocol's timeouts: ``ack_timeout_s`` a try, ``retries`` re-sends."""
 
     name = "command"
 
@@ -354,32 +357,49 @@ class Command(Transfer):
         self.params = tuple(float(p) for p in params) + (0.0,) * (7 - len(params))
         entry = M.enums["MAV_CMD"].get(command)
         self.name = entry.name.removeprefix("MAV_CMD_") if entry is not None else str(command)
+        policy = client.RetryPolicy(timeout_s=timeouts.ack_timeout_s, retries=timeouts.retries)
+        self._client = client.MavClient(own_system=own_ids[0] if own_ids else None,
+                                        own_component=own_ids[1] if own_ids else None,
+                                        system_id=target_system, policy=policy)  # fmt: skip
+        self._cmd = self._client.track(client.Command(target_system, target_component, command,
+                                                      self.params, self.name))  # fmt: skip
+
+    @property
+    def next_deadline_s(self) -> float:
+        if self._started_s is None:
+            return -math.inf
+        if self.done:
+            return math.inf
+        return self._deadline if self._cmd.progress is not None else self._cmd.next_send_s
 
     def poll(self, now: float) -> list[MavlinkMessage]:
-        out = super().poll(now)
-        # A re-send is the same command with the next confirmation number.
-        return [self._message(self._resends) if m is self._last_sent and self._resends
-                else m for m in out]  # fmt: skip
-
-    def _message(self, confirmation: int) -> MavlinkMessage:
-        return M.MAVLink_command_long_message(self.target_system, self.target_component,
-                                              self.command, min(confirmation, 255),
-                                              *self.params)  # fmt: skip
-
-    def _start(self, now: float) -> None:
-        self._send(self._message(0), now)
+        if self.done:
+            return []
+        if self._started_s is None:
+            self._started_s = now
+        if self._cmd.progress is not None:  # IN_PROGRESS: the vehicle has it; wait, no re-send
+            if now >= self._deadline:
+                self._fail(now, self._timeout_text())
+            return []
+        out = self._client.poll(now)
+        self._resends = max(0, self._cmd.tries - 1)
+        if self._cmd.outcome == "no answer":
+            self._fail(now, self._timeout_text())
+        return out
 
     def _handle(self, msg: MavlinkMessage, now: float) -> None:
         if msg.get_type() != "COMMAND_ACK" or msg.command != self.command:
             return
-        self._code = msg.result
-        if msg.result == M.MAV_RESULT_IN_PROGRESS:
+        self._client.on_message(msg, now)
+        if self._cmd.outcome == "answered":
+            self._code = self._cmd.result
+            if self._cmd.accepted:
+                self._finish(now)
+            else:
+                self._fail(now, f"{self.name} refused: {command_result_name(msg.result)}")
+        elif msg.result == M.MAV_RESULT_IN_PROGRESS:
+            self._code = msg.result
             self._deadline = now + self.timeouts.ack_timeout_s
-            self._last_sent = None  # the vehicle has it: wait, do not re-send
-        elif msg.result == M.MAV_RESULT_ACCEPTED:
-            self._finish(now)
-        else:
-            self._fail(now, f"{self.name} refused: {command_result_name(msg.result)}")
 
 
 def start_mission(target_system: int, target_component: int, *, first: int = 0,

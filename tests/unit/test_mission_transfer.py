@@ -218,3 +218,67 @@ def test_ardupilot_rules_home_first_through_loss() -> None:
     assert back.home == HomePosition(LAT0, LON0, 488.0)
     assert [(i.command, i.x, i.y) for i in back.items] == [(i.command, i.x, i.y)
                                                            for i in plan.items]  # fmt: skip
+
+
+def _ack(command: int, result: int, progress: int = 0) -> M.MAVLink_message:
+    ack = M.MAVLink_command_ack_message(command, result, progress, 0, CLIENT[0], CLIENT[1])
+    return wire(ack, _codec(VEHICLE), _codec(CLIENT))
+
+
+def _step(machine: Transfer, until_s: float, dt_s: float = 0.005) -> list[tuple[float, object]]:
+    """Poll ``machine`` every ``dt_s`` of simulated time; (time, message) of each send."""
+    sent, now = [], 0.0
+    while now <= until_s and not machine.done:
+        sent += [(now, m) for m in machine.poll(now)]
+        now = round(now + dt_s, 9)
+    return sent
+
+
+def test_a_command_nobody_answers_is_resent_with_counting_confirmation() -> None:
+    """COMMAND_LONG re-sent every ack timeout (QGC's 1.5 s) with confirmation 0, 1, 2, ...
+    (common.xml COMMAND_LONG.confirmation), 1 + retries sends, then a one-line failure."""
+    machine = start_mission(*VEHICLE, own_ids=CLIENT)
+    retries, timeout_s = machine.timeouts.retries, machine.timeouts.ack_timeout_s
+    sent = _step(machine, 60.0)
+    assert [m.confirmation for _, m in sent] == list(range(retries + 1))  # type: ignore[attr-defined]
+    assert all(m.command == M.MAV_CMD_MISSION_START for _, m in sent)  # type: ignore[attr-defined]
+    gaps = [b[0] - a[0] for a, b in zip(sent, sent[1:], strict=False)]
+    assert all(g == pytest.approx(timeout_s, abs=0.0051) for g in gaps), gaps
+    result = machine.result
+    assert result is not None and not result.ok and result.code is None
+    assert result.resends == retries and "no answer" in (result.error or "")
+    assert result.elapsed_s == pytest.approx(timeout_s * (retries + 1), abs=0.0051)
+
+
+def test_a_command_in_progress_waits_without_resending() -> None:
+    """IN_PROGRESS: the vehicle has the command, so no re-send; the final ACK ends it, and
+    silence after IN_PROGRESS for an ack timeout fails it (MAVLink command protocol)."""
+    done = start_mission(*VEHICLE, own_ids=CLIENT)
+    assert len(done.poll(0.0)) == 1
+    done.on_message(_ack(M.MAV_CMD_MISSION_START, M.MAV_RESULT_IN_PROGRESS, 50), 0.1)
+    assert done.poll(1.55) == [] and not done.done  # past a try's timeout: no re-send
+    done.on_message(_ack(M.MAV_CMD_MISSION_START, M.MAV_RESULT_ACCEPTED), 1.5)
+    assert done.done and done.result is not None and done.result.ok
+    assert done.result.code == M.MAV_RESULT_ACCEPTED and done.result.resends == 0
+
+    silent = start_mission(*VEHICLE, own_ids=CLIENT)
+    silent.poll(0.0)
+    silent.on_message(_ack(M.MAV_CMD_MISSION_START, M.MAV_RESULT_IN_PROGRESS, 10), 0.2)
+    assert silent.next_deadline_s == pytest.approx(0.2 + silent.timeouts.ack_timeout_s)
+    assert silent.poll(1.69) == [] and not silent.done
+    assert silent.poll(1.71) == [] and silent.done
+    assert silent.result is not None and not silent.result.ok
+    assert silent.result.code == M.MAV_RESULT_IN_PROGRESS
+
+
+def test_an_ack_for_another_client_or_command_is_not_ours() -> None:
+    machine = start_mission(*VEHICLE, own_ids=CLIENT)
+    machine.poll(0.0)
+    other = M.MAVLink_command_ack_message(M.MAV_CMD_MISSION_START, M.MAV_RESULT_ACCEPTED, 0, 0,
+                                          200, 190)  # another GCS's answer  # fmt: skip
+    machine.on_message(wire(other, _codec(VEHICLE), _codec(CLIENT)), 0.1)
+    machine.on_message(_ack(M.MAV_CMD_DO_SET_MISSION_CURRENT, M.MAV_RESULT_ACCEPTED), 0.1)
+    assert not machine.done
+    machine.on_message(_ack(M.MAV_CMD_MISSION_START, M.MAV_RESULT_DENIED), 0.2)
+    assert machine.result is not None and not machine.result.ok
+    assert machine.result.code == M.MAV_RESULT_DENIED and "DENIED" in (machine.result.error or "")
