@@ -23,6 +23,11 @@ from gcs_load import cpu_s, loadgen
 from gcs.app import GcsConfig, make_app
 from gcs.widgets.fleet import FleetView
 
+#: Judged on the wall clock (the GCS keeping up with a real-time stream: the age of the
+#: newest sample on screen), so in the one xdist group whose tests run in turn on one
+#: worker and never starve each other (scripts/test.sh: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("wall-clock")
+
 VEHICLES = 100
 RATE_HZ = float(os.environ.get("QUADLINK_GCS_FLEET_HZ", "1000"))
 #: The shown vehicle's ATTITUDE period: half of each vehicle's share is ATTITUDE (loadgen).

@@ -20,6 +20,11 @@ from gcs_load import cpu_s, loadgen
 
 from gcs.app import GcsConfig, make_app
 
+#: Judged on the wall clock (the GCS keeping up with a real-time stream: the age of the
+#: newest sample on screen), so in the one xdist group whose tests run in turn on one
+#: worker and never starve each other (scripts/test.sh: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("wall-clock")
+
 RATE_HZ = float(os.environ.get("QUADLINK_GCS_LOAD_HZ", "1000"))
 MEASURE_S = 6.0
 
