@@ -43,10 +43,12 @@ SAMPLE_PERIOD_S = 0.5
 WARMUP_S = 5.0
 #: Memory samples left out at the end of a child's run (its summary, its shut-down).
 TAIL_SAMPLES = 6
-#: Oldest setpoint (simulated s) a minute may hold to count as fresh. Physics: the hover's
-#: chattering super-twisting thrust is within ~10 % of the weight (~1 m/s^2), so a 0.25 s
-#: hold of one setpoint moves the vehicle by at most 1/2 a t^2 ~ 3 cm; the offboard's
-#: nominal setpoint age is 10-40 ms (its 100 Hz telemetry plus the link's latency).
+#: Oldest setpoint (simulated s) a minute may hold to count as fresh. Physics: the
+#: super-twisting thrust chatters across its whole range (docs/sitl.md: a 0.3 s hold moved
+#: the hover ~0.9 m, ~20 m/s^2), so a held setpoint accelerates the vehicle by up to
+#: ~20 m/s^2 and a 0.25 s hold moves it at most 1/2 a t^2 ~ 0.6 m: inside the 2 m a fresh
+#: minute is judged by. The offboard's nominal setpoint age is 10-130 ms (its 100 Hz
+#: telemetry, the link's latency, the program's own at speed-up).
 FRESH_SETPOINT_S = 0.25
 #: Simulated seconds before a minute that must be fresh too: the hover's recovery from a
 #: stale stretch (the super-twisting loop settles within ~10 s; docs/offboard.md).
@@ -287,6 +289,9 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--jitter-ms", type=float, default=1.0, metavar="MS",
                    help="simulated ms of uniform jitter (default 1; the proxy gets MS/X)")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--altitude", type=float, default=2.5, metavar="M",
+                   help="hover altitude, m (default 2.5; higher leaves a starved host's "
+                        "stale stretches room above the ground)")  # fmt: skip
     args = p.parse_args(argv)
     if not (math.isfinite(args.sim_minutes) and 0.5 <= args.sim_minutes <= 1440):
         p.error("--sim-minutes must be 0.5..1440")
@@ -295,13 +300,15 @@ def _main(argv: Sequence[str] | None) -> int:
     for name in ("drop", "duplicate", "reorder"):
         if not 0.0 <= getattr(args, name) <= 0.5:
             p.error(f"--{name} must be 0..0.5 for a flight to be judged")
+    if not (math.isfinite(args.altitude) and 1.0 <= args.altitude <= 100.0):
+        p.error("--altitude must be 1..100")
     for name in ("jitter_ms", "reorder_ms"):
         if not 0.0 <= getattr(args, name) <= 1000.0:
             p.error(f"--{name.replace('_', '-')} must be 0..1000")
     config = SoakConfig(sim_minutes=args.sim_minutes, speedup=args.speedup, drop=args.drop,
                         duplicate=args.duplicate, reorder=args.reorder,
                         reorder_ms=args.reorder_ms, jitter_ms=args.jitter_ms,
-                        seed=args.seed)  # fmt: skip
+                        seed=args.seed, altitude_m=args.altitude)  # fmt: skip
     print(json.dumps(run(config), indent=2))
     return 0
 

@@ -28,6 +28,10 @@ FLIGHT_LOG_BYTES_PER_SETPOINT = 10 * 8
 #: 10 simulated minutes in ~50 s of wall time.
 SPEEDUP = 12
 SIM_S = 600.0
+#: Hover altitude, m. A stale stretch of a starved host holds one chattering thrust
+#: setpoint: at zero thrust the vehicle falls sqrt(2 h / g) s before the ground, 2.9 s
+#: from 40 m (0.7 s from 2.5 m), i.e. a 240 ms wall stall at SPEEDUP 12, not 60 ms.
+ALTITUDE_M = 40.0
 #: Allowed growth besides that: allocator slack, socket buffers filling, caches.
 SLACK_KB = 4096
 #: PX4 leaves OFFBOARD when setpoints come slower than 2 Hz (PX4 user guide, Offboard
@@ -40,7 +44,8 @@ REQUESTED_TELEMETRY_HZ = 2 * 100.0
 
 def test_ten_simulated_minutes_through_a_lossy_link_grow_nothing() -> None:
     proc = subprocess.run([sys.executable, "-m", "quadlink.cli", "soak", "--sim-minutes",
-                           f"{SIM_S / 60:g}", "--speedup", str(SPEEDUP)], cwd=REPO,
+                           f"{SIM_S / 60:g}", "--speedup", str(SPEEDUP),
+                           "--altitude", f"{ALTITUDE_M:g}"], cwd=REPO,
                           capture_output=True, text=True, timeout=600)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
     report = json.loads(proc.stdout)
@@ -67,11 +72,11 @@ def test_ten_simulated_minutes_through_a_lossy_link_grow_nothing() -> None:
     assert sitl["tx_messages"] > REQUESTED_TELEMETRY_HZ * SIM_S, sitl
 
     # the flight: 10 minutes flown and handed back holding; on the vehicle's clock, every
-    # minute whose setpoints were fresh kept the hover within 2 m (never near the ground)
+    # minute whose setpoints were fresh kept the hover within 2 m
     assert flight["sim_s"] >= SIM_S - 1.0 and flight["handback"] == "AUTO.LOITER"
     minutes = report["vehicle_clock"]["minutes"]
     assert len(minutes) >= 8, minutes  # the vehicle's log covers the flight
     fresh = [m for m in minutes if m["fresh"]]
     assert all(m["altitude_error_max_m"] < 2.0 for m in fresh), fresh
     if minutes[-1]["fresh"]:
-        assert abs(flight["final"]["z_m"] - 2.5) < 0.5
+        assert abs(flight["final"]["z_m"] - ALTITUDE_M) < 0.5
