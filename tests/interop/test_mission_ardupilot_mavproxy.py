@@ -13,13 +13,34 @@ import pytest
 from interop_peers import require
 from sitl_harness import start_sitl
 from test_mission_mavproxy import HOME, plan
-from test_sitl_mavproxy import mavproxy
+from test_sitl_mavproxy import Console, mavproxy
 
 from quadlink.mission.files import write_waypoints
 
 require("MAVProxy", "pip install --no-deps MAVProxy==1.8.75")
 
 pytestmark = pytest.mark.timeout(300)
+
+
+#: ``wp load`` attempts: ArduCopter cancels an upload whose next item is late (its
+#: MISSION_ACK OPERATION_CANCELLED, "Mission upload timeout", on the vehicle's clock; here
+#: 2x wall), and MAVProxy does not start again by itself: a user loads again.
+UPLOAD_ATTEMPTS = 3
+
+
+def upload(mp: Console, path: Path) -> None:
+    """``wp load`` until the vehicle accepts the whole mission (again only after the
+    vehicle said it cancelled a late upload)."""
+    for attempt in range(1, UPLOAD_ATTEMPTS + 1):
+        mp.send(f"wp load {path}")
+        mp.expect("Loaded 6 waypoints", 60)
+        try:
+            mp.expect_all(["Sent all 6 waypoints", "TYPE_MISSION: ACCEPTED"], 60)
+            return
+        except AssertionError:
+            if "Mission upload timeout" not in mp.text or attempt == UPLOAD_ATTEMPTS:
+                raise
+            mp.text = ""  # what the cancelled upload printed is not the next one's
 
 
 def test_mavproxy_wp_load_and_mode_auto_fly_the_mission(tmp_path: Path) -> None:
@@ -31,9 +52,7 @@ def test_mavproxy_wp_load_and_mode_auto_fly_the_mission(tmp_path: Path) -> None:
         with mavproxy(f"tcp:127.0.0.1:{sitl.ports['serial0']}", tmp_path) as mp:
             mp.expect("Detected vehicle 1:1")
             mp.expect("STABILIZE")
-            mp.send(f"wp load {path}")
-            mp.expect_all(["Loaded 6 waypoints", "Sent all 6 waypoints"], 60)
-            mp.expect("TYPE_MISSION: ACCEPTED", 30)
+            upload(mp, path)
             mp.send("mode GUIDED")
             mp.expect_all(["DO_SET_MODE: ACCEPTED", "GUIDED"])
             mp.send("arm throttle")
