@@ -14,5 +14,7 @@ if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/
          "(the GCS in a browser); install it with: sudo apt-get install chromium" >&2
 fi
 # Three workers on two cores: most process tests wait on sockets and children, so a third
-# keeps both cores busy (docs/testing.md has the timings). "-n 0" runs serially.
+# keeps both cores busy (docs/testing.md has the timings). "--dist loadgroup" keeps the
+# tests paced by the wall clock (xdist_group "wall-clock") on one worker, in turn.
+# "-n 0" runs serially.
 python -m pytest -n 3 --dist loadgroup "$@"
