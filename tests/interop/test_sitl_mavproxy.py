@@ -120,8 +120,10 @@ def test_mavproxy_connects_arms_takes_off_sets_params_and_lands(vehicle_and_mavp
     mp.expect("Detected vehicle 1:1")
     mp.expect("Mode POSCTL")  # decoded from PX4 custom_mode by pymavlink
     mp.expect(f"Received {len(Vehicle().params)} parameters", 90)
-    mp.send("param set MIS_TAKEOFF_ALT 4")
-    mp.poll("param show MIS_TAKEOFF_ALT", "MIS_TAKEOFF_ALT  4.0")  # after the echo
+    # ``param show`` prints MAVProxy's copy, updated by the vehicle's PARAM_VALUE echo: the
+    # set is given again with each look (idempotent), as MAVProxy gives up after a few
+    # unanswered tries when a busy host lets its socket overflow.
+    mp.poll("param set MIS_TAKEOFF_ALT 4\nparam show MIS_TAKEOFF_ALT", "MIS_TAKEOFF_ALT  4.0")
     mp.send("long DO_SET_MODE 1 4 2")  # AUTO.TAKEOFF
     mp.expect_all(["DO_SET_MODE: ACCEPTED", "Mode TAKEOFF"])
     mp.send("arm throttle")
