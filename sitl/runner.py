@@ -165,6 +165,7 @@ class Runner:
         self._by_name = {link.name: link for link in self.links}
         if len(self._by_name) != len(self.links):
             raise ValueError("link names must be unique")
+        vehicle.name_links([link.name for link in self.links])
         self.signing: SigningSession | None = None
         """Shared by every link, so a frame captured on one cannot be replayed on another."""
         self._signing_rejected = 0
@@ -379,22 +380,27 @@ class Runner:
             return
         if not frames:
             self._held_since = self._clock()
+        # One message the vehicle sent to several links (one entry each) is recorded once
+        # and its payload framed once.
+        last_message: object = None
+        recorded = framed = False
         for out in outgoing:
             if out.link is None:
                 targets = self.links
             else:
                 link = self._by_name.get(out.link)
                 targets = [] if link is None else [link]
-            recorded = self.tlog is None
-            framed = False
+            message = out.message
+            if message is not last_message:
+                last_message, recorded, framed = message, self.tlog is None, False
             for link in targets:
-                data = link.encode(out.message, framed)
+                data = link.encode(message, framed)
                 if data is not None:
                     framed = True
                     frames.append((link, data))
                     held[link.name] = held.get(link.name, 0) + len(data)
                     if not recorded:  # the frame just packed, as the first link got it
-                        self.tlog.write(out.message, self._tlog_stamp())  # type: ignore[union-attr]
+                        self.tlog.write_frame(data, self._tlog_stamp())  # type: ignore[union-attr]
                         recorded = True
         pack = self.config.pack_bytes
         if (hold and pack > 0 and frames and max(held.values()) < pack * HOLD_DATAGRAMS

@@ -156,14 +156,15 @@ class CommandHandler:
             return result, [message for message, _ in out]
         if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id = int(finite_or(p[0], -1))
-            ok = msg_id >= 0 and v.streams.set_interval_us(msg_id, finite_or(p[1], 0), v.now_s)
+            ok = msg_id >= 0 and v.streams.set_interval_us(msg_id, finite_or(p[1], 0), v.now_s,
+                                                           cmd.link)  # this link's stream
             return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_FAILED), []
         if c == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             msg_id = int(finite_or(p[0], -1))
             if msg_id not in v.streams.streamable:
                 return M.MAV_RESULT_FAILED, []
             return M.MAV_RESULT_ACCEPTED, [M.MAVLink_message_interval_message(
-                msg_id, v.streams.interval_us(msg_id))]  # fmt: skip
+                msg_id, v.streams.interval_us(msg_id, cmd.link))]  # fmt: skip
         if c == M.MAV_CMD_REQUEST_MESSAGE:
             builder = v.telemetry.requestable().get(int(finite_or(p[0], -1)))
             if builder is None:

@@ -64,7 +64,7 @@ from sitl.autopilot.setpoints import (
     decode_position_target,
 )  # fmt: skip
 from sitl.autopilot.signing import SigningPolicy
-from sitl.autopilot.telemetry import DUE_TOLERANCE_S, StreamScheduler
+from sitl.autopilot.telemetry import DUE_TOLERANCE_S, LinkStreams
 from sitl.autopilot.world_vehicle import DelayLine, VehicleWorld
 from sitl.plant.quadrotor import Quadrotor
 
@@ -90,7 +90,7 @@ class Vehicle:
         if not self.world.ideal_sensors:
             self.world.estimate[:] = self.plant.state  # until the first step's sample
             self.estimate = self.world.estimate
-        self._telemetry_delay: DelayLine[MavlinkMessage] = DelayLine(
+        self._telemetry_delay: DelayLine[tuple[MavlinkMessage, list[str | None]]] = DelayLine(
             self.world.telemetry_latency_s)
         """Streamed telemetry on its way out (the world's latency)."""
         self.autopilot = Autopilot(config.quad, config.gains, config.outer,
@@ -139,8 +139,10 @@ class Vehicle:
         self.signing = SigningPolicy(self)
         self.telemetry = TelemetryBuilder(self)
         self._builder_table = self.telemetry.builders()
-        self.streams = StreamScheduler(self._builder_table.keys(),
-                                       max_rate_hz=config.physics_rate_hz)  # fmt: skip
+        self.streams = LinkStreams(self._builder_table.keys(),
+                                   max_rate_hz=config.physics_rate_hz)  # fmt: skip
+        """The stream schedule of each link (one for every link until ``name_links``)."""
+        self._link_count = 1
         self.navigator.set_home_here()
         self._handlers: dict[str, Callable[[MavlinkMessage, str], None]] = {
             "HEARTBEAT": self._on_heartbeat,
@@ -273,14 +275,24 @@ class Vehicle:
         for message, link in self.missions.tick(self.now_s):
             self.emit(message, link)
         delay = self._telemetry_delay
+        due = self.streams.due(self.now_s)
         if delay.active:
-            for msg_id in self.streams.due(self.now_s):
-                delay.push(self._builder_table[msg_id](), self.now_s)
-            for message in delay.pop_due(self.now_s):
-                self.emit(message)
+            for msg_id, links in due:
+                delay.push((self._builder_table[msg_id](), links), self.now_s)
+            for message, links in delay.pop_due(self.now_s):
+                self._emit_on(message, links)
             return
-        for msg_id in self.streams.due(self.now_s):
-            self.emit(self._builder_table[msg_id]())
+        table = self._builder_table
+        for msg_id, links in due:
+            self._emit_on(table[msg_id](), links)
+
+    def _emit_on(self, message: MavlinkMessage, links: list[str | None]) -> None:
+        """One built message to the links it is due on (one entry for all of them)."""
+        if len(links) == self._link_count:
+            self._outbox.append(Outgoing(message, None))
+            return
+        for link in links:
+            self._outbox.append(Outgoing(message, link))
 
     def _quiet_steps(self, t_s: float) -> int:
         """How many of the next steps up to ``t_s`` can run as one compiled call: the
@@ -392,6 +404,15 @@ class Vehicle:
             scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
             scratch._hold_in_the_air(2)
 
+    def name_links(self, links: list[str]) -> None:
+        """The links the runner serves, by name: each gets its own stream schedule with
+        the face's defaults for it (PX4: ONBOARD on the API link, NORMAL elsewhere), as
+        an autopilot runs one MAVLink instance per link. Messages arriving on a link act
+        on its schedule (SET_MESSAGE_INTERVAL); streamed messages go out per link."""
+        self.streams.set_links({name: self.face.link_rates(name) for name in links}, self.now_s)
+        self._link_count = len(self.streams.links)
+        self.face.links_named()
+
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""
         request, self._lockstep_request_s = self._lockstep_request_s, 0.0
@@ -469,7 +490,8 @@ class Vehicle:
                                         surface_c_per_s=self.params[c]))  # fmt: skip
             ap.set_gains(HosmcGains(*channels))
         elif name in STREAM_PARAMS:
-            self.streams.set_rate_hz(STREAM_PARAMS[name], value, self.now_s)
+            # quadlink's own parameters: the rate on every link.
+            self.streams.set_rate_everywhere(STREAM_PARAMS[name], value, self.now_s)
         elif name == "MPC_XY_P":
             ap.outer = replace(ap.outer, pos_p_per_s=value)
         elif name == "MPC_XY_VEL_P_ACC":

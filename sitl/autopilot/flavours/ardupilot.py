@@ -43,6 +43,7 @@ from sitl.autopilot.flavours.ardupilot_params import (
     stream_param,
 )  # fmt: skip
 from sitl.autopilot.flavours.face import AutopilotFace
+from sitl.autopilot.telemetry import DEFAULT_RATES_HZ
 from sitl.autopilot.mission_executor import ARDUCOPTER_EXECUTION, ExecutionRules
 from sitl.autopilot.missions import ARDUCOPTER_RULES, MissionRules
 from sitl.autopilot.setpoints import AttitudeSetpoint, PositionSetpoint
@@ -157,9 +158,9 @@ class ArduCopterFace(AutopilotFace):
         self._velocity_at_s = -math.inf
         self._leveled = True
         """The last attitude target timed out and was replaced by level, climb 0."""
-        self._interval_hz: dict[int, float] = {}
-        """SET_MESSAGE_INTERVAL rates clients asked for: an SRn_ group change never
-        slows such a message below them (ArduPilot keeps them per link)."""
+        self._interval_hz: dict[tuple[str | None, int], float] = {}
+        """SET_MESSAGE_INTERVAL rates clients asked for, per (link, message): an SRn_
+        group change never slows such a message below them on that link."""
 
     # ==== set-up ==================================================================
 
@@ -293,7 +294,7 @@ class ArduCopterFace(AutopilotFace):
                 return M.MAV_RESULT_DENIED, []
             return self.request_mode(C.AUTO), []
         if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            self._note_interval(int(_finite(p[0])), _finite(p[1]))
+            self._note_interval(cmd.link, int(_finite(p[0])), _finite(p[1]))
             return None  # the core sets the rate
         if c == M.MAV_CMD_DO_SET_MODE:
             wanted = Flavour.ARDUPILOT.mode_from_set_mode(p[0], p[1])
@@ -430,12 +431,23 @@ class ArduCopterFace(AutopilotFace):
         for group in groups:
             v.params.set(stream_param(port, group), rate)
 
-    def _note_interval(self, msg_id: int, interval_us: float) -> None:
-        """A SET_MESSAGE_INTERVAL: > 0 a rate, -1 off, 0 back to the SRn_ rate."""
+    def _note_interval(self, link: str, msg_id: int, interval_us: float) -> None:
+        """A SET_MESSAGE_INTERVAL on ``link``: > 0 a rate, -1 off, 0 back to the SRn_ rate."""
+        key = (link if link in self.v.streams.links else None, msg_id)
         if interval_us > 0.0:
-            self._interval_hz[msg_id] = 1e6 / interval_us
+            self._interval_hz[key] = 1e6 / interval_us
         else:
-            self._interval_hz.pop(msg_id, None)
+            self._interval_hz.pop(key, None)
+
+    def link_rates(self, link: str) -> Mapping[int, float]:
+        """Every link starts from the core's table; ``links_named`` then sets the SRn_
+        groups of the link's serial port (the messages outside them keep the table's)."""
+        return DEFAULT_RATES_HZ
+
+    def links_named(self) -> None:
+        """Each link's schedule from its serial port's SRn_ rates."""
+        for group in STREAM_GROUPS:
+            self._apply_stream_group(group)
 
     def _on_param_changed(self, name: str, value: float) -> None:
         if name.startswith("SR") and "_" in name:
@@ -444,13 +456,19 @@ class ArduCopterFace(AutopilotFace):
                 self._apply_stream_group(group)
 
     def _apply_stream_group(self, group: str) -> None:
-        """A group streams at the fastest of its SRn_ rates: this vehicle has one stream
-        schedule for all its links (ArduPilot has one per link)."""
+        """A group streams on each link at its serial port's SRn_ rate (``port_of``), as
+        ArduPilot's GCS_MAVLINK instances do; a vehicle whose links are not named yet
+        (one schedule for every link) at the fastest of them."""
         v = self.v
-        rate = max(v.params[stream_param(port, group)] for port in STREAM_PORTS)
-        for msg_id in STREAM_GROUPS[group]:
-            v.streams.set_rate_hz(msg_id, max(rate, self._interval_hz.get(msg_id, 0.0)),
-                                  v.now_s)  # fmt: skip
+        for link, schedule in v.streams.schedules():
+            if link is None:
+                rate = max(v.params[stream_param(port, group)] for port in STREAM_PORTS)
+            else:
+                rate = v.params[stream_param(port_of(link), group)]
+            for msg_id in STREAM_GROUPS[group]:
+                schedule.set_rate_hz(msg_id, max(rate, self._interval_hz.get((link, msg_id), 0.0)),
+                                     v.now_s)  # fmt: skip
+        v.streams.changed()
 
 
 def _finite(value: float) -> float:

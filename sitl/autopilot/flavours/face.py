@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
 from quadlink.mavlink import px4_modes as modes
@@ -10,6 +10,11 @@ from quadlink.mavlink.codec import MavlinkMessage
 from sitl.autopilot.mission_executor import PX4_EXECUTION, ExecutionRules
 from sitl.autopilot.missions import PX4_RULES, MissionRules
 from sitl.autopilot.parameters import ParameterTable
+from sitl.autopilot.telemetry import PX4_NORMAL_RATES_HZ, PX4_ONBOARD_RATES_HZ
+
+#: The link PX4's SITL starts in onboard mode (``-m onboard``, udp 14540: the API link);
+#: every other link is a GCS's (``-m normal``), ROMFS px4-rc.mavlink.
+ONBOARD_LINK = "api"
 
 if TYPE_CHECKING:
     from sitl.autopilot.commands import Command
@@ -34,6 +39,13 @@ class AutopilotFace:
 
     def start(self) -> None:
         """Once the core is built (its streams, its rooms)."""
+
+    def link_rates(self, link: str) -> Mapping[int, float]:
+        """The default stream rates of ``link`` (PX4: the mode of its mavlink instance)."""
+        return PX4_ONBOARD_RATES_HZ if link == ONBOARD_LINK else PX4_NORMAL_RATES_HZ
+
+    def links_named(self) -> None:
+        """The runner named the links (``Vehicle.name_links``): each has its schedule."""
 
     def mission_rules(self) -> tuple[MissionRules, ExecutionRules]:
         """How the mission protocol and its flight behave (docs/missions.md)."""
