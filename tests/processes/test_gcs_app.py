@@ -184,26 +184,28 @@ def test_link_panel_counts_messages_and_rates(rig: Rig) -> None:
                 lambda: (
                     vehicle()
                     and vehicle().types.get("ATTITUDE")
-                    and vehicle().types["ATTITUDE"].count > 250
+                    and vehicle().types["ATTITUDE"].count > 45
                 ),
                 10,
-                "250 ATTITUDE",
+                "45 ATTITUDE",
             )
             table = app.query_one("#link-types")
             await until(pilot, lambda: "ATTITUDE" in table.rows, 2, "ATTITUDE row")
-            await until(pilot, lambda: int(table.get_row("ATTITUDE")[1]) > 250, 2, "drawn")
-            await until(pilot, lambda: "LOCAL_POSITION_NED" in table.rows, 2, "LPOS row")
+            await until(pilot, lambda: int(table.get_row("ATTITUDE")[1]) > 45, 2, "drawn")
+            await until(pilot, lambda: "ATTITUDE_QUATERNION" in table.rows, 2, "ATTQ row")
             row = table.get_row("ATTITUDE")
             assert int(row[1]) <= vehicle().types["ATTITUDE"].count
-            # The SITL streams ATTITUDE at 100 Hz and LOCAL_POSITION_NED at 30 Hz of its
-            # time (docs/sitl.md). The rates are counts over the same wall-clock second,
-            # so a stall of either process scales both alike: judge their ratio (the rate
-            # arithmetic itself is tested on injected time in tests/unit/test_gcs_model.py).
+            # On the GCS link the SITL streams PX4's MAVLINK_MODE_NORMAL rates of its time
+            # (PX4-Autopilot mavlink_main.cpp streams_mode_normal: ATTITUDE 15 Hz,
+            # ATTITUDE_QUATERNION 10 Hz; docs/sitl.md). The rates are counts over the same
+            # wall-clock second, so a stall of either process scales both alike: judge
+            # their ratio (the rate arithmetic itself is tested on injected time in
+            # tests/unit/test_gcs_model.py).
             attitude_hz = float(row[2])
-            position_hz = float(table.get_row("LOCAL_POSITION_NED")[2])
-            assert attitude_hz > 0 and position_hz > 0, (row, position_hz)
-            assert attitude_hz / position_hz == pytest.approx(100 / 30, rel=0.2), (
-                attitude_hz, position_hz)
+            quaternion_hz = float(table.get_row("ATTITUDE_QUATERNION")[2])
+            assert attitude_hz > 0 and quaternion_hz > 0, (row, quaternion_hz)
+            assert attitude_hz / quaternion_hz == pytest.approx(15 / 10, rel=0.2), (
+                attitude_hz, quaternion_hz)
             heartbeats = vehicle().types["HEARTBEAT"].count
             assert 1 <= heartbeats <= 6
             summary = str(app.query_one("#link-summary").render())
@@ -304,7 +306,8 @@ def test_tlog_recording_reads_back_with_mavutil(rig: Rig, tmp_path: Path) -> Non
         key = (msg.get_srcSystem(), msg.get_type())
         seen[key] = seen.get(key, 0) + 1
         stamps.append(msg._timestamp)
-    assert seen[(1, "HEARTBEAT")] >= 2 and seen[(1, "ATTITUDE")] > 50
+    # Two 1 Hz heartbeats span a second of ATTITUDE at PX4 NORMAL's 15 Hz (the GCS link).
+    assert seen[(1, "HEARTBEAT")] >= 2 and seen[(1, "ATTITUDE")] > 10
     assert seen[(255, "HEARTBEAT")] >= 1  # our own heartbeat is recorded too
     assert seen[(255, "PARAM_REQUEST_LIST")] == 1
     assert stamps == sorted(stamps) and t0 - 1 < stamps[0] and stamps[-1] < time.time() + 1
@@ -343,15 +346,15 @@ def test_two_vehicles_switch_and_commands_reach_only_the_shown_one(two_vehicles:
                 2,
                 "vehicle 2 highlighted",
             )
-            # message rate from its dialog: ATTITUDE 20 Hz on vehicle 2 only
-            await press(pilot, "r", *"ATTITUDE 20", "enter")
+            # message rate from its dialog: ATTITUDE 50 Hz on vehicle 2 only
+            await press(pilot, "r", *"ATTITUDE 50", "enter")
             await until(
                 pilot,
                 lambda: [c.result for c in two.commands] == ["ACCEPTED"],
                 3,
                 "RATE ack from vehicle 2",
             )
-            assert two.commands[0].label == "RATE ATTITUDE 20 Hz" and not one.commands
+            assert two.commands[0].label == "RATE ATTITUDE 50 Hz" and not one.commands
             # a mode through the command palette
             await press(pilot, "ctrl+p", *"Mode ALTCTL")
             await until(
@@ -369,8 +372,9 @@ def test_two_vehicles_switch_and_commands_reach_only_the_shown_one(two_vehicles:
             # rates are measured over whole seconds: wait for two refreshes after the change
             ticks = two.types["ATTITUDE"].count
             await until(pilot, lambda: two.types["ATTITUDE"].count >= ticks + 50, 5, "50 more")
-            await until(pilot, lambda: 15 <= two.types["ATTITUDE"].rate_hz <= 25, 3, "~20 Hz")
-            assert 80 <= one.types["ATTITUDE"].rate_hz <= 120
+            await until(pilot, lambda: 40 <= two.types["ATTITUDE"].rate_hz <= 60, 3, "~50 Hz")
+            # vehicle 1 keeps PX4 NORMAL's 15 Hz on the GCS link
+            assert 10 <= one.types["ATTITUDE"].rate_hz <= 20
 
     asyncio.run(body())
 
