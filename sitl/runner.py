@@ -37,6 +37,7 @@ from quadlink.io.udp import (
     pack_datagrams,
 )
 from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from quadlink.mavlink.fastpack import Packed
 from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
@@ -116,6 +117,8 @@ class Link:
         it (then no sequence number is used, as before)."""
         if self.endpoint is not None and self.endpoint.destinations():
             try:
+                if type(message) is Packed:
+                    return self.codec.encode_packed(message)
                 return self.codec.encode(message, framed_elsewhere=framed_elsewhere)
             except Exception:  # noqa: BLE001 - struct.error and friends from pymavlink
                 self.encode_errors += 1
@@ -165,7 +168,7 @@ class Runner:
         self._by_name = {link.name: link for link in self.links}
         if len(self._by_name) != len(self.links):
             raise ValueError("link names must be unique")
-        vehicle.name_links([link.name for link in self.links])
+        vehicle.name_links([link.name for link in self.links], packed=True)
         self.signing: SigningSession | None = None
         """Shared by every link, so a frame captured on one cannot be replayed on another."""
         self._signing_rejected = 0

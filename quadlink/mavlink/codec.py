@@ -14,7 +14,7 @@ from typing import Any
 
 from quadlink.mavlink.dialect import MavlinkMessage as MavlinkMessage  # re-exported
 from quadlink.mavlink.dialect import mavlink2 as mavlink2  # re-exported
-from quadlink.mavlink.fastpack import FramePacker
+from quadlink.mavlink.fastpack import FramePacker, Packed, frame_payload
 from quadlink.mavlink.fastunpack import FrameUnpacker
 from quadlink.mavlink.signing import SigningSession
 
@@ -208,6 +208,20 @@ class MavlinkCodec:
         if data is None:
             data = message.pack(mav)
         self._mav.seq = (self._mav.seq + 1) % 256
+        self.counters.sent += 1
+        return data
+
+    def encode_packed(self, packed: Packed) -> bytes:
+        """``encode`` for a payload packed without a message object (``fastpack.Packed``):
+        framed with our ids and the next sequence number; signed through pymavlink's
+        path (its message decoded from the payload)."""
+        mav = self._mav
+        if mav.signing.sign_outgoing:
+            return self.encode(packed.message())
+        cls = packed.cls
+        data = frame_payload(cls.id, cls.crc_extra, packed.payload, mav.seq, mav.srcSystem,
+                             mav.srcComponent)  # fmt: skip
+        mav.seq = (mav.seq + 1) % 256
         self.counters.sent += 1
         return data
 

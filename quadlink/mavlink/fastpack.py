@@ -16,6 +16,7 @@ path. tests/unit/test_codec_fastpack.py compares every message the SITL sends.
 from __future__ import annotations
 
 import functools
+import inspect
 import struct
 from collections.abc import Callable
 from typing import Any
@@ -127,3 +128,136 @@ class FramePacker:
 _Plan = tuple[Values, struct.Struct, int, int]
 #: Marks a message class not yet compared with pymavlink.
 _UNCHECKED: Any = object()
+
+
+# --- payloads packed straight from field values (no message object) ----------------
+
+
+class Packed:
+    """One message as its trimmed MAVLink 2 payload, packed straight from its field values
+    (``PayloadPacker``): a link frames it (header, its own sequence number, CRC) without a
+    pymavlink object. ``message()`` decodes the payload into pymavlink's object for
+    whoever needs one (signing, an in-process reader), the same one ``cls(*values)`` is
+    on the wire."""
+
+    __slots__ = ("cls", "payload", "_message")
+
+    def __init__(self, cls: type[Any], payload: bytes) -> None:
+        self.cls = cls
+        self.payload = payload
+        self._message: Any = None
+
+    def get_type(self) -> str:
+        return str(self.cls.msgname)
+
+    def message(self) -> Any:
+        """The pymavlink message these bytes are (decoded once, from a frame of them)."""
+        if self._message is None:
+            cls = self.cls
+            frame = frame_payload(cls.id, cls.crc_extra, self.payload, 0, 0, 0)
+            self._message = _decoder().decode(bytearray(frame))
+        return self._message
+
+
+@functools.cache
+def _decoder() -> Any:
+    from quadlink.mavlink.dialect import mavlink2
+
+    return mavlink2.MAVLink(None)
+
+
+@functools.cache
+def _crc() -> Callable[[bytes], int] | None:
+    from quadlink.mavlink.dialect import mavlink2
+
+    return getattr(mavlink2, "mcrf4xx", None)
+
+
+def frame_payload(msg_id: int, crc_extra: int, payload: bytes, seq: int, src: int,
+                  comp: int) -> bytes:  # fmt: skip
+    """The unsigned MAVLink 2 frame of ``payload`` (already trimmed): pymavlink's
+    ``_pack`` with its C CRC, in one pass (header, payload, CRC_EXTRA)."""
+    body = _HEADER.pack(len(payload), 0, 0, seq, src, comp, msg_id & 0xFFFF, msg_id >> 16) + payload
+    crc = _crc()
+    if crc is None:
+        from pymavlink.generator.mavcrc import x25crc
+
+        value = x25crc(body + _EXTRA_BYTES[crc_extra]).crc
+    else:
+        value = crc(body + _EXTRA_BYTES[crc_extra])
+    return b"\xfd" + body + _CRC.pack(value)
+
+
+PackValues = Callable[..., bytes]
+
+
+@functools.cache
+def _payload_function(cls: type[Any]) -> PackValues:
+    """``def pack(a0, a1, ...)`` taking ``cls.__init__``'s arguments (declaration order;
+    arrays as sequences, char arrays as bytes) and returning the trimmed payload bytes:
+    the struct over the wire order, as the generated ``pack`` calls it. Compiled once per
+    class and process."""
+    args = [f"a{i}" for i in range(len(cls.fieldnames))]
+    by_name = dict(zip(cls.fieldnames, args, strict=True))
+    # Extension fields have defaults in ``__init__``: the same defaults here.
+    parameters = list(inspect.signature(cls.__init__).parameters.values())[1:]
+    scope: dict[str, Any] = {"_s": cls.unpacker.pack}
+    signature = []
+    for arg, parameter in zip(args, parameters, strict=True):
+        if parameter.default is inspect.Parameter.empty:
+            signature.append(arg)
+        else:
+            scope[f"_d{arg}"] = parameter.default
+            signature.append(f"{arg}=_d{arg}")
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+    kinds = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    terms: list[str] = []
+    for name in cls.ordered_fieldnames:
+        arg, length = by_name[name], lengths[name]
+        if length and kinds[name] == "char":
+            terms.append(arg)
+        elif length:
+            terms += [f"{arg}[{i}]" for i in range(length)]
+        else:
+            terms.append(arg)
+    source = (f"def pack({', '.join(signature)}):\n"
+              f"    return _s({', '.join(terms)}).rstrip(b'\\0') or b'\\0'\n")  # fmt: skip
+    exec(compile(source, f"<payload {cls.__name__}>", "exec"), scope)  # noqa: S102 - our own text
+    function: PackValues = scope["pack"]
+    return function
+
+
+class PayloadPacker:
+    """``packed(cls, values)``: a ``Packed`` of ``cls(*values)``, without building it.
+
+    The first message of each class is also built and packed by pymavlink and the two
+    frames compared; a class whose frames differ (a pymavlink release that packs it
+    otherwise) gets pymavlink's objects from then on (``packed`` returns the message)."""
+
+    def __init__(self) -> None:
+        self._checked: dict[type, PackValues | None] = {}
+        self.enabled = _crc() is not None
+        """pymavlink's C CRC is there; without it a frame costs what pymavlink's does."""
+
+    def packed(self, cls: type[Any], values: tuple[Any, ...]) -> Any:
+        function = self._checked.get(cls, _UNCHECKED)
+        if function is _UNCHECKED:
+            function = self._check(cls, values)
+        if function is None:
+            return cls(*values)
+        return Packed(cls, function(*values))
+
+    def _check(self, cls: type[Any], values: tuple[Any, ...]) -> PackValues | None:
+        function: PackValues | None
+        try:
+            function = _payload_function(cls) if self.enabled else None
+            if function is not None:
+                ours = frame_payload(cls.id, cls.crc_extra, function(*values), 7, 1, 1)
+                mav = _decoder()
+                mav.seq, mav.srcSystem, mav.srcComponent = 7, 1, 1
+                if ours != cls(*values).pack(mav):
+                    function = None
+        except Exception:  # noqa: BLE001 - a value pymavlink refuses: its path, its error
+            return None  # judged again on the next message of the class
+        self._checked[cls] = function
+        return function

@@ -12,9 +12,10 @@ pitchspeed = -theta', yawspeed = -psi'.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.geo import ned_to_latlon_deg
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
+from quadlink.mavlink.fastpack import PayloadPacker
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, QuadParams, R, X, Y, Z
 from sitl.autopilot.flavours.face import AutopilotFace
 from sitl.autopilot.loops import Autopilot
@@ -58,6 +60,7 @@ FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 #: NAMED_VALUE_FLOAT names of the HOSMC sliding variables, channel order z, phi, theta,
 #: psi (10 characters at most: the field is char[10]).
 SLIDING_VARIABLE_NAMES = (b"S_Z", b"S_PHI", b"S_THE", b"S_PSI")
+_ZERO_QUATERNION = (0.0, 0.0, 0.0, 0.0)
 
 
 class VehicleConfigView(Protocol):
@@ -126,26 +129,55 @@ class TelemetryBuilder:
         self.v = vehicle
         self._sigma_turn = 0
 
-    def builders(self) -> dict[int, Callable[[], MavlinkMessage]]:
+    def streamed_values(self) -> dict[int, tuple[type, Callable[[], tuple[Any, ...]]]]:
+        """The streamed messages that are built from values: (pymavlink class, the field
+        values in ``__init__``'s order). One definition for both ways of sending them:
+        the class over the values (``builders``) or the payload packed straight from them
+        (``packed_builders``, byte for byte the same frames)."""
         return {
+            M.MAVLINK_MSG_ID_SYS_STATUS: (M.MAVLink_sys_status_message, self._sys_status),
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: (M.MAVLink_extended_sys_state_message,
+                                                  self._extended_sys_state),
+            M.MAVLINK_MSG_ID_ATTITUDE: (M.MAVLink_attitude_message, self._attitude),
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: (M.MAVLink_attitude_quaternion_message,
+                                                   self._attitude_quaternion),
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (M.MAVLink_local_position_ned_message,
+                                                  self._local_position_ned),
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: (M.MAVLink_global_position_int_message,
+                                                   self._global_position_int),
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: (M.MAVLink_gps_raw_int_message, self._gps_raw_int),
+            M.MAVLINK_MSG_ID_HIGHRES_IMU: (M.MAVLink_highres_imu_message, self._highres_imu),
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: (M.MAVLink_battery_status_message,
+                                              self._battery_status),
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: (M.MAVLink_servo_output_raw_message,
+                                                self._servo_output_raw),
+            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: (M.MAVLink_actuator_output_status_message,
+                                                      self._actuator_output_status),
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: (M.MAVLink_attitude_target_message,
+                                               self._attitude_target),
+            M.MAVLINK_MSG_ID_VFR_HUD: (M.MAVLink_vfr_hud_message, self._vfr_hud),
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: (M.MAVLink_system_time_message, self._system_time),
+            M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: (M.MAVLink_named_value_float_message,
+                                                 self._sliding_variable),
+        }  # fmt: skip
+
+    def builders(self) -> dict[int, Callable[[], Any]]:
+        """Every streamed message's builder: pymavlink objects."""
+        table: dict[int, Callable[[], Any]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
-            M.MAVLINK_MSG_ID_SYS_STATUS: self._msg_sys_status,
-            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._msg_extended_sys_state,
-            M.MAVLINK_MSG_ID_ATTITUDE: self._msg_attitude,
-            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._msg_attitude_quaternion,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._msg_local_position_ned,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._msg_global_position_int,
-            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._msg_gps_raw_int,
-            M.MAVLINK_MSG_ID_HIGHRES_IMU: self._msg_highres_imu,
-            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._msg_battery_status,
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
-            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._msg_servo_output_raw,
-            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self._msg_actuator_output_status,
-            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._msg_attitude_target,
-            M.MAVLINK_MSG_ID_VFR_HUD: self._msg_vfr_hud,
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._msg_system_time,
-            M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self._msg_sliding_variable,
         }
+        for msg_id, (cls, values) in self.streamed_values().items():
+            table[msg_id] = functools.partial(_built, cls, values)
+        return table
+
+    def packed_builders(self, packer: PayloadPacker) -> dict[int, Callable[[], Any]]:
+        """``builders`` with the value-built messages packed straight into payloads
+        (``fastpack.Packed``) for a runner that frames them per link."""
+        table = self.builders()
+        for msg_id, (cls, values) in self.streamed_values().items():
+            table[msg_id] = functools.partial(_packed, packer, cls, values)
+        return table
 
     def requestable(self) -> dict[int, Callable[[], MavlinkMessage]]:
         out = self.builders()
@@ -226,14 +258,14 @@ class TelemetryBuilder:
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
                                            mode.custom_mode, status, 3)  # fmt: skip
 
-    def _msg_sys_status(self) -> MavlinkMessage:
+    def _sys_status(self) -> tuple[Any, ...]:
         present = _SENSORS | _PREARM
         health = _SENSORS | (0 if self.v.armed or self.v.prearm_failure() else _PREARM)
         # No geofence: absent, but its health bit set, as clients read a clear bit as a breach.
         health |= M.MAV_SYS_STATUS_GEOFENCE
         voltage_mv, current_ca, remaining = self._battery()
-        return M.MAVLink_sys_status_message(present, present, health, 100, voltage_mv,
-                                            current_ca, remaining, 0, 0, 0, 0, 0, 0)  # fmt: skip
+        return (present, present, health, 100, voltage_mv, current_ca, remaining, 0, 0, 0, 0,
+                0, 0)  # fmt: skip
 
     def _battery(self) -> tuple[int, int, int]:
         """A 4S battery: voltage sags with thrust, charge drops with armed time."""
@@ -248,43 +280,38 @@ class TelemetryBuilder:
         """Collective thrust asked for, as 0..1 of the maximum (U1 may ask for less than 0)."""
         return min(1.0, max(0.0, self.v.autopilot.thrust_n / self.v.config.quad.max_thrust_n))
 
-    def _msg_extended_sys_state(self) -> MavlinkMessage:
-        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state)
+    def _extended_sys_state(self) -> tuple[Any, ...]:
+        return M.MAV_VTOL_STATE_UNDEFINED, self.landed_state
 
-    def _msg_attitude(self) -> MavlinkMessage:
-        roll, pitch, yaw = self.attitude_ned()
-        p, q, r = self.body_rates_frd()
-        return M.MAVLink_attitude_message(self.time_boot_ms, roll, pitch, yaw, p, q, r)
+    def _attitude(self) -> tuple[Any, ...]:
+        return (self.time_boot_ms, *self.attitude_ned(), *self.body_rates_frd())
 
-    def _msg_attitude_quaternion(self) -> MavlinkMessage:
+    def _attitude_quaternion(self) -> tuple[Any, ...]:
         roll, pitch, yaw = self.attitude_ned()
         p, q, r = self.body_rates_frd()
         w, x, y, z = euler_to_quaternion(roll, pitch, yaw)
-        return M.MAVLink_attitude_quaternion_message(self.time_boot_ms, w, x, y, z, p, q, r,
-                                                     [0.0, 0.0, 0.0, 0.0])  # fmt: skip
+        return self.time_boot_ms, w, x, y, z, p, q, r, _ZERO_QUATERNION
 
-    def _msg_local_position_ned(self) -> MavlinkMessage:
-        return M.MAVLink_local_position_ned_message(self.time_boot_ms, *self.position_ned(),
-                                                    *self.velocity_ned())  # fmt: skip
+    def _local_position_ned(self) -> tuple[Any, ...]:
+        return (self.time_boot_ms, *self.position_ned(), *self.velocity_ned())
 
-    def _msg_global_position_int(self) -> MavlinkMessage:
+    def _global_position_int(self) -> tuple[Any, ...]:
         n, e, d = self.position_ned()
         vn, ve, vd = self.velocity_ned()
         lat, lon = self._latlon_e7(n, e)
         alt_mm = int(round((self.v.config.home_alt_m - d) * 1000))
         rel_mm = int(round((self.v.home_ned_m[2] - d) * 1000))
         hdg = int(round(math.degrees(self.attitude_ned()[2]) * 100)) % 36000
-        return M.MAVLink_global_position_int_message(
-            self.time_boot_ms, lat, lon, alt_mm, rel_mm, _i16(vn * 100), _i16(ve * 100),
-            _i16(vd * 100), hdg)  # fmt: skip
+        return (self.time_boot_ms, lat, lon, alt_mm, rel_mm, _i16(vn * 100), _i16(ve * 100),
+                _i16(vd * 100), hdg)  # fmt: skip
 
-    def _msg_gps_raw_int(self) -> MavlinkMessage:
+    def _gps_raw_int(self) -> tuple[Any, ...]:
         n, e, d = self.position_ned()
         vn, ve, vd = self.velocity_ned()
         lat, lon = self._latlon_e7(n, e)
         speed = math.hypot(vn, ve)
         cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if speed > 0.2 else 65535
-        return M.MAVLink_gps_raw_int_message(
+        return (
             self.time_usec,
             M.GPS_FIX_TYPE_3D_FIX,
             lat,
@@ -298,7 +325,7 @@ class TelemetryBuilder:
         )
         # fmt: skip
 
-    def _msg_highres_imu(self) -> MavlinkMessage:
+    def _highres_imu(self) -> tuple[Any, ...]:
         """Specific force and rates in body FRD (≈ [0, 0, -g] at rest), field, baro."""
         s = self.v.estimate
         g = self.v.config.quad.gravity_m_s2
@@ -311,17 +338,15 @@ class TelemetryBuilder:
         p, q, r = self._gyro_frd()
         alt = self.v.config.home_alt_m + float(s[Z])
         pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-        return M.MAVLink_highres_imu_message(
-            self.time_usec, fb[0], -fb[1], -fb[2], p, q, r, mb[0], -mb[1], -mb[2],
-            pressure_hpa, 0.0, alt, 20.0, 0b1101111111111, 0)  # fmt: skip
+        return (self.time_usec, fb[0], -fb[1], -fb[2], p, q, r, mb[0], -mb[1], -mb[2],
+                pressure_hpa, 0.0, alt, 20.0, 0b1101111111111, 0)  # fmt: skip
 
-    def _msg_battery_status(self) -> MavlinkMessage:
+    def _battery_status(self) -> tuple[Any, ...]:
         voltage_mv, current_ca, remaining = self._battery()
         cell = voltage_mv // 4
         voltages = [cell] * 4 + [65535] * 6
-        return M.MAVLink_battery_status_message(
-            0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, voltages, current_ca,
-            -1, -1, remaining)  # fmt: skip
+        return (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, voltages,
+                current_ca, -1, -1, remaining)  # fmt: skip
 
     def home_position(self) -> MavlinkMessage:
         n, e, d = self.v.home_ned_m
@@ -338,45 +363,41 @@ class TelemetryBuilder:
             int(1000 + 1000 * min(1.0, abs(w) / w_max)) for w in self.v.plant.rotor_speeds_rad_s
         ]
 
-    def _msg_servo_output_raw(self) -> MavlinkMessage:
-        pwm = self._pwm()
-        return M.MAVLink_servo_output_raw_message(self.time_usec & 0xFFFFFFFF, 0, *pwm,
-                                                  *([0] * 4))  # fmt: skip
+    def _servo_output_raw(self) -> tuple[Any, ...]:
+        return (self.time_usec & 0xFFFFFFFF, 0, *self._pwm(), 0, 0, 0, 0)
 
-    def _msg_actuator_output_status(self) -> MavlinkMessage:
+    def _actuator_output_status(self) -> tuple[Any, ...]:
         """Rotor speeds in rad/s (not normalised): the plant's real input."""
         speeds = [float(w) for w in self.v.plant.rotor_speeds_rad_s] + [0.0] * 28
-        return M.MAVLink_actuator_output_status_message(self.time_usec, 0b1111, speeds)
+        return self.time_usec, 0b1111, speeds
 
-    def _msg_attitude_target(self) -> MavlinkMessage:
+    def _attitude_target(self) -> tuple[Any, ...]:
         ref = self.v.autopilot.reference
         roll, pitch, yaw = float(ref[PHI]), float(-ref[THETA]), wrap_angle(float(-ref[PSI]))
         q = list(euler_to_quaternion(roll, pitch, yaw))
         thrust = self._thrust_fraction()
         rates = (float(ref[P]), float(-ref[Q]), float(-ref[R]))
-        return M.MAVLink_attitude_target_message(self.time_boot_ms, 0, q, *rates, thrust)
+        return (self.time_boot_ms, 0, q, *rates, thrust)
 
-    def _msg_sliding_variable(self) -> MavlinkMessage:
+    def _sliding_variable(self) -> tuple[Any, ...]:
         """The next of the four sliding variables sigma = c e + e' (eq. 3.6, 3.9, 3.12,
         3.15) of the inner loop, paper frame, as NAMED_VALUE_FLOAT (the GCS plots them)."""
         channel = self._sigma_turn
         self._sigma_turn = (channel + 1) % len(SLIDING_VARIABLE_NAMES)
         sigma = float(self.v.autopilot.sigmas[channel])
-        return M.MAVLink_named_value_float_message(
-            self.time_boot_ms, SLIDING_VARIABLE_NAMES[channel], sigma
-        )
+        return self.time_boot_ms, SLIDING_VARIABLE_NAMES[channel], sigma
 
-    def _msg_vfr_hud(self) -> MavlinkMessage:
+    def _vfr_hud(self) -> tuple[Any, ...]:
         vn, ve, vd = self.velocity_ned()
         speed = math.hypot(vn, ve)
         heading = int(round(math.degrees(self.attitude_ned()[2]))) % 360
         throttle = int(round(100 * self._thrust_fraction()))
         alt = self.v.config.home_alt_m - self.position_ned()[2]
-        return M.MAVLink_vfr_hud_message(speed, speed, heading, throttle, alt, -vd)
+        return speed, speed, heading, throttle, alt, -vd
 
-    def _msg_system_time(self) -> MavlinkMessage:
+    def _system_time(self) -> tuple[Any, ...]:
         unix_us = int((self.v.config.boot_unix_time_s + self.v.now_s) * 1e6)
-        return M.MAVLink_system_time_message(unix_us, self.time_boot_ms)
+        return unix_us, self.time_boot_ms
 
     def autopilot_version(self) -> MavlinkMessage:
         sysid = self.v.config.system_id
@@ -385,6 +406,15 @@ class TelemetryBuilder:
         return M.MAVLink_autopilot_version_message(
             capabilities, version, 0, 0, 0, list(b"quadlink"), [0] * 8, [0] * 8,
             0, 0, uid)  # fmt: skip
+
+
+def _built(cls: type, values: Callable[[], tuple[Any, ...]]) -> MavlinkMessage:
+    message: MavlinkMessage = cls(*values())
+    return message
+
+
+def _packed(packer: PayloadPacker, cls: type, values: Callable[[], tuple[Any, ...]]) -> Any:
+    return packer.packed(cls, values())
 
 
 def _i16(value: float) -> int:

@@ -37,6 +37,7 @@ from quadlink.control.pid import CONTROLLER_NAMES
 from quadlink.control.supertwisting import SuperTwistingGains
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage
+from quadlink.mavlink.fastpack import PayloadPacker
 from quadlink.model import VX, VZ, X, Y, Z
 from sitl import world as worldlib
 from sitl.autopilot.commander import Commander
@@ -404,12 +405,17 @@ class Vehicle:
             scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
             scratch._hold_in_the_air(2)
 
-    def name_links(self, links: list[str]) -> None:
+    def name_links(self, links: list[str], packed: bool = False) -> None:
         """The links the runner serves, by name: each gets its own stream schedule with
         the face's defaults for it (PX4: ONBOARD on the API link, NORMAL elsewhere), as
         an autopilot runs one MAVLink instance per link. Messages arriving on a link act
-        on its schedule (SET_MESSAGE_INTERVAL); streamed messages go out per link."""
+        on its schedule (SET_MESSAGE_INTERVAL); streamed messages go out per link.
+        ``packed``: streamed messages come out as payloads packed straight from the state
+        (``quadlink.mavlink.fastpack.Packed``) for a runner to frame per link, not as
+        pymavlink objects."""
         self.streams.set_links({name: self.face.link_rates(name) for name in links}, self.now_s)
+        if packed:
+            self._builder_table = self.telemetry.packed_builders(PayloadPacker())
         self._link_count = len(self.streams.links)
         self.face.links_named()
 

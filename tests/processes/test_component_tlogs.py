@@ -59,7 +59,11 @@ def test_bridge_records_the_mavlink_side(tmp_path: Path) -> None:
     vehicle = sitl_for(bridge)
     session = open_peer(bridge.endpoint)
     try:
+        attitudes = Samples(session, "mavlink/1/1/ATTITUDE")
         Samples(session, "mavlink/1/1/HEARTBEAT").wait(lambda s: True, 15.0, "a heartbeat")
+        # The bridge is on the GCS link: ATTITUDE at PX4 NORMAL's 15 Hz (docs/sitl.md).
+        seen = iter(range(1, 31))
+        attitudes.wait(lambda s: next(seen, 30) >= 30, 15.0, "30 ATTITUDE")
     finally:
         session.close()
         vehicle.stop()

@@ -8,7 +8,8 @@ import random
 import pytest
 
 from quadlink.mavlink.codec import MavlinkCodec, mavlink2
-from quadlink.mavlink.fastpack import FramePacker
+from quadlink.mavlink import px4_modes as modes
+from quadlink.mavlink.fastpack import FramePacker, Packed, PayloadPacker
 from sitl.autopilot.vehicle import Vehicle
 
 M = mavlink2
@@ -120,3 +121,90 @@ def test_a_second_link_reusing_the_payload_frames_as_pymavlink_does() -> None:
         expected = _reference(msg, 1, 1, (i + 7) % 256)
         assert second.encode(msg, framed_elsewhere=True) == expected, msg.get_type()
         assert bytes(msg.get_msgbuf()) == expected  # what a tlog of the second link records
+
+
+def test_payloads_packed_from_a_flying_vehicle_frame_as_pymavlink_does() -> None:
+    """Every message the vehicle streams from values (``streamed_values``): the frame of
+    the payload packed straight from them equals pymavlink's ``cls(*values).pack`` with
+    the same ids and sequence number, on the ground and through a takeoff, and the
+    message decoded from it is the one pymavlink builds."""
+    packer = PayloadPacker()
+    if not packer.enabled:
+        pytest.skip("pymavlink without fastcrc: the vehicle builds pymavlink objects")
+    v = Vehicle()
+    codec = MavlinkCodec(1, 1)
+    table = v.telemetry.streamed_values()
+    checked: set[str] = set()
+    seq = 0
+    for t_s, action in ((0.3, None), (0.6, "arm"), (2.0, None), (6.0, None), (9.0, "land")):
+        v.advance_to(t_s)
+        if action == "arm":
+            v.commander.arm(force=True)
+            assert v.commander.takeoff(3.0) == M.MAV_RESULT_ACCEPTED
+        elif action == "land":
+            assert v.request_mode(modes.AUTO_LAND) == M.MAV_RESULT_ACCEPTED
+        for msg_id, (cls, values_of) in table.items():
+            for _ in range(4 if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT else 1):
+                values = values_of()
+                packed = packer.packed(cls, values)
+                assert isinstance(packed, Packed), cls.msgname  # the fast path, not a fallback
+                expected = _reference(cls(*values), 1, 1, seq)
+                assert codec.encode_packed(packed) == expected, cls.msgname
+                seq = (seq + 1) % 256
+                decoded = packed.message()
+                reference = M.MAVLink(None).decode(bytearray(expected))
+                assert decoded.get_type() == reference.get_type()
+                assert decoded.to_dict() == reference.to_dict(), cls.msgname
+                checked.add(cls.msgname)
+    assert v.now_s >= 9.0 and -v.position_ned()[2] > 1.0  # it flew
+    assert {"ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
+            "HIGHRES_IMU", "NAMED_VALUE_FLOAT", "ACTUATOR_OUTPUT_STATUS", "SERVO_OUTPUT_RAW",
+            "ATTITUDE_TARGET", "SYS_STATUS", "EXTENDED_SYS_STATE", "GPS_RAW_INT",
+            "BATTERY_STATUS", "VFR_HUD", "SYSTEM_TIME"} <= checked  # fmt: skip
+
+
+def test_payload_packing_with_random_values_and_extension_defaults() -> None:
+    """Random field values (signed zero, infinities, full integer ranges, short and full
+    char arrays) and messages given without their extension fields (SERVO_OUTPUT_RAW's
+    servo9..16, HIGHRES_IMU's id): pymavlink's frames."""
+    packer = PayloadPacker()
+    if not packer.enabled:
+        pytest.skip("pymavlink without fastcrc")
+    rng = random.Random(11)
+    codec = MavlinkCodec(42, 1)
+    seq = 0
+    for _ in range(300):
+        f = [rng.choice([0.0, -0.0, rng.uniform(-1e3, 1e3), math.inf]) for _ in range(14)]
+        cases = [
+            (M.MAVLink_attitude_message, (rng.randrange(2**32), *f[:6])),
+            (M.MAVLink_named_value_float_message,
+             (rng.randrange(2**32), rng.choice([b"S_Z", b"", b"0123456789"]), f[0])),
+            (M.MAVLink_servo_output_raw_message,
+             (rng.randrange(2**32), rng.randrange(256), *(rng.randrange(65536) for _ in range(8)))),
+            (M.MAVLink_highres_imu_message, (rng.randrange(2**64), *f[:13], rng.randrange(65536))),
+            (M.MAVLink_actuator_output_status_message,
+             (rng.randrange(2**64), rng.randrange(2**32), [rng.uniform(-1, 1) for _ in range(32)])),
+        ]  # fmt: skip
+        for cls, values in cases:
+            packed = packer.packed(cls, values)
+            assert isinstance(packed, Packed)
+            assert codec.encode_packed(packed) == _reference(cls(*values), 42, 1, seq)
+            seq = (seq + 1) % 256
+    zero = packer.packed(M.MAVLink_attitude_message, (0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert zero.payload == b"\0"  # trailing zeros cut down to one byte, as MAVLink 2 does
+
+
+def test_packed_payloads_on_a_signed_link_go_through_pymavlink() -> None:
+    codec = MavlinkCodec(1, 1)
+    packed = PayloadPacker().packed(M.MAVLink_attitude_message, (1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0))
+    signing = codec._mav.signing
+    signing.secret_key = bytes(range(32))
+    signing.sign_outgoing = True
+    signing.link_id = 1
+    signing.timestamp = 1
+    signed = codec.encode_packed(packed)
+    assert signed[2] & M.MAVLINK_IFLAG_SIGNED
+    parser = M.MAVLink(None)
+    parser.signing.secret_key = bytes(range(32))
+    decoded = parser.parse_buffer(signed)
+    assert decoded and decoded[0].get_type() == "ATTITUDE" and decoded[0].roll == pytest.approx(0.1)
