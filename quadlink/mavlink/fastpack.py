@@ -247,7 +247,7 @@ class PayloadPacker:
             return cls(*values)
         return Packed(cls, function(*values))
 
-    def _check(self, cls: type[Any], values: tuple[Any, ...]) -> PackValues | None:
+    def _check(self, cls: Any, values: tuple[Any, ...]) -> PackValues | None:
         function: PackValues | None
         try:
             function = _payload_function(cls) if self.enabled else None
