@@ -112,6 +112,16 @@ class Link:
         if data is not None:
             self.transmit(data)
 
+    def frame(self, message, framed_elsewhere: bool = False) -> bytes | None:  # noqa: ANN001
+        """``encode`` for a link known to have listeners (``Runner.flush`` asked)."""
+        try:
+            if type(message) is Packed:
+                return self.codec.encode_packed(message)
+            return self.codec.encode(message, framed_elsewhere=framed_elsewhere)
+        except Exception:  # noqa: BLE001 - struct.error and friends from pymavlink
+            self.encode_errors += 1
+        return None
+
     def encode(self, message, framed_elsewhere: bool = False) -> bytes | None:  # noqa: ANN001
         """The frame for ``message``, or None if nobody is listening or pymavlink refuses
         it (then no sequence number is used, as before)."""
@@ -177,9 +187,9 @@ class Runner:
         """Messages whose handler raised (a vehicle bug: reported, never fatal)."""
         if config.signing_key is not None:
             self._set_signing(config.signing_key, 0)
-        self._held: list[tuple[Link, bytes]] = []
-        """Encoded frames not sent yet (``flush(hold=True)``), in encoding order."""
-        self._held_bytes: dict[str, int] = {}
+        self._pending: dict[Link, list[bytes]] = {link: [] for link in self.links}
+        """Each link's encoded frames not sent yet (``flush(hold=True)``), in order."""
+        self._held_count = 0
         self._held_since = 0.0
         self._stop = asyncio.Event()
         self._wall0 = 0.0
@@ -378,46 +388,61 @@ class Runner:
         in one datagram and wakes once per step. ``hold`` (packing only): keep them until
         a link has ``HOLD_DATAGRAMS`` full datagrams' worth or ``HOLD_WALL_S`` passed."""
         outgoing = self.vehicle.drain()
-        frames, held = self._held, self._held_bytes
-        if not outgoing and not frames:
+        pending = self._pending
+        if not outgoing and not self._held_count:
             return
-        if not frames:
+        if not self._held_count:
             self._held_since = self._clock()
+        links, by_name, tlog = self.links, self._by_name, self.tlog
+        # Who listens, once per flush: a link nobody listens on frames nothing (no
+        # sequence number used).
+        listening = [link for link in links
+                     if link.endpoint is not None and link.endpoint.destinations()]  # fmt: skip
+        count = 0
         # One message the vehicle sent to several links (one entry each) is recorded once
         # and its payload framed once.
         last_message: object = None
         recorded = framed = False
-        for out in outgoing:
-            if out.link is None:
-                targets = self.links
+        for message, target in outgoing:
+            if target is None:
+                targets = listening
             else:
-                link = self._by_name.get(out.link)
-                targets = [] if link is None else [link]
-            message = out.message
+                link = by_name.get(target)
+                if link is None or link not in listening:
+                    continue
+                targets = [link]
             if message is not last_message:
-                last_message, recorded, framed = message, self.tlog is None, False
+                last_message, recorded, framed = message, tlog is None, False
             for link in targets:
-                data = link.encode(message, framed)
-                if data is not None:
-                    framed = True
-                    frames.append((link, data))
-                    held[link.name] = held.get(link.name, 0) + len(data)
-                    if not recorded:  # the frame just packed, as the first link got it
-                        self.tlog.write_frame(data, self._tlog_stamp())  # type: ignore[union-attr]
-                        recorded = True
+                data = link.frame(message, framed)
+                if data is None:
+                    continue
+                framed = True
+                pending[link].append(data)
+                count += 1
+                if not recorded:  # the frame just packed, as the first link got it
+                    tlog.write_frame(data, self._tlog_stamp())  # type: ignore[union-attr]
+                    recorded = True
+        self._held_count += count
         pack = self.config.pack_bytes
-        if (hold and pack > 0 and frames and max(held.values()) < pack * HOLD_DATAGRAMS
+        if (hold and pack > 0 and self._held_count
+                and max(sum(map(len, frames)) for frames in pending.values())
+                < pack * HOLD_DATAGRAMS
                 and self._clock() - self._held_since < HOLD_WALL_S):  # fmt: skip
             return
-        self._held, self._held_bytes = [], {}
-        if pack <= 0 or len(frames) < 2:
-            for link, data in frames:
-                link.transmit(data)
-            return
-        for link in self.links:
-            mine = [data for owner, data in frames if owner is link]
-            for datagram in pack_datagrams(mine, pack):
-                link.transmit(datagram)
+        self._held_count = 0
+        for link, frames in pending.items():
+            if not frames:
+                continue
+            if pack <= 0:
+                for data in frames:
+                    link.transmit(data)
+            elif len(frames) == 1:
+                link.transmit(frames[0])
+            else:
+                for datagram in pack_datagrams(frames, pack):
+                    link.transmit(datagram)
+            frames.clear()
 
     async def run(self) -> None:
         """Run until ``stop()`` (or ``duration_s`` of simulated time)."""

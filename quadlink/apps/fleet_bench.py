@@ -107,7 +107,8 @@ def _count_frames(data: bytes, vehicle: int, counts: Counter[tuple[int, int]],
 
 def measure_fleet(count: int, wall_s: float = 5.0, extra_args: Sequence[str] = ()) -> FleetPoint:
     """Run an N-vehicle fleet child at real time and measure it (see the module doc)."""
-    from sitl.autopilot.telemetry import DEFAULT_RATES_HZ
+    # What the GCS port gets: each vehicle's GCS link streams PX4's NORMAL-mode rates.
+    from sitl.autopilot.telemetry import PX4_NORMAL_RATES_HZ as GCS_RATES_HZ
 
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
@@ -172,9 +173,9 @@ def measure_fleet(count: int, wall_s: float = 5.0, extra_args: Sequence[str] = (
             s.close()
     sysids = sorted({sysid for sysid, _ in counts})
     stream_fractions = [counts[(sysid, msg)] / (rate * wall)
-                        for sysid in sysids for msg, rate in DEFAULT_RATES_HZ.items()
+                        for sysid in sysids for msg, rate in GCS_RATES_HZ.items()
                         if rate >= JUDGED_MIN_RATE_HZ]  # fmt: skip
-    nominal = sum(DEFAULT_RATES_HZ.values()) * wall
+    nominal = sum(GCS_RATES_HZ.values()) * wall
     per_vehicle = Counter[int]()
     for (sysid, _), n in counts.items():
         per_vehicle[sysid] += n

@@ -287,11 +287,20 @@ class LinkStreams:
             out1 = [(msg_id, [name]) for msg_id in schedule.due(now_s)]
             self._earliest = schedule.next_due_s
             return out1
-        by_id: dict[int, list[str | None]] = {}
+        found: list[tuple[str | None, list[int]]] = []
         earliest = math.inf
         for name, schedule in links.items():
-            for msg_id in schedule.due(now_s):
-                by_id.setdefault(msg_id, []).append(name)
-            earliest = min(earliest, schedule.next_due_s)
+            ids = schedule.due(now_s)
+            if ids:
+                found.append((name, ids))
+            if schedule.next_due_s < earliest:
+                earliest = schedule.next_due_s
         self._earliest = earliest
+        if len(found) == 1:  # the usual case: one link's streams are due
+            name, ids = found[0]
+            return [(msg_id, [name]) for msg_id in ids]
+        by_id: dict[int, list[str | None]] = {}
+        for name, ids in found:
+            for msg_id in ids:
+                by_id.setdefault(msg_id, []).append(name)
         return sorted(by_id.items())
