@@ -284,7 +284,10 @@ class TelemetryBuilder:
         return M.MAV_VTOL_STATE_UNDEFINED, self.landed_state
 
     def _attitude(self) -> tuple[Any, ...]:
-        return (self.time_boot_ms, *self.attitude_ned(), *self.body_rates_frd())
+        # The hottest streams read the state once as Python floats (the same values
+        # ``attitude_ned`` and ``body_rates_frd`` give, element by element).
+        s = self.v.estimate.tolist()
+        return (self.time_boot_ms, s[PHI], -s[THETA], wrap_angle(-s[PSI]), s[P], -s[Q], -s[R])
 
     def _attitude_quaternion(self) -> tuple[Any, ...]:
         roll, pitch, yaw = self.attitude_ned()
@@ -293,7 +296,8 @@ class TelemetryBuilder:
         return self.time_boot_ms, w, x, y, z, p, q, r, _ZERO_QUATERNION
 
     def _local_position_ned(self) -> tuple[Any, ...]:
-        return (self.time_boot_ms, *self.position_ned(), *self.velocity_ned())
+        s = self.v.estimate.tolist()
+        return (self.time_boot_ms, s[X], -s[Y], -s[Z], s[VX], -s[VY], -s[VZ])
 
     def _global_position_int(self) -> tuple[Any, ...]:
         n, e, d = self.position_ned()

@@ -143,6 +143,9 @@ def test_payloads_packed_from_a_flying_vehicle_frame_as_pymavlink_does() -> None
             assert v.commander.takeoff(3.0) == M.MAV_RESULT_ACCEPTED
         elif action == "land":
             assert v.request_mode(modes.AUTO_LAND) == M.MAV_RESULT_ACCEPTED
+        tb = v.telemetry  # the hot streams read the state their own way: the same values
+        assert tb._attitude()[1:] == (*tb.attitude_ned(), *tb.body_rates_frd())
+        assert tb._local_position_ned()[1:] == (*tb.position_ned(), *tb.velocity_ned())
         for msg_id, (cls, values_of) in table.items():
             for _ in range(4 if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT else 1):
                 values = values_of()
