@@ -247,6 +247,12 @@ class PayloadPacker:
             return cls(*values)
         return Packed(cls, function(*values))
 
+    def function_for(self, cls: Any, values: tuple[Any, ...]) -> PackValues | None:
+        """The compiled payload function of ``cls`` once its frame for ``values`` (any
+        valid ones) equals pymavlink's; None: build pymavlink objects for this class."""
+        function = self._checked.get(cls, _UNCHECKED)
+        return self._check(cls, values) if function is _UNCHECKED else function
+
     def _check(self, cls: Any, values: tuple[Any, ...]) -> PackValues | None:
         function: PackValues | None
         try:

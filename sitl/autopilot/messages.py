@@ -23,7 +23,7 @@ from quadlink.frames import euler_to_quaternion, wrap_angle
 from quadlink.geo import ned_to_latlon_deg
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage, mavlink2
-from quadlink.mavlink.fastpack import PayloadPacker
+from quadlink.mavlink.fastpack import Packed, PayloadPacker
 from quadlink.model import PHI, PSI, THETA, VX, VY, VZ, P, Q, QuadParams, R, X, Y, Z
 from sitl.autopilot.flavours.face import AutopilotFace
 from sitl.autopilot.loops import Autopilot
@@ -175,8 +175,12 @@ class TelemetryBuilder:
         """``builders`` with the value-built messages packed straight into payloads
         (``fastpack.Packed``) for a runner that frames them per link."""
         table = self.builders()
+        turn = self._sigma_turn  # the check below builds each message once
         for msg_id, (cls, values) in self.streamed_values().items():
-            table[msg_id] = functools.partial(_packed, packer, cls, values)
+            function = packer.function_for(cls, values())
+            if function is not None:
+                table[msg_id] = functools.partial(_packed, cls, function, values)
+        self._sigma_turn = turn
         return table
 
     def requestable(self) -> dict[int, Callable[[], MavlinkMessage]]:
@@ -417,8 +421,8 @@ def _built(cls: type, values: Callable[[], tuple[Any, ...]]) -> MavlinkMessage:
     return message
 
 
-def _packed(packer: PayloadPacker, cls: type, values: Callable[[], tuple[Any, ...]]) -> Any:
-    return packer.packed(cls, values())
+def _packed(cls: type, pack: Callable[..., bytes], values: Callable[[], tuple[Any, ...]]) -> Packed:
+    return Packed(cls, pack(*values()))
 
 
 def _i16(value: float) -> int:

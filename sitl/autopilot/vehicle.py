@@ -283,9 +283,14 @@ class Vehicle:
             for message, links in delay.pop_due(self.now_s):
                 self._emit_on(message, links)
             return
-        table = self._builder_table
-        for msg_id, links in due:
-            self._emit_on(table[msg_id](), links)
+        table, outbox, every = self._builder_table, self._outbox, self._link_count
+        for msg_id, links in due:  # ``_emit_on``, inlined: the hottest loop of a step
+            message = table[msg_id]()
+            if len(links) == every:
+                outbox.append(Outgoing(message, None))
+            else:
+                for link in links:
+                    outbox.append(Outgoing(message, link))
 
     def _emit_on(self, message: MavlinkMessage, links: list[str | None]) -> None:
         """One built message to the links it is due on (one entry for all of them)."""
