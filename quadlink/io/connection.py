@@ -23,11 +23,10 @@ from typing import Any
 from quadlink.io.link import ConnectionStringError, LinkBase, LinkError
 from quadlink.mavlink.dialect import mavlink2, mavutil
 from quadlink.mavlink.endpoints import Endpoint
-from quadlink.mavlink.fastpack import FramePacker
+from quadlink.mavlink.fastpack import FramePacker, PayloadPacker
 from quadlink.mavlink.fastunpack import FrameUnpacker
 from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey
-from quadlink.mavlink.valuepack import ValuePacker
 
 __all__ = ["UDP_RCVBUF_BYTES", "ConnectionStringError", "LinkError", "MavConnection"]
 
@@ -95,7 +94,7 @@ class MavConnection(LinkBase):
         self._pending: deque[mavlink2.MAVLink_message] = deque()
         self._unpacker = FrameUnpacker(mavlink2)
         self._packer = FramePacker(mavlink2)
-        self._value_packer = ValuePacker(mavlink2)
+        self._value_packer = PayloadPacker()
         self._pymavlink_send = self.mav.send
         dialect = sys.modules[type(self.mav).__module__]
         self._v2 = float(getattr(dialect, "WIRE_PROTOCOL_VERSION", "1.0")) == 2.0
@@ -120,7 +119,7 @@ class MavConnection(LinkBase):
             mav.send_callback(mavmsg, *mav.send_callback_args, **mav.send_callback_kwargs)
 
     def send_fields(self, cls: type[mavlink2.MAVLink_message], *values: Any) -> None:
-        """``send(cls(*values))`` framed from the values by ``ValuePacker`` (the same
+        """``send(cls(*values))`` framed from the values by fastpack's ``PayloadPacker`` (the same
         bytes; no message object) when it can: unsigned MAVLink 2, and nobody but this
         link watching sends (a foreign send callback wants the object)."""
         mav = self.mav

@@ -18,7 +18,7 @@ from __future__ import annotations
 import functools
 import inspect
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 #: MAVLink 2 header after the marker: len, incompat, compat, seq, sysid, compid, msgid (24 bit).
@@ -246,6 +246,24 @@ class PayloadPacker:
         if function is None:
             return cls(*values)
         return Packed(cls, function(*values))
+
+    def frame(self, cls: type[Any], values: Sequence[Any], mav: Any) -> bytes | None:
+        """The frame ``cls(*values).pack(mav)`` gives with ``mav``'s ids and ``mav.seq``
+        (which the caller advances, as ``MAVLink.send`` does), without the object: a
+        client's high-rate send (the offboard setpoint). None: use pymavlink (a class
+        whose frames differ, no C CRC, or a value pymavlink refuses: its error says why)."""
+        values = tuple(values)
+        function = self._checked.get(cls, _UNCHECKED)
+        if function is _UNCHECKED:
+            function = self._check(cls, values)
+        if function is None:
+            return None
+        try:
+            payload = function(*values)
+        except (struct.error, TypeError, IndexError):
+            return None
+        return frame_payload(cls.id, cls.crc_extra, payload, mav.seq, mav.srcSystem,
+                             mav.srcComponent)  # fmt: skip
 
     def function_for(self, cls: Any, values: tuple[Any, ...]) -> PackValues | None:
         """The compiled payload function of ``cls`` once its frame for ``values`` (any

@@ -1,5 +1,6 @@
-"""Frames packed straight from field values are pymavlink's frames byte for byte; classes
-with text fields, and values pymavlink refuses, are left to pymavlink."""
+"""Frames packed straight from field values (fastpack.PayloadPacker.frame: the offboard
+program's setpoint) are pymavlink's frames byte for byte; values pymavlink refuses are
+left to pymavlink."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import struct
 import pytest
 
 from quadlink.mavlink.dialect import mavlink2
-from quadlink.mavlink.valuepack import ValuePacker
+from quadlink.mavlink.fastpack import PayloadPacker
 
 M = mavlink2
 
@@ -34,7 +35,7 @@ def _float32(rng: random.Random) -> float:
 
 def test_set_attitude_target_frames_as_pymavlink_does_with_random_values() -> None:
     rng = random.Random(17)
-    packer = ValuePacker(M)
+    packer = PayloadPacker()
     mav = M.MAVLink(None, srcSystem=245, srcComponent=191)
     cls = M.MAVLink_set_attitude_target_message
     for i in range(2000):
@@ -43,13 +44,13 @@ def test_set_attitude_target_frames_as_pymavlink_does_with_random_values() -> No
                   rng.randrange(256), [_float32(rng) for _ in range(4)], _float32(rng),
                   _float32(rng), _float32(rng), _float32(rng))  # fmt: skip
         assert packer.frame(cls, values, mav) == _reference(cls, values, i % 256), values
-    assert packer._plans[cls] is not None  # the fast plan, not pymavlink's path
+    assert packer._checked[cls] is not None  # the fast plan, not pymavlink's path
 
 
 def test_all_zero_fields_leave_one_payload_byte_as_the_spec_says() -> None:
     # MAVLink 2 truncates trailing zeros but keeps one byte (mavlink-devguide, "Payload
     # truncation"): 12 + 1 bytes for a frame of zeros.
-    packer = ValuePacker(M)
+    packer = PayloadPacker()
     mav = M.MAVLink(None, srcSystem=245, srcComponent=191)
     values = (0, 0, 0, 0, [0.0] * 4, 0.0, 0.0, 0.0, 0.0)
     frame = packer.frame(M.MAVLink_set_attitude_target_message, values, mav)
@@ -58,7 +59,7 @@ def test_all_zero_fields_leave_one_payload_byte_as_the_spec_says() -> None:
 
 
 def test_other_client_messages_frame_as_pymavlink_does() -> None:
-    packer = ValuePacker(M)
+    packer = PayloadPacker()
     mav = M.MAVLink(None, srcSystem=245, srcComponent=191)
     cases = [
         (M.MAVLink_heartbeat_message, (M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID,
@@ -73,15 +74,17 @@ def test_other_client_messages_frame_as_pymavlink_does() -> None:
         assert packer.frame(cls, values, mav) == _reference(cls, values, 0), cls.__name__
 
 
-def test_a_class_with_text_stays_on_pymavlinks_path() -> None:
-    packer = ValuePacker(M)
+def test_a_class_with_text_frames_as_pymavlink_does_or_is_left_to_it() -> None:
+    packer = PayloadPacker()
     mav = M.MAVLink(None, srcSystem=245, srcComponent=191)
-    assert packer.frame(M.MAVLink_statustext_message, (6, b"hello"), mav) is None
-    assert packer.frame(M.MAVLink_param_request_read_message, (1, 1, b"X", -1), mav) is None
+    for cls, values in ((M.MAVLink_statustext_message, (6, b"hello")),
+                        (M.MAVLink_param_request_read_message, (1, 1, b"X", -1))):  # fmt: skip
+        frame = packer.frame(cls, values, mav)
+        assert frame is None or frame == _reference(cls, values, 0), cls.__name__
 
 
 def test_a_value_pymavlink_refuses_is_left_to_pymavlink() -> None:
-    packer = ValuePacker(M)
+    packer = PayloadPacker()
     mav = M.MAVLink(None, srcSystem=245, srcComponent=191)
     cls = M.MAVLink_set_attitude_target_message
     bad = (1, 1, 1, 300, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5)  # type_mask > uint8
