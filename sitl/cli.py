@@ -158,7 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--tlog", type=Path, default=None, metavar="FILE",
-        help="record every message in and out as a .tlog, stamped on the vehicle's clock",
+        help="record every message in and out as a .tlog, stamped on the vehicle's clock "
+             "(with --count: a folder, one instanceI-sysidK.tlog per vehicle)",
     )  # fmt: skip
     p.add_argument(
         "--param", action="append", default=[], metavar="NAME=VALUE",
@@ -409,8 +410,8 @@ def _serve_fleet_or_one(argv: Sequence[str]):  # noqa: ANN202 - a coroutine givi
     from sitl import fleet
 
     layout = fleet.check_fleet_args(build_parser().parse_args(list(argv)))
-    vehicle_config, specs, runner_config, params, _ = parse_args(argv)
-    return fleet.serve_fleet(layout, vehicle_config, specs, runner_config, params)
+    vehicle_config, specs, runner_config, params, tlog_folder = parse_args(argv)
+    return fleet.serve_fleet(layout, vehicle_config, specs, runner_config, params, tlog_folder)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

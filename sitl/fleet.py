@@ -41,11 +41,13 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 from quadlink.geo import ned_to_latlon_deg
 from quadlink.io.tcp import TcpServerSpec
 from quadlink.io.udp import UdpEndpoint, UdpEndpointSpec
 from quadlink.mavlink.endpoints import ARDUPILOT_INSTANCE_STRIDE
+from quadlink.mavlink.tlog import TlogWriter
 from sitl.autopilot.config import VehicleConfig
 from sitl.autopilot.vehicle import Vehicle
 from sitl.runner import (
@@ -294,10 +296,13 @@ def check_fleet_args(args: argparse.Namespace) -> FleetLayout:
     from quadlink.cliutil import UsageError
 
     for flag, given in (("--instance", args.instance != 0), ("--sysid", args.sysid is not None),
-                        ("--lockstep", args.lockstep), ("--tlog", args.tlog is not None)):
+                        ("--lockstep", args.lockstep)):  # fmt: skip
         if given:
             raise UsageError(f"--count and {flag} exclude each other "
-                             "(a fleet: --sysid-base, one clock, no tlog)")  # fmt: skip
+                             "(a fleet: --sysid-base, one clock)")  # fmt: skip
+    if args.tlog is not None and args.tlog.exists() and not args.tlog.is_dir():
+        raise UsageError(f"--count: --tlog {args.tlog} is a file; a fleet records into a "
+                         "folder, one .tlog per vehicle")  # fmt: skip
     if any(not text.endswith(":0") for text in args.inputs):
         raise UsageError("--count: --in needs port 0 (every vehicle binds its own)")
     try:
@@ -315,6 +320,12 @@ def _raise_file_limit(sockets: int) -> None:
         resource.setrlimit(resource.RLIMIT_NOFILE, (new, hard))
 
 
+def tlog_path(folder: Path, layout: FleetLayout, index: int) -> Path:
+    """Vehicle ``index``'s recording in a fleet's ``--tlog`` folder: named by its PX4
+    instance and system id (ids repeat past 254, instances do not)."""
+    return folder / f"instance{index}-sysid{layout.system_id(index)}.tlog"
+
+
 def build_fleet(
     layout: FleetLayout,
     vehicle_config: VehicleConfig,
@@ -322,9 +333,11 @@ def build_fleet(
     runner_config: RunnerConfig,
     params: Sequence[tuple[str, float]] = (),
     warn: Callable[[str], None] = lambda line: None,
+    tlog_folder: Path | None = None,
 ) -> FleetRunner:
     """The vehicles (parameters set, kernels warm) and their runners, not yet bound.
-    ValueError names a ``--param`` a vehicle refused."""
+    ValueError names a ``--param`` a vehicle refused; OSError a recording that cannot be
+    opened (those already opened are closed)."""
     from sitl.autopilot.parameters import SetOutcome
 
     runners = []
@@ -340,8 +353,22 @@ def build_fleet(
             vehicle.warm_up()  # the kernels are shared: compile/load them once
         vehicle.advance_to(vehicle.dt_s)
         vehicle.drain()
-        runners.append(Runner(vehicle, vehicle_specs(specs, i), runner_config, warn=warn))
+        tlog = None
+        if tlog_folder is not None:
+            try:
+                tlog = TlogWriter(tlog_path(tlog_folder, layout, i))
+            except OSError:
+                close_tlogs(runners)
+                raise
+        runners.append(Runner(vehicle, vehicle_specs(specs, i), runner_config, tlog=tlog,
+                              warn=warn))  # fmt: skip
     return FleetRunner(runners, runner_config, warn=warn)
+
+
+def close_tlogs(runners: Sequence[Runner]) -> None:
+    for runner in runners:
+        if runner.tlog is not None:
+            runner.tlog.close()
 
 
 async def serve_fleet(
@@ -350,6 +377,7 @@ async def serve_fleet(
     specs: Sequence[UdpEndpointSpec | TcpServerSpec],
     runner_config: RunnerConfig,
     params: Sequence[tuple[str, float]],
+    tlog_folder: Path | None = None,
 ) -> int:
     """``quadlink sitl --count N``: build, bind, print READY, run until stopped."""
 
@@ -359,15 +387,22 @@ async def serve_fleet(
     if not layout.ids_unique:
         warn(f"{layout.count} vehicles but {MAX_SYSID} MAVLink system ids: ids repeat past "
              f"vehicle {MAX_SYSID} (tell those apart by their ports)")  # fmt: skip
+    _raise_file_limit(layout.count * (len(specs) + (tlog_folder is not None)))
     try:
-        fleet = build_fleet(layout, vehicle_config, specs, runner_config, params, warn)
+        if tlog_folder is not None:
+            tlog_folder.mkdir(parents=True, exist_ok=True)
+        fleet = build_fleet(layout, vehicle_config, specs, runner_config, params, warn,
+                            tlog_folder)  # fmt: skip
     except ValueError as exc:
         print(f"quadlink sitl: error: {exc}", file=sys.stderr)
         return 2
-    _raise_file_limit(layout.count * len(specs))
+    except OSError as exc:
+        print(f"quadlink sitl: cannot record into {tlog_folder}: {exc.strerror or exc}",
+              file=sys.stderr)  # fmt: skip
+        return 2
     # The fleet's long-lived objects (vehicles, tables, codecs) out of the cyclic GC's
     # sight: a full collection would otherwise walk all of them, ever more often as the
     # telemetry allocates, a cost that grows with N times the message rate.
     gc.collect()
     gc.freeze()
-    return await serve(fleet)
+    return await serve(fleet, after_close=lambda: close_tlogs(fleet.runners))

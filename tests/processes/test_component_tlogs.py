@@ -79,3 +79,43 @@ def test_unwritable_tlog_is_one_line() -> None:
                           cwd=REPO, capture_output=True, text=True, timeout=60)  # fmt: skip
     assert proc.returncode == 2 and "cannot write" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def _sources(path: Path) -> tuple[set[int], list[float]]:
+    """The system ids that sent HEARTBEATs into a log, and the log's stamps."""
+    log = mavutil.mavlink_connection(str(path), dialect="common")
+    systems: set[int] = set()
+    stamps: list[float] = []
+    while (msg := log.recv_match()) is not None:
+        stamps.append(msg._timestamp)
+        if msg.get_type() == "HEARTBEAT":
+            systems.add(msg.get_srcSystem())
+    return systems, stamps
+
+
+def test_a_fleet_records_one_tlog_per_vehicle_on_its_clock(tmp_path: Path) -> None:
+    folder = tmp_path / "fleet"
+    gcs, api = free_udp_port(), free_udp_port()
+    sitl = start_sitl(["--count", "3", "--gcs", f"127.0.0.1:{gcs}", "--gcs-local-port", "0",
+                       "--api", f"127.0.0.1:{api}", "--api-local-port", "0",
+                       "--duration", "3", "--speedup", "4", "--tlog", str(folder)])  # fmt: skip
+    sitl.proc.wait(timeout=120)
+    assert sitl.proc.returncode == 0, sitl.proc.stderr.read() if sitl.proc.stderr else ""
+    # One file per PX4 instance, named by instance and system id (ids 1..3 by default).
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == ["instance0-sysid1.tlog", "instance1-sysid2.tlog", "instance2-sysid3.tlog"]
+    for instance in range(3):
+        systems, stamps = _sources(folder / f"instance{instance}-sysid{instance + 1}.tlog")
+        assert systems == {instance + 1}  # each vehicle's own frames only
+        # Stamped on the vehicle's clock: 3 simulated seconds whatever the wall took.
+        assert 2.0 < stamps[-1] - stamps[0] <= 3.0 + 1e-3, (stamps[0], stamps[-1])
+
+
+def test_a_fleet_refuses_a_tlog_file_in_one_line(tmp_path: Path) -> None:
+    file = tmp_path / "one.tlog"
+    file.write_bytes(b"")
+    proc = subprocess.run([sys.executable, "-m", "quadlink.cli", "sitl", "--count", "2",
+                           "--tlog", str(file)], cwd=REPO, capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 2 and "folder" in proc.stderr and "Traceback" not in proc.stderr
+    assert file.read_bytes() == b""  # nothing lost
