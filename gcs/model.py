@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 from gcs.nav import VehicleNav
@@ -32,6 +33,9 @@ STATUS_LOG_LEN = 500
 #: A vehicle heartbeat older than this is a lost link: QGroundControl's communication-lost
 #: timeout is 3.5 s (MAVSDK's heartbeat timeout 3 s), i.e. three 1 Hz heartbeats missed.
 LINK_LOST_S = 3.5
+#: How often the fleet's links are checked against LINK_LOST_S (s): a loss is declared at
+#: most this late.
+LINK_CHECK_S = 0.1
 #: How long the screen says "link regained" once heartbeats come back.
 LINK_REGAINED_SHOW_S = 5.0
 
@@ -71,7 +75,20 @@ class TypeStats:
     rate_hz: float = 0.0
     last_s: float = math.nan
     last: Any = None
+    """The last message object, or None when the fast path kept only its frame."""
+    last_frame: bytes | None = None
+    """The last frame's bytes (gcs.fastpath keeps these instead of decoding)."""
     _count_at_tick: int = 0
+
+    def message(self) -> Any:
+        """The last message as pymavlink decodes it (from its frame, only when asked:
+        the inspector shows one message ten times a second, the link brings thousands)."""
+        if self.last is None and self.last_frame is not None:
+            try:
+                self.last = mavlink2.MAVLink(None).decode(bytearray(self.last_frame))
+            except Exception:  # noqa: BLE001 - shown as nothing rather than a traceback
+                return None
+        return self.last
 
 
 @dataclass(slots=True)
@@ -201,6 +218,8 @@ class VehicleModel:
         self.named_values: dict[str, float] = {}
         """NAMED_VALUE_FLOAT/INT and DEBUG_VECT values (e.g. the HOSMC sliding variables)."""
         self.types: dict[str, TypeStats] = {}
+        self.types_by_id: dict[int, TypeStats] = {}
+        """The same tallies by message id (the fast path's key)."""
         self.link = LinkStats()
         self.params: dict[str, Param] = {}
         self.param_count = 0
@@ -224,15 +243,25 @@ class VehicleModel:
         kind = msg.get_type()
         stats = self.types.get(kind)
         if stats is None:
-            stats = self.types[kind] = TypeStats()
+            stats = self.type_stats(msg.get_msgId(), kind)
         stats.count += 1
         stats.last_s = now_s
         stats.last = msg
+        stats.last_frame = None
         self.last_rx_s = now_s
         self.link.observe_seq(msg.get_srcComponent(), msg.get_seq())
         handler = _HANDLERS.get(kind)
         if handler is not None:
             handler(self, msg, now_s)
+
+    def type_stats(self, msg_id: int, kind: str) -> TypeStats:
+        """The tally of one message type, made on its first message."""
+        stats = self.types.get(kind)
+        if stats is None:
+            stats = self.types[kind] = TypeStats()
+        if msg_id >= 0:
+            self.types_by_id[msg_id] = stats
+        return stats
 
     def tick(self, now_s: float, dt_s: float) -> None:
         """Per-type and total rates over the last ``dt_s`` (the reader calls it ~1 Hz)."""
@@ -323,64 +352,75 @@ class VehicleModel:
             self.mode = flavour.mode_name(msg.base_mode, msg.custom_mode)
         self.system_status = _enum_name("MAV_STATE", msg.system_status)
 
-    def _sys_status(self, msg: Any, now_s: float) -> None:
-        if msg.voltage_battery != 0xFFFF:
-            self.battery_v = msg.voltage_battery / 1000.0
-        if msg.current_battery >= 0:
-            self.battery_a = msg.current_battery / 100.0
-        if msg.battery_remaining >= 0:
-            self.battery_pct = float(msg.battery_remaining)
+    # Telemetry handlers take the fields TELEMETRY_FIELDS names, in that order, so the
+    # object path (a pymavlink message) and gcs.fastpath (a struct-unpacked frame) share
+    # one definition of what each message does to the model.
 
-    def _battery_status(self, msg: Any, now_s: float) -> None:
-        if msg.battery_remaining >= 0:
-            self.battery_pct = float(msg.battery_remaining)
-        if msg.current_battery >= 0:
-            self.battery_a = msg.current_battery / 100.0
+    def on_sys_status(self, now_s: float, voltage_battery: int, current_battery: int,
+                      battery_remaining: int) -> None:  # fmt: skip
+        if voltage_battery != 0xFFFF:
+            self.battery_v = voltage_battery / 1000.0
+        if current_battery >= 0:
+            self.battery_a = current_battery / 100.0
+        if battery_remaining >= 0:
+            self.battery_pct = float(battery_remaining)
 
-    def _extended_sys_state(self, msg: Any, now_s: float) -> None:
-        self.landed_state = _enum_name("MAV_LANDED_STATE", msg.landed_state)
+    def on_battery_status(self, now_s: float, battery_remaining: int,
+                          current_battery: int) -> None:  # fmt: skip
+        if battery_remaining >= 0:
+            self.battery_pct = float(battery_remaining)
+        if current_battery >= 0:
+            self.battery_a = current_battery / 100.0
 
-    def _attitude(self, msg: Any, now_s: float) -> None:
-        self.roll_deg = math.degrees(msg.roll)
-        self.pitch_deg = math.degrees(msg.pitch)
-        self.yaw_deg = math.degrees(msg.yaw)
-        self.attitude_stamp_ms = msg.time_boot_ms
+    def on_extended_sys_state(self, now_s: float, landed_state: int) -> None:
+        self.landed_state = _enum_name("MAV_LANDED_STATE", landed_state)
+
+    def on_attitude(self, now_s: float, time_boot_ms: int, roll: float, pitch: float,
+                    yaw: float) -> None:  # fmt: skip
+        self.roll_deg = roll_deg = math.degrees(roll)
+        self.pitch_deg = pitch_deg = math.degrees(pitch)
+        self.yaw_deg = yaw_deg = math.degrees(yaw)
+        self.attitude_stamp_ms = time_boot_ms
         s = self.series
-        s["roll_deg"].add(now_s, self.roll_deg)
-        s["pitch_deg"].add(now_s, self.pitch_deg)
-        s["yaw_deg"].add(now_s, self.yaw_deg)
+        s["roll_deg"].add(now_s, roll_deg)
+        s["pitch_deg"].add(now_s, pitch_deg)
+        s["yaw_deg"].add(now_s, yaw_deg)
 
-    def _local_position(self, msg: Any, now_s: float) -> None:
-        self.north_m, self.east_m, self.down_m = msg.x, msg.y, msg.z
-        self.climb_m_s = -msg.vz
-        self.ground_speed_m_s = math.hypot(msg.vx, msg.vy)
+    def on_local_position(self, now_s: float, x: float, y: float, z: float, vx: float,
+                          vy: float, vz: float) -> None:  # fmt: skip
+        self.north_m, self.east_m, self.down_m = x, y, z
+        self.climb_m_s = -vz
+        self.ground_speed_m_s = math.hypot(vx, vy)
         self.series["climb_m_s"].add(now_s, self.climb_m_s)
 
-    def _global_position(self, msg: Any, now_s: float) -> None:
-        self.lat_deg = msg.lat * 1e-7
-        self.lon_deg = msg.lon * 1e-7
-        self.alt_amsl_m = msg.alt / 1000.0
-        self.alt_m = msg.relative_alt / 1000.0
+    def on_global_position(self, now_s: float, lat: int, lon: int, alt: int,
+                           relative_alt: int) -> None:  # fmt: skip
+        self.lat_deg = lat * 1e-7
+        self.lon_deg = lon * 1e-7
+        self.alt_amsl_m = alt / 1000.0
+        self.alt_m = relative_alt / 1000.0
         self.series["alt_m"].add(now_s, self.alt_m)
-        self.nav.track_point(msg.lat, msg.lon)
+        self.nav.track_point(lat, lon)
 
-    def _servo_output(self, msg: Any, now_s: float) -> None:
-        self.rotor_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw)
-        for i, us in enumerate(self.rotor_us, start=1):
+    def on_servo_output(self, now_s: float, *servo_raw: int) -> None:
+        self.rotor_us = servo_raw
+        for i, us in enumerate(servo_raw, start=1):
             self.series[f"rotor{i}_us"].add(now_s, float(us))
 
-    def _actuator_output(self, msg: Any, now_s: float) -> None:
-        self.rotor_rad_s = tuple(msg.actuator[: min(msg.active, 4) or 4])
+    def on_actuator_output(self, now_s: float, active: int, actuator: list[float]) -> None:
+        self.rotor_rad_s = tuple(actuator[: min(active, 4) or 4])
 
-    def _attitude_target(self, msg: Any, now_s: float) -> None:
-        self.target_deg = quaternion_to_euler_deg(msg.q)
+    def on_attitude_target(self, now_s: float, q: list[float], body_roll_rate: float,
+                           body_pitch_rate: float, body_yaw_rate: float,
+                           thrust: float) -> None:  # fmt: skip
+        self.target_deg = quaternion_to_euler_deg(q)
         self.target_rates_deg_s = (
-            math.degrees(msg.body_roll_rate),
-            math.degrees(msg.body_pitch_rate),
-            math.degrees(msg.body_yaw_rate),
+            math.degrees(body_roll_rate),
+            math.degrees(body_pitch_rate),
+            math.degrees(body_yaw_rate),
         )
-        self.target_thrust = msg.thrust
-        self.series["thrust"].add(now_s, msg.thrust)
+        self.target_thrust = thrust
+        self.series["thrust"].add(now_s, thrust)
 
     def _statustext(self, msg: Any, now_s: float) -> None:
         self.status_log.append(StatusLine(now_s, msg.severity, msg.text.rstrip("\x00")))
@@ -443,17 +483,39 @@ class VehicleModel:
         return {**PLOT_GROUPS, "controller": named[:6]} if named else dict(PLOT_GROUPS)
 
 
+TelemetryHandler = Callable[..., None]
+
+#: The high-rate telemetry the model folds in: message type -> (the fields its handler
+#: takes, in order; the handler). gcs.fastpath decodes exactly these fields from the
+#: frame; every other type goes through a pymavlink object (``_HANDLERS``).
+TELEMETRY_FIELDS: dict[str, tuple[tuple[str, ...], TelemetryHandler]] = {
+    "SYS_STATUS": (("voltage_battery", "current_battery", "battery_remaining"),
+                   VehicleModel.on_sys_status),
+    "BATTERY_STATUS": (("battery_remaining", "current_battery"),
+                       VehicleModel.on_battery_status),
+    "EXTENDED_SYS_STATE": (("landed_state",), VehicleModel.on_extended_sys_state),
+    "ATTITUDE": (("time_boot_ms", "roll", "pitch", "yaw"), VehicleModel.on_attitude),
+    "LOCAL_POSITION_NED": (("x", "y", "z", "vx", "vy", "vz"), VehicleModel.on_local_position),
+    "GLOBAL_POSITION_INT": (("lat", "lon", "alt", "relative_alt"),
+                            VehicleModel.on_global_position),
+    "SERVO_OUTPUT_RAW": (("servo1_raw", "servo2_raw", "servo3_raw", "servo4_raw"),
+                         VehicleModel.on_servo_output),
+    "ACTUATOR_OUTPUT_STATUS": (("active", "actuator"), VehicleModel.on_actuator_output),
+    "ATTITUDE_TARGET": (("q", "body_roll_rate", "body_pitch_rate", "body_yaw_rate", "thrust"),
+                        VehicleModel.on_attitude_target),
+}  # fmt: skip
+
+
+def _object_handler(fields: tuple[str, ...], handler: TelemetryHandler) -> Any:
+    get = attrgetter(*fields)
+    if len(fields) == 1:
+        return lambda v, msg, now_s: handler(v, now_s, get(msg))
+    return lambda v, msg, now_s: handler(v, now_s, *get(msg))
+
+
 _HANDLERS = {
+    **{kind: _object_handler(*spec) for kind, spec in TELEMETRY_FIELDS.items()},
     "HEARTBEAT": VehicleModel._heartbeat,
-    "SYS_STATUS": VehicleModel._sys_status,
-    "BATTERY_STATUS": VehicleModel._battery_status,
-    "EXTENDED_SYS_STATE": VehicleModel._extended_sys_state,
-    "ATTITUDE": VehicleModel._attitude,
-    "LOCAL_POSITION_NED": VehicleModel._local_position,
-    "GLOBAL_POSITION_INT": VehicleModel._global_position,
-    "SERVO_OUTPUT_RAW": VehicleModel._servo_output,
-    "ACTUATOR_OUTPUT_STATUS": VehicleModel._actuator_output,
-    "ATTITUDE_TARGET": VehicleModel._attitude_target,
     "STATUSTEXT": VehicleModel._statustext,
     "COMMAND_ACK": VehicleModel._command_ack,
     "PARAM_VALUE": VehicleModel._param_value,
@@ -475,6 +537,7 @@ class Fleet:
         self.by_sysid: dict[int, VehicleModel] = {}
         self.received = 0
         self._last_tick_s = math.nan
+        self._next_link_check_s = -math.inf
 
     def apply(self, msg: Any, now_s: float) -> VehicleModel | None:
         sysid = msg.get_srcSystem()
@@ -492,8 +555,12 @@ class Fleet:
         if math.isnan(self._last_tick_s):
             self._last_tick_s = now_s
             return
-        for vehicle in self.by_sysid.values():
-            vehicle.check_link(now_s)
+        if now_s >= self._next_link_check_s:
+            # a hundred vehicles checked at the reader's housekeeping rate (100 Hz) were
+            # 10 000 calls a second for a 3.5 s timeout: ten times a second is plenty
+            self._next_link_check_s = now_s + LINK_CHECK_S
+            for vehicle in self.by_sysid.values():
+                vehicle.check_link(now_s)
         dt_s = now_s - self._last_tick_s
         if dt_s >= 1.0:
             for vehicle in self.by_sysid.values():

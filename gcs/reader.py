@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gcs.fastpath import TelemetryFolder
 from gcs.missions import MissionRequest, MissionTransfers
 from gcs.model import CommandRecord, Fleet, command_name
 from quadlink.mavlink.client import Command, MavClient, gcs_heartbeat
@@ -114,6 +115,10 @@ class Reader:
         self._param_fetched: set[int] = set()
         self._param_last_rx_s: dict[int, float] = {}
         self.missions = MissionTransfers(fleet)
+        self.folder: TelemetryFolder | None = (
+            TelemetryFolder(fleet) if getattr(connection, "reads_datagrams", False) else None
+        )
+        """UDP: telemetry folded into the model from the frames (gcs.fastpath)."""
 
     # -- UI side -----------------------------------------------------------------------------
 
@@ -144,17 +149,38 @@ class Reader:
         try:
             next_housekeeping_s = -math.inf
             requests = self._requests
+            connection, folder = self.connection, self.folder
             while not self._stop.is_set():
                 now_s = self.clock()
                 if now_s >= next_housekeeping_s or not requests.empty():
                     next_housekeeping_s = now_s + HOUSEKEEPING_S
                     self._housekeeping(now_s)
-                msg = self.connection.recv(RECV_TIMEOUT_S)
+                if self._fast(folder):
+                    data = connection.recv_datagram(RECV_TIMEOUT_S)
+                    if data is not None:
+                        now_s = self.clock()
+                        with self.lock:  # once a datagram, not once a message
+                            folder.feed(data, now_s, self._receive_frames)  # type: ignore[union-attr]
+                        continue
+                    msg = connection.recv(0)  # what an earlier recv left parsed, if any
+                else:
+                    msg = connection.recv(RECV_TIMEOUT_S)
                 if msg is None:
                     continue
                 self._receive(msg)
         except Exception as exc:  # noqa: BLE001 - a dead link is shown, not a traceback
             self.error = f"link stopped: {type(exc).__name__}: {exc}"
+
+    def _fast(self, folder: TelemetryFolder | None) -> bool:
+        """Frames folded (gcs.fastpath) unless recording (the .tlog wants every message
+        as an object) or signing (the link verifies each frame in ``recv``)."""
+        return (folder is not None and folder.enabled and self.tlog is None
+                and self.connection.signing is None)  # fmt: skip
+
+    def _receive_frames(self, data: bytes) -> None:
+        """What the fast path leaves: decoded the general way, in order."""
+        for msg in self.connection.messages_of(data):
+            self._receive(msg)
 
     def _receive(self, msg: Any) -> None:
         now_s = self.clock()

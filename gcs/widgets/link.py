@@ -61,7 +61,7 @@ class LinkView(Vertical):
             selected_stats = vehicle.types.get(selected or "")
             if selected_stats is not None:
                 inspector.border_title = f"{selected} (sys {vehicle.system_id})"
-                inspector.update(_fields(selected_stats.last))
+                inspector.update(_fields(selected_stats.message()))
 
 
 def _fields(msg: object) -> Text:

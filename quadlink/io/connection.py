@@ -158,6 +158,39 @@ class MavConnection(LinkBase):
             if msg.get_type() != "BAD_DATA" and (signing is None or not self._refused_v1(msg)):
                 pending.append(msg)
 
+    # -- raw datagrams, for a reader that decodes part of them itself (the GCS) -------------
+
+    @property
+    def reads_datagrams(self) -> bool:
+        """UDP: ``recv_datagram`` and ``messages_of`` work (not on TCP or serial)."""
+        return self._datagrams
+
+    def recv_datagram(self, timeout_s: float) -> bytes | None:
+        """The next UDP datagram as it arrived (peers learnt as ``recv`` learns them), or
+        None after ``timeout_s``, or at once while messages an earlier ``recv`` parsed are
+        still waiting (``recv`` returns them). Hand what the caller does not decode itself
+        to ``messages_of``. Unsigned links only: a signing link verifies in ``recv``."""
+        if not self._datagrams or self._pending or self.signing is not None:
+            return None
+        conn = self._conn
+        data = conn.recv()
+        if not data:
+            select.select([conn.port], [], [], timeout_s)
+            data = conn.recv()
+        return data or None
+
+    def messages_of(self, data: bytes) -> list[mavlink2.MAVLink_message]:
+        """The valid messages of (part of) a datagram from ``recv_datagram``, counted and
+        recorded as ``recv`` counts and records them."""
+        self._parse_datagram(data)
+        out = list(self._pending)
+        self._pending.clear()
+        self._received += len(out)
+        if self._tlog is not None:
+            for msg in out:
+                self._tlog.write(msg, time.time())
+        return out
+
     def _dropped(self) -> int:
         return int(getattr(self.mav, "total_receive_errors", 0))
 
