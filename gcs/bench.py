@@ -40,11 +40,13 @@ REPO = Path(__file__).resolve().parent.parent
 #: gcs.loadgen's own ceiling is measured in the same run (``loadgen_max_rate``).
 RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0, 15000.0, 20000.0, 30000.0, 40000.0, 50000.0)
 QUICK_RATES_HZ = (1000.0, 3000.0, 6000.0, 10000.0, 15000.0, 20000.0)
-#: The fleet ladder: a hundred vehicles, per-vehicle rates x 100 (the SITL's default
-#: telemetry is about 440 msg/s a vehicle, sitl/autopilot/telemetry.py).
+#: The fleet ladder: a hundred vehicles, per-vehicle rates x 100. Issue 18's target is
+#: 37 200 msg/s, a hundred vehicles at PX4's ONBOARD-mode telemetry (372 msg/s each);
+#: the ladder goes past it (40 000 and more) to show the margin.
 FLEET_VEHICLES = 100
-FLEET_RATES_HZ = (1000.0, 3000.0, 10000.0, 20000.0, 30000.0, 44000.0)
-QUICK_FLEET_RATES_HZ = (1000.0, 3000.0, 10000.0)
+FLEET_TARGET_MSG_PER_S = 37200.0
+FLEET_RATES_HZ = (3000.0, 10000.0, 20000.0, 30000.0, 37200.0, 44000.0, 52000.0, 60000.0)
+QUICK_FLEET_RATES_HZ = (3000.0, 10000.0, 20000.0, 30000.0, 37200.0, 44000.0)
 #: Keeping up: received at least this share of what was offered (the window's edges
 #: cut bursts of the sender's 1 ms pacing) ...
 MIN_RECEIVED_SHARE = 0.95
@@ -71,6 +73,10 @@ class Rung:
     age_mean_ms: float
     age_max_ms: float
     age_growth_ms: float
+
+    @property
+    def cpu_us_per_msg(self) -> float:
+        return self.cpu_pct * 1e4 / self.received_hz if self.received_hz > 0 else math.nan
 
     @property
     def kept_up(self) -> bool:
@@ -102,7 +108,7 @@ def _loadgen(port: int, rate_hz: float, duration_s: float,
     return proc
 
 
-def loadgen_max_rate(duration_s: float = 1.0) -> float:
+def loadgen_max_rate(duration_s: float = 1.0, vehicles: int = 1) -> float:
     """Messages per second ``gcs.loadgen`` sends flat out (``--rate-hz inf``) to a bound
     socket nobody reads: its own ceiling, to compare with the GCS's figure."""
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -110,7 +116,7 @@ def loadgen_max_rate(duration_s: float = 1.0) -> float:
     try:
         out = subprocess.run([sys.executable, "-m", "gcs.loadgen", "--to",
                               f"udpout:127.0.0.1:{sink.getsockname()[1]}", "--rate-hz", "inf",
-                              "--duration-s", str(duration_s)],
+                              "--duration-s", str(duration_s), "--vehicles", str(vehicles)],
                              cwd=REPO, capture_output=True, text=True, timeout=60,
                              preexec_fn=die_with_parent).stdout  # fmt: skip
     finally:
@@ -206,12 +212,17 @@ def bench_gcs(quick: bool, vehicle_rate_msg_per_s: float = math.nan) -> dict[str
         "gcs_sample_age_at_max_ms": figure(
             top.age_mean_ms, "ms", math.nan,
             f"newest sample on screen, mean (max {top.age_max_ms:.0f} ms)"),
+        "gcs_cpu_us_per_msg_at_max": figure(
+            top.cpu_us_per_msg, "us/msg", math.nan,
+            "GCS process CPU-seconds per message received (reader + UI; the UI's share is "
+            "per refresh, so it falls as the rate rises): the figure a busy machine moves least"),
         **_bench_fleet(quick, vehicle_rate_msg_per_s),
     }  # fmt: skip
 
 
 def _bench_fleet(quick: bool, vehicle_rate_msg_per_s: float) -> dict[str, Figure]:
     rates = QUICK_FLEET_RATES_HZ if quick else FLEET_RATES_HZ
+    generator_max = loadgen_max_rate(vehicles=FLEET_VEHICLES)
     rungs = asyncio.run(_ladder(rates, 2.0, 2.0 if quick else 4.0, FLEET_VEHICLES, "6"))
     kept = [r for r in rungs if r.kept_up]
     top = kept[-1] if kept else None
@@ -228,4 +239,17 @@ def _bench_fleet(quick: bool, vehicle_rate_msg_per_s: float) -> dict[str, Figure
         f"gcs_fleet{n}_cpu_at_max_percent": figure(
             top.cpu_pct if top else math.nan, "% of a core", math.nan,
             "GCS process (reader thread + UI)"),
+        f"gcs_fleet{n}_cpu_us_per_msg_at_max": figure(
+            top.cpu_us_per_msg if top else math.nan, "us/msg", math.nan,
+            "GCS process CPU-seconds per message received, at that rate"),
+        f"gcs_fleet{n}_sample_age_at_max_ms": figure(
+            top.age_mean_ms if top else math.nan, "ms", math.nan,
+            f"newest sample on screen, mean (max {top.age_max_ms if top else math.nan:.0f} ms)"),
+        f"gcs_fleet{n}_vs_target": figure(
+            top.offered_hz if top else 0.0, "msg/s", FLEET_TARGET_MSG_PER_S,
+            f"kept up over {n} ids / issue 18's {FLEET_TARGET_MSG_PER_S:g} msg/s ({n} vehicles "
+            "at PX4's ONBOARD rates); >= 1: the target is held"),
+        f"gcs_fleet{n}_loadgen_max_msg_per_s": figure(
+            generator_max, "msg/s", top.offered_hz if top else math.nan,
+            f"gcs.loadgen --vehicles {n} flat out, same run; ratio > 1: not the limit"),
     }  # fmt: skip

@@ -33,9 +33,6 @@ STATUS_LOG_LEN = 500
 #: A vehicle heartbeat older than this is a lost link: QGroundControl's communication-lost
 #: timeout is 3.5 s (MAVSDK's heartbeat timeout 3 s), i.e. three 1 Hz heartbeats missed.
 LINK_LOST_S = 3.5
-#: How often the fleet's links are checked against LINK_LOST_S (s): a loss is declared at
-#: most this late.
-LINK_CHECK_S = 0.1
 #: How long the screen says "link regained" once heartbeats come back.
 LINK_REGAINED_SHOW_S = 5.0
 
@@ -537,7 +534,6 @@ class Fleet:
         self.by_sysid: dict[int, VehicleModel] = {}
         self.received = 0
         self._last_tick_s = math.nan
-        self._next_link_check_s = -math.inf
 
     def apply(self, msg: Any, now_s: float) -> VehicleModel | None:
         sysid = msg.get_srcSystem()
@@ -555,12 +551,8 @@ class Fleet:
         if math.isnan(self._last_tick_s):
             self._last_tick_s = now_s
             return
-        if now_s >= self._next_link_check_s:
-            # a hundred vehicles checked at the reader's housekeeping rate (100 Hz) were
-            # 10 000 calls a second for a 3.5 s timeout: ten times a second is plenty
-            self._next_link_check_s = now_s + LINK_CHECK_S
-            for vehicle in self.by_sysid.values():
-                vehicle.check_link(now_s)
+        for vehicle in self.by_sysid.values():
+            vehicle.check_link(now_s)
         dt_s = now_s - self._last_tick_s
         if dt_s >= 1.0:
             for vehicle in self.by_sysid.values():
