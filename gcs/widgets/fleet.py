@@ -11,11 +11,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from rich.segment import Segment
+from rich.style import Style
 from rich.text import Text
 from textual import events
 from textual.binding import Binding
 from textual.message import Message
-from textual.widgets import Static
+from textual.strip import Strip
+from textual.widget import Widget
 
 from gcs.model import VehicleModel
 from gcs.widgets.dashboard import fmt
@@ -63,14 +66,16 @@ def fleet_row(vehicle: VehicleModel, now_s: float, shown: bool) -> tuple[str, ..
     )
 
 
-class FleetView(Static, can_focus=True):
+class FleetView(Widget, can_focus=True):
     """Every vehicle: system id, mode, armed, altitude, battery, link age, warnings.
 
-    Drawn as one text (a segment per cell), not a DataTable: at a hundred rows changing
-    ten times a second, the DataTable's per-cell repaint held the screen to 3 draws/s
-    and the model lock long enough to delay the link by a second and a half (measured by
-    tests/processes/test_gcs_fleet_load.py); this draws the visible rows only, when their
-    text changed. ``up``/``down``/``pageup``/``pagedown``/``home``/``end`` move the
+    Not a DataTable: at a hundred rows changing ten times a second, the DataTable's
+    per-cell repaint held the screen to 3 draws/s and the model lock long enough to delay
+    the link by a second and a half (measured by tests/processes/test_gcs_fleet_load.py).
+    Not a Static's text either: Textual wraps and formats a text anew on every draw, a
+    third of the UI's time with a hundred vehicles at 37 200 msg/s (py-spy). This is
+    Textual's line API: each visible row one strip of two segments, made when its text
+    changed, handed over as it is (``render_line``). ``up``/``down``/``pageup``/``pagedown``/``home``/``end`` move the
     cursor, ``enter`` shows (and commands) the vehicle under it."""
 
     BINDINGS = [
@@ -94,6 +99,9 @@ class FleetView(Static, can_focus=True):
         self.cursor_row = 0
         self._top = 0
         self._drawn: object = None
+        self._strips: list[Strip] = []
+        """The visible lines as drawn (header first)."""
+        self._strip_cache: dict[tuple[tuple[str, ...], str], Strip] = {}
 
     @property
     def row_count(self) -> int:
@@ -122,16 +130,42 @@ class FleetView(Static, can_focus=True):
         if state == self._drawn:
             return
         self._drawn = state
-        t = Text(no_wrap=True, overflow="crop")
-        t.append(_line(tuple(label for label, _ in COLUMNS)), style="bold")
+        base = self.rich_style
+        cache, fresh = self._strip_cache, {}
+        header = tuple(label for label, _ in COLUMNS)
+        strips = [self._strip(header, "header", base, cache, fresh)]
         for i, row in enumerate(visible, start=self._top):
-            t.append("\n")
-            style = "reverse" if i == self.cursor_row and self.has_focus else (
-                "bold" if i == self.cursor_row else "")
-            warn = bool(row[-1])
-            t.append(_line(row[:-1]), style=style)
-            t.append(row[-1][: COLUMNS[-1][1]], style=(style + " yellow") if warn else style)
-        self.update(t, layout=False)
+            mark = ("cursor" if self.has_focus else "current") if i == self.cursor_row else ""
+            strips.append(self._strip(row, mark, base, cache, fresh))
+        self._strips, self._strip_cache = strips, fresh  # rows gone from view are dropped
+        self.refresh()
+
+    #: Row looks: the header, the cursor (focused / not), warnings (rich style names).
+    STYLES = {"header": "bold", "cursor": "reverse", "current": "bold", "": ""}
+
+    def _strip(self, row: tuple[str, ...], mark: str, base: Style,
+               cache: dict[tuple[tuple[str, ...], str], Strip],
+               fresh: dict[tuple[tuple[str, ...], str], Strip]) -> Strip:  # fmt: skip
+        """One line's strip, reused while its text and look stay the same."""
+        key = (row, mark)
+        strip = cache.get(key)
+        if strip is None:
+            style = base + Style.parse(self.STYLES[mark])
+            warn = style + Style(color="yellow") if row[-1] and mark != "header" else style
+            strip = Strip([Segment(_line(row[:-1]) + " ", style),
+                           Segment(row[-1][: COLUMNS[-1][1]], warn)])  # fmt: skip
+        fresh[key] = strip
+        return strip
+
+    def render_line(self, y: int) -> Strip:
+        width = self.size.width
+        if y < len(self._strips):
+            return self._strips[y].crop_extend(0, width, self.rich_style)
+        return Strip.blank(width, self.rich_style)
+
+    def render(self) -> Text:
+        """The visible lines as text (what ``render_line`` draws, for a test to read)."""
+        return Text("\n".join(strip.text.rstrip() for strip in self._strips))
 
     def action_cursor(self, step: int) -> None:
         self.cursor_row = max(0, min(len(self.rows) - 1, self.cursor_row + step))

@@ -4,9 +4,12 @@
 its heartbeat and its own sequence numbers, ATTITUDE stamped with the host's monotonic
 clock. On the Fleet tab (every row redrawn as it changes) the reader must take in the
 rate without loss, the screen must keep refreshing, the newest sample on screen must
-stay young and every row's link age must stay under the loss threshold. Numbers are
-printed (``-s``); ``QUADLINK_GCS_FLEET_HZ`` changes the total rate (100 vehicles at the
-SITL's full default telemetry is 100 x 437 msg/s: docs/gcs.md has that run).
+stay young and every row's link age must stay under the loss threshold. And the reader
+thread's CPU-seconds per message must leave room for issue 18's target, 100 vehicles at
+PX4's ONBOARD rates (37 200 msg/s), with the UI on the same core: a count of CPU time,
+not of wall-clock luck. The default rate (20 000 msg/s) is one this 2-core machine holds
+with the other core busy; ``QUADLINK_GCS_FLEET_HZ`` changes it (``quadlink bench --only
+gcs`` climbs past the target; docs/gcs.md has the runs). Numbers are printed (``-s``).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import os
 import statistics
+import threading
 import time
 from collections.abc import Iterator
 
@@ -24,12 +28,18 @@ from gcs.app import GcsConfig, make_app
 from gcs.widgets.fleet import FleetView
 
 VEHICLES = 100
-RATE_HZ = float(os.environ.get("QUADLINK_GCS_FLEET_HZ", "1000"))
+RATE_HZ = float(os.environ.get("QUADLINK_GCS_FLEET_HZ", "20000"))
 #: The shown vehicle's ATTITUDE period: half of each vehicle's share is ATTITUDE (loadgen).
 ATTITUDE_PERIOD_S = 2.0 * VEHICLES / RATE_HZ
 MEASURE_S = 6.0
 #: QGroundControl's communication-lost timeout (three 1 Hz heartbeats and a half).
 LINK_LOST_S = 3.5
+#: Issue 18: a hundred vehicles at PX4's ONBOARD-mode rates (372 msg/s each, PX4's
+#: mavlink_main.cpp configure_streams_to_default), over one link.
+TARGET_MSG_PER_S = 37200.0
+#: The share of a core the reader may take at the target: the UI (a fifth of a core at
+#: 10 draws/s of the Fleet tab, docs/gcs.md) and the GIL's hand-overs need the rest.
+READER_CORE_SHARE_AT_TARGET = 0.5
 
 
 @pytest.fixture
@@ -59,6 +69,7 @@ def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
             catch_up_s = time.monotonic() - joined
             fleet = app.fleet
             rx0, lost0 = fleet.received, _lost(app)
+            reader_cpu0 = _thread_cpu_s(app.reader._thread)
             cpu0, t0 = cpu_s(), time.monotonic()
             app.shown_samples.clear()
             worst_link_age = 0.0
@@ -68,6 +79,7 @@ def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
                 worst_link_age = max(worst_link_age, *ages)
             dt = time.monotonic() - t0
             rx, lost, cpu = fleet.received - rx0, _lost(app) - lost0, cpu_s() - cpu0
+            reader_us = (_thread_cpu_s(app.reader._thread) - reader_cpu0) / max(rx, 1) * 1e6
             ages_s = [((int(t * 1000) - ms) & 0xFFFFFFFF) / 1000 for t, ms, _ in app.shown_samples]
             third = max(1, len(ages_s) // 3)
             first, last = statistics.mean(ages_s[:third]), statistics.mean(ages_s[-third:])
@@ -76,15 +88,26 @@ def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
                   f"{len(ages_s) / dt:.1f} draws/s, newest-sample age mean "
                   f"{statistics.mean(ages_s) * 1e3:.1f} ms max {max(ages_s) * 1e3:.1f} ms, "
                   f"(first/last third {first * 1e3:.0f}/{last * 1e3:.0f} ms), worst row link "
-                  f"age {worst_link_age:.1f} s, caught up {catch_up_s:.1f} s after the join")
+                  f"age {worst_link_age:.1f} s, caught up {catch_up_s:.1f} s after the join; "
+                  f"CPU {cpu / max(rx, 1) * 1e6:.1f} us/msg in all, reader thread "
+                  f"{reader_us:.1f} us/msg")
             assert rx >= 0.9 * RATE_HZ * dt, "the reader fell behind the link"
             assert lost <= 0.01 * rx
             assert len(ages_s) >= 5 * dt, "the screen stopped refreshing"
             assert max(ages_s) < ATTITUDE_PERIOD_S + 0.5, "the screen shows stale samples"
             assert last < first + 0.1, "lag grows"
             assert worst_link_age < LINK_LOST_S, "a row went stale"
+            assert reader_us * 1e-6 * TARGET_MSG_PER_S <= READER_CORE_SHARE_AT_TARGET, (
+                f"the reader's {reader_us:.1f} us/msg would take more than "
+                f"{READER_CORE_SHARE_AT_TARGET:.0%} of a core at {TARGET_MSG_PER_S:g} msg/s")
 
     asyncio.run(body())
+
+
+def _thread_cpu_s(thread: threading.Thread) -> float:
+    """CPU time one thread of this process has used, s (Linux's per-thread clock)."""
+    assert thread.ident is not None
+    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
 
 
 def _caught_up(app: object) -> bool:
