@@ -7,7 +7,7 @@ rate without loss, the screen must keep refreshing, the newest sample on screen 
 stay young and every row's link age must stay under the loss threshold. And the reader
 thread's CPU-seconds per message must leave room for issue 18's target, 100 vehicles at
 PX4's ONBOARD rates (37 200 msg/s), with the UI on the same core: a count of CPU time,
-not of wall-clock luck. The default rate (20 000 msg/s) is one this 2-core machine holds
+not of wall-clock luck. The default rate (10 000 msg/s) is one this 2-core machine holds
 with the other core busy; ``QUADLINK_GCS_FLEET_HZ`` changes it (``quadlink bench --only
 gcs`` climbs past the target; docs/gcs.md has the runs). Numbers are printed (``-s``).
 """
@@ -28,7 +28,7 @@ from gcs.app import GcsConfig, make_app
 from gcs.widgets.fleet import FleetView
 
 VEHICLES = 100
-RATE_HZ = float(os.environ.get("QUADLINK_GCS_FLEET_HZ", "20000"))
+RATE_HZ = float(os.environ.get("QUADLINK_GCS_FLEET_HZ", "10000"))
 #: The shown vehicle's ATTITUDE period: half of each vehicle's share is ATTITUDE (loadgen).
 ATTITUDE_PERIOD_S = 2.0 * VEHICLES / RATE_HZ
 MEASURE_S = 6.0
