@@ -75,8 +75,9 @@ class FleetView(Widget, can_focus=True):
     Not a Static's text either: Textual wraps and formats a text anew on every draw, a
     third of the UI's time with a hundred vehicles at 37 200 msg/s (py-spy). This is
     Textual's line API: each visible row one strip of two segments, made when its text
-    changed, handed over as it is (``render_line``). ``up``/``down``/``pageup``/``pagedown``/``home``/``end`` move the
-    cursor, ``enter`` shows (and commands) the vehicle under it."""
+    changed, handed over as it is (``render_line``). ``up``/``down``/``pageup``/
+    ``pagedown``/``home``/``end`` move the cursor, ``enter`` shows (and commands) the
+    vehicle under it."""
 
     BINDINGS = [
         Binding("up", "cursor(-1)", "Up", show=False),
@@ -131,7 +132,8 @@ class FleetView(Widget, can_focus=True):
             return
         self._drawn = state
         base = self.rich_style
-        cache, fresh = self._strip_cache, {}
+        cache = self._strip_cache
+        fresh: dict[tuple[tuple[str, ...], str], Strip] = {}
         header = tuple(label for label, _ in COLUMNS)
         strips = [self._strip(header, "header", base, cache, fresh)]
         for i, row in enumerate(visible, start=self._top):
