@@ -8,6 +8,7 @@ displayed value, series, tally and loss count as the fast path leaves them.
 from __future__ import annotations
 
 import math
+import random
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -147,3 +148,43 @@ def test_every_telemetry_handler_has_a_fast_plan() -> None:
     assert set(TELEMETRY_FIELDS) <= planned
     assert not planned & {"HEARTBEAT", "COMMAND_ACK", "PARAM_VALUE", "STATUSTEXT",
                           "MISSION_ITEM_INT", "HOME_POSITION"}  # fmt: skip
+
+
+def test_hostile_datagrams_neither_raise_nor_count_as_telemetry() -> None:
+    """Cut, flipped and random bytes: the fast path hands what it cannot vouch for (by
+    the frame's CRC) to the general parser, which drops it; the reader thread lives on."""
+    rng = random.Random(18)
+    good = _datagrams()
+    fleet, folder = _fast_path(good)  # two known vehicles, so their frames are fast
+    folded0 = folder.folded
+    parser = mavlink2.MAVLink(None)
+    parser.robust_parsing = True
+    slow_bytes = 0
+
+    def slow(data: bytes) -> None:
+        nonlocal slow_bytes
+        slow_bytes += len(data)
+        for msg in parser.parse_buffer(data) or []:
+            if msg.get_type() != "BAD_DATA":
+                fleet.apply(msg, 99.0)
+
+    for _ in range(2000):
+        data = bytearray(rng.choice(good))
+        kind = rng.randrange(3)
+        if kind == 0:
+            data = data[: rng.randrange(1, len(data))]
+        elif kind == 1:
+            for _ in range(rng.randrange(1, 4)):
+                data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
+        else:
+            data = bytearray(rng.randbytes(rng.randrange(1, 300)))
+        folder.feed(bytes(data), 99.0, slow)
+    assert slow_bytes > 0
+    # a frame the fast path took had a good CRC: a corrupted copy is taken only when the
+    # flips happened to leave a valid frame (a cut datagram's whole frames are still good)
+    assert folder.folded > folded0
+    sent_rolls = {math.degrees(mavlink2.struct.unpack("<f", mavlink2.struct.pack("<f", r))[0])
+                  for r in (0.1, 0.15)}  # fmt: skip
+    for vehicle in fleet.by_sysid.values():
+        if vehicle.system_id in (1, 2):
+            assert vehicle.roll_deg in sent_rolls, "a corrupted ATTITUDE was shown"
