@@ -37,6 +37,8 @@ from quadlink.mavlink.codec import mavlink2
 HEADER_LEN = 10
 CRC_LEN = 2
 MARKER_V2 = mavlink2.PROTOCOL_MARKER_V2
+#: Zeros enough to complete any trimmed payload (a MAVLink 2 payload is at most 255 bytes).
+_ZEROS = bytes(255)
 
 #: Types that must reach the reader as objects: the client core (heartbeats, ACKs,
 #: parameters), the mission transfers, the model's own object handlers (text, home,
@@ -139,10 +141,8 @@ class TelemetryFolder:
                 length = data[i + 1]
                 if length == size:
                     values = unpacker.unpack_from(data, i + HEADER_LEN)
-                else:  # MAVLink 2 trims trailing zero bytes; longer: extensions we lack
-                    payload = data[i + HEADER_LEN : crc_at]
-                    payload = payload + bytes(size - length) if length < size else payload[:size]
-                    values = unpacker.unpack(payload)
+                else:  # MAVLink 2 trims trailing zero bytes (put back); longer: extensions
+                    values = unpacker.unpack_from(data[i + HEADER_LEN : crc_at] + _ZEROS)
                 handler(vehicle, now_s, *extract(values))  # type: ignore[misc]
             i = end
         self.folded += folded
