@@ -29,8 +29,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gcs import loadgen
 from gcs.app import GcsConfig, make_app
+from gcs.model import Fleet
+from gcs.reader import Reader
 from quadlink.io.process import die_with_parent, free_udp_port
+from quadlink.io.udp import pack_datagrams
+from quadlink.links import open_connection
+from quadlink.mavlink.codec import MavlinkCodec
+from quadlink.mavlink.dialect import mavlink2
 from quadlink.measure import Figure, figure
 
 REPO = Path(__file__).resolve().parent.parent
@@ -127,6 +134,62 @@ def loadgen_max_rate(duration_s: float = 1.0, vehicles: int = 1) -> float:
     return int(match.group(1)) / float(match.group(2))
 
 
+def reader_us_per_msg(vehicles: int, messages: int = 100_000, fast: bool = True) -> float:
+    """CPU-seconds per message of the reader's work on ``gcs.loadgen``'s datagrams (37 200
+    msg/s' 1 ms slices over ``vehicles`` ids), in this process, no socket: the model
+    update of ``Reader._run`` (fast path, or with ``fast=False`` every frame through
+    pymavlink objects) plus its 10 ms housekeeping, clocked by CPU time, so a busy
+    machine moves it little."""
+    codecs = [MavlinkCodec(1 + i, 1) for i in range(vehicles)]
+    heartbeat = mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4,
+        mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0x00030000, mavlink2.MAV_STATE_STANDBY, 3)
+    datagrams = pack_datagrams([c.encode(heartbeat) for c in codecs])
+    per_slice, t0, sent = int(FLEET_TARGET_MSG_PER_S * 1e-3), 1000.0, 0
+    while sent < messages:
+        frames = []
+        for _ in range(per_slice):
+            index, k = divmod(sent, 4)
+            vehicle = index % vehicles
+            t = t0 + sent / FLEET_TARGET_MSG_PER_S
+            frames.append(codecs[vehicle].encode(loadgen._message(k, t, t0, vehicle)))
+            sent += 1
+        datagrams += pack_datagrams(frames)
+    connection: Any = open_connection(f"udpin:127.0.0.1:{free_udp_port()}",
+                                      source_system=255, source_component=190)  # fmt: skip
+    try:
+        reader = Reader(connection, Fleet(255), _NoLock())
+        reader._send = lambda msg: None  # type: ignore[method-assign]  # nobody to send to
+        folder = reader.folder if fast else None
+        start = time.process_time()
+        next_housekeeping_s = -math.inf
+        for data in datagrams:
+            now_s = reader.clock()
+            if now_s >= next_housekeeping_s:
+                next_housekeeping_s = now_s + 0.01
+                reader._housekeeping(now_s)
+            if folder is not None:
+                with reader.lock:
+                    folder.feed(data, now_s, reader._receive_frames)
+            else:
+                for msg in connection.messages_of(data):
+                    reader._receive(msg)
+        cpu_s = time.process_time() - start
+    finally:
+        connection.close()
+    return cpu_s / sent * 1e6
+
+
+class _NoLock:
+    """The reader's lock, uncontended (no UI in this measurement)."""
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
 def _rung(rate: float, rx: int, lost: int, cpu_s: float, dt: float,
           samples: Sequence[tuple[float, int, float]]) -> Rung:  # fmt: skip
     """A rung from a window's counters and screen samples (refresh time, ATTITUDE stamp)."""
@@ -169,6 +232,7 @@ async def _ladder(rates_hz: Sequence[float], settle_s: float, measure_s: float,
                 gen.communicate(timeout=10)
             rungs.append(_rung(rate, rx, lost, cpu, dt, samples))
             rung = rungs[-1]
+            print(f"gcs bench: {vehicles} id(s) at {rate:g} msg/s: {rung}", file=sys.stderr)
             if not rung.kept_up:
                 break
     return rungs
@@ -212,6 +276,10 @@ def bench_gcs(quick: bool, vehicle_rate_msg_per_s: float = math.nan) -> dict[str
         "gcs_sample_age_at_max_ms": figure(
             top.age_mean_ms, "ms", math.nan,
             f"newest sample on screen, mean (max {top.age_max_ms:.0f} ms)"),
+        "gcs_reader_us_per_msg": figure(
+            reader_us_per_msg(1), "us/msg", reader_us_per_msg(1, fast=False),
+            "the reader's model update per message, one id, in process on gcs.loadgen's "
+            "datagrams (CPU time); baseline: every frame through pymavlink objects"),
         "gcs_cpu_us_per_msg_at_max": figure(
             top.cpu_us_per_msg, "us/msg", math.nan,
             "GCS process CPU-seconds per message received (reader + UI; the UI's share is "
@@ -239,6 +307,9 @@ def _bench_fleet(quick: bool, vehicle_rate_msg_per_s: float) -> dict[str, Figure
         f"gcs_fleet{n}_cpu_at_max_percent": figure(
             top.cpu_pct if top else math.nan, "% of a core", math.nan,
             "GCS process (reader thread + UI)"),
+        f"gcs_fleet{n}_reader_us_per_msg": figure(
+            reader_us_per_msg(n), "us/msg", reader_us_per_msg(n, fast=False),
+            f"as gcs_reader_us_per_msg over {n} ids"),
         f"gcs_fleet{n}_cpu_us_per_msg_at_max": figure(
             top.cpu_us_per_msg if top else math.nan, "us/msg", math.nan,
             "GCS process CPU-seconds per message received, at that rate"),
