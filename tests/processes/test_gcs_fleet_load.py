@@ -40,6 +40,8 @@ TARGET_MSG_PER_S = 37200.0
 #: The share of a core the reader may take at the target: the UI (a fifth of a core at
 #: 10 draws/s of the Fleet tab, docs/gcs.md) and the GIL's hand-overs need the rest.
 READER_CORE_SHARE_AT_TARGET = 0.5
+#: Longest wait for the GCS to catch up with the flood after the join (a bound, not a wait).
+CATCH_UP_S = 60.0
 
 
 @pytest.fixture
@@ -61,10 +63,13 @@ def test_fleet_table_holds_100_vehicles_without_lag(fleet_flood: int) -> None:
                 await pilot.pause(0.1)
             assert [int(row[1]) for row in table.rows] == list(range(1, VEHICLES + 1))
             # a hundred vehicles joining at once (a hundred parameter requests, the rows
-            # laid out) queue the link for a moment: measure once the GCS has caught up
+            # laid out) queue the link for a moment, and so does what the socket held
+            # between its bind and the reader's start (seconds of flood on a loaded
+            # machine, drained at the reader's spare rate: 27 s once at a load average
+            # of 14): measure once the GCS has caught up
             joined = time.monotonic()
             while not _caught_up(app):
-                assert time.monotonic() < joined + 30, "never caught up with the fleet"
+                assert time.monotonic() < joined + CATCH_UP_S, "never caught up with the fleet"
                 await pilot.pause(0.1)
             catch_up_s = time.monotonic() - joined
             fleet = app.fleet
