@@ -72,8 +72,8 @@ class FleetView(Widget, can_focus=True):
     Not a DataTable: at a hundred rows changing ten times a second, the DataTable's
     per-cell repaint held the screen to 3 draws/s and the model lock long enough to delay
     the link by a second and a half (measured by tests/processes/test_gcs_fleet_load.py).
-    Not a Static's text either: Textual wraps and formats a text anew on every draw, a
-    third of the UI's time with a hundred vehicles at 37 200 msg/s (py-spy). This is
+    Not a Static's text either: Textual wraps and formats a text anew on every draw, 40 %
+    of the widget rendering with a hundred vehicles at 37 200 msg/s (py-spy). This is
     Textual's line API: each visible row one strip of two segments, made when its text
     changed, handed over as it is (``render_line``). ``up``/``down``/``pageup``/
     ``pagedown``/``home``/``end`` move the cursor, ``enter`` shows (and commands) the
