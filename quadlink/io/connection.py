@@ -169,15 +169,31 @@ class MavConnection(LinkBase):
         """The next UDP datagram as it arrived (peers learnt as ``recv`` learns them), or
         None after ``timeout_s``, or at once while messages an earlier ``recv`` parsed are
         still waiting (``recv`` returns them). Hand what the caller does not decode itself
-        to ``messages_of``. Unsigned links only: a signing link verifies in ``recv``."""
+        to ``messages_of``. Unsigned links only: a signing link verifies in ``recv``.
+        Reads with MSG_DONTWAIT and waits in ``select``, whatever the socket's blocking
+        mode, so a quiet link never holds the caller past ``timeout_s``."""
         if not self._datagrams or self._pending or self.signing is not None:
             return None
-        conn = self._conn
-        data = conn.recv()
-        if not data:
-            select.select([conn.port], [], [], timeout_s)
-            data = conn.recv()
+        port = self._conn.port
+        try:
+            data, addr = port.recvfrom(mavutil.UDP_MAX_PACKET_LEN, socket.MSG_DONTWAIT)
+        except (BlockingIOError, ConnectionRefusedError):  # refused: an ICMP (udpout)
+            select.select([port], [], [], timeout_s)
+            try:
+                data, addr = port.recvfrom(mavutil.UDP_MAX_PACKET_LEN, socket.MSG_DONTWAIT)
+            except (BlockingIOError, ConnectionRefusedError):
+                return None
+        self._learn_peer(addr)
         return data or None
+
+    def _learn_peer(self, addr: Any) -> None:
+        """What ``mavudp.recv`` notes of each datagram's sender (a udpin link answers all)."""
+        conn = self._conn
+        if conn.udp_server:
+            conn.clients.add(addr)
+            conn.clients_last_alive[addr] = time.time()
+        elif conn.broadcast:
+            conn.last_address = addr
 
     def messages_of(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         """The valid messages of (part of) a datagram from ``recv_datagram``, counted and
