@@ -269,6 +269,55 @@ class MavConnection(LinkBase):
             if msg.get_type() != "BAD_DATA" and (signing is None or not self._refused_v1(msg)):
                 pending.append(msg)
 
+    # -- raw datagrams, for a reader that decodes part of them itself (the GCS) -------------
+
+    @property
+    def reads_datagrams(self) -> bool:
+        """UDP: ``recv_datagram`` and ``messages_of`` work (not on TCP or serial)."""
+        return self._datagrams
+
+    def recv_datagram(self, timeout_s: float) -> bytes | None:
+        """The next UDP datagram as it arrived (peers learnt as ``recv`` learns them), or
+        None after ``timeout_s``, or at once while messages an earlier ``recv`` parsed are
+        still waiting (``recv`` returns them). Hand what the caller does not decode itself
+        to ``messages_of``. Unsigned links only: a signing link verifies in ``recv``.
+        Reads with MSG_DONTWAIT and waits in ``select``, whatever the socket's blocking
+        mode, so a quiet link never holds the caller past ``timeout_s``."""
+        if not self._datagrams or self._pending or self.signing is not None:
+            return None
+        port = self._conn.port
+        try:
+            data, addr = port.recvfrom(mavutil.UDP_MAX_PACKET_LEN, socket.MSG_DONTWAIT)
+        except (BlockingIOError, ConnectionRefusedError):  # refused: an ICMP (udpout)
+            select.select([port], [], [], timeout_s)
+            try:
+                data, addr = port.recvfrom(mavutil.UDP_MAX_PACKET_LEN, socket.MSG_DONTWAIT)
+            except (BlockingIOError, ConnectionRefusedError):
+                return None
+        self._learn_peer(addr)
+        return data or None
+
+    def _learn_peer(self, addr: Any) -> None:
+        """What ``mavudp.recv`` notes of each datagram's sender (a udpin link answers all)."""
+        conn = self._conn
+        if conn.udp_server:
+            conn.clients.add(addr)
+            conn.clients_last_alive[addr] = time.time()
+        elif conn.broadcast:
+            conn.last_address = addr
+
+    def messages_of(self, data: bytes) -> list[mavlink2.MAVLink_message]:
+        """The valid messages of (part of) a datagram from ``recv_datagram``, counted and
+        recorded as ``recv`` counts and records them."""
+        self._parse_datagram(data)
+        out = list(self._pending)
+        self._pending.clear()
+        self._received += len(out)
+        if self._tlog is not None:
+            for msg in out:
+                self._tlog.write(msg, time.time())
+        return out
+
     def _dropped(self) -> int:
         return int(getattr(self.mav, "total_receive_errors", 0))
 
