@@ -340,7 +340,7 @@ def build_fleet(
     opened (those already opened are closed)."""
     from sitl.autopilot.parameters import SetOutcome
 
-    runners = []
+    runners: list[Runner] = []
     for i, config in enumerate(vehicle_configs(vehicle_config, layout)):
         vehicle = Vehicle(config)
         for name, value in params:

@@ -297,15 +297,6 @@ class MavConnection(LinkBase):
         self._learn_peer(addr)
         return data or None
 
-    def _learn_peer(self, addr: Any) -> None:
-        """What ``mavudp.recv`` notes of each datagram's sender (a udpin link answers all)."""
-        conn = self._conn
-        if conn.udp_server:
-            conn.clients.add(addr)
-            conn.clients_last_alive[addr] = time.time()
-        elif conn.broadcast:
-            conn.last_address = addr
-
     def messages_of(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         """The valid messages of (part of) a datagram from ``recv_datagram``, counted and
         recorded as ``recv`` counts and records them."""
