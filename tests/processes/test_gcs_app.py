@@ -336,23 +336,25 @@ def test_two_vehicles_switch_and_commands_reach_only_the_shown_one(two_vehicles:
         app = make_app(GcsConfig(url=f"udpin:127.0.0.1:{two_vehicles}"))
         async with app.run_test(size=(80, 24)) as pilot:
             await until(pilot, lambda: len(app.fleet.vehicles()) == 2, 10, "both vehicles")
-            one, two = app.fleet.vehicles()
-            assert app.current_vehicle() is one  # the first listed, until the user picks
+            # Shown: the first heard (either, as their heartbeats race), until the user picks;
+            # ``two`` is the other one, which ``v`` switches to.
+            one = app.current_vehicle()
+            (two,) = [v for v in app.fleet.vehicles() if v is not one]
             await press(pilot, "v")
-            await until(pilot, lambda: app.current_vehicle() is two, 10, "vehicle 2 shown")
+            await until(pilot, lambda: app.current_vehicle() is two, 10, "the other shown")
             await until(
                 pilot,
-                lambda: "[2]" in str(app.main.query_one("#topbar").render()),
+                lambda: f"[{two.system_id}]" in str(app.main.query_one("#topbar").render()),
                 2,
-                "vehicle 2 highlighted",
+                "the other highlighted",
             )
-            # message rate from its dialog: ATTITUDE 50 Hz on vehicle 2 only
+            # message rate from its dialog: ATTITUDE 50 Hz on the shown vehicle only
             await press(pilot, "r", *"ATTITUDE 50", "enter")
             await until(
                 pilot,
                 lambda: [c.result for c in two.commands] == ["ACCEPTED"],
                 3,
-                "RATE ack from vehicle 2",
+                "RATE ack from the shown vehicle",
             )
             assert two.commands[0].label == "RATE ATTITUDE 50 Hz" and not one.commands
             # a mode through the command palette
@@ -367,13 +369,13 @@ def test_two_vehicles_switch_and_commands_reach_only_the_shown_one(two_vehicles:
                 "palette offers the mode",
             )
             await press(pilot, "enter")
-            await until(pilot, lambda: two.mode == "ALTCTL", 3, "vehicle 2 in ALTCTL")
+            await until(pilot, lambda: two.mode == "ALTCTL", 3, "the shown vehicle in ALTCTL")
             assert one.mode == "POSCTL"
             # rates are measured over whole seconds: wait for two refreshes after the change
             ticks = two.types["ATTITUDE"].count
             await until(pilot, lambda: two.types["ATTITUDE"].count >= ticks + 50, 5, "50 more")
             await until(pilot, lambda: 40 <= two.types["ATTITUDE"].rate_hz <= 60, 3, "~50 Hz")
-            # vehicle 1 keeps PX4 NORMAL's 15 Hz on the GCS link
+            # the other keeps PX4 NORMAL's 15 Hz on the GCS link
             assert 10 <= one.types["ATTITUDE"].rate_hz <= 20
 
     asyncio.run(body())
