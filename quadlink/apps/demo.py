@@ -39,6 +39,7 @@ PAPER_TOLERANCE = 0.10
 #: worst deviation over its last HOLD_WINDOW_S.
 HOLD_TOLERANCE_M = 0.05
 HOLD_WINDOW_S = 5.0
+PAPER_ARGS = ("--scenario", "paper")
 
 
 class DemoError(Exception):
@@ -82,6 +83,8 @@ class Session:
     gcs_port: int = 0
     recorder: Any = None
     mission_recorder: Any = None
+    first_flight: Child | None = None
+    """The first flight's program, started beside the SITL (headless only)."""
     cancelled: threading.Event = field(default_factory=threading.Event)
     lock: threading.Lock = field(default_factory=threading.Lock)
     """Starting a child and ``stop`` exclude each other: no child starts after a stop."""
@@ -113,40 +116,58 @@ class Session:
                                     "--gcs", gcs, "--gcs-local-port", "0",
                                     "--out", f"udpout:127.0.0.1:{self.recorder.port}"])  # fmt: skip
         self.say("starting the SITL (lockstep, paper initial state) ...")
+        if self.config.headless:
+            # The first flight's program starts beside the SITL, waiting for its heartbeat:
+            # its start-up overlaps the SITL's kernel compile/load on the other core. With
+            # the GCS, the flights wait for the GCS to be up (``make_demo_app``).
+            self.first_flight = self.start_flight(
+                "paper", PAPER_ARGS, heartbeat_timeout_s=self.config.ready_timeout_s)
         try:
             self.say(sitl.wait_ready(self.config.ready_timeout_s))
         except ChildError as exc:
             raise DemoError(str(exc)) from None
 
-    def fly(self, label: str, args: Sequence[str]) -> dict[str, Any]:
-        """One ``quadlink offboard --json`` flight; its figures, or DemoError."""
+    def start_flight(self, label: str, args: Sequence[str],
+                     heartbeat_timeout_s: float | None = None) -> Child:  # fmt: skip
+        """Start one ``quadlink offboard --json`` flight (``fly`` waits for it)."""
         self.say(f"{label}: quadlink offboard {' '.join(args)}")
-        child = self.spawn(label, ["offboard", "--url", f"udpin:127.0.0.1:{self.api_port}",
-                                    "--json", *args],  # lockstep: the vehicle says so
-                            on_line=lambda line: self.say(f"  {label}: {line}"))  # fmt: skip
+        wait = [] if heartbeat_timeout_s is None else ["--timeout", f"{heartbeat_timeout_s:g}"]
+        return self.spawn(label, ["offboard", "--url", f"udpin:127.0.0.1:{self.api_port}",
+                                   "--json", *wait, *args],  # lockstep: the vehicle says so
+                          on_line=lambda line: self.say(f"  {label}: {line}"))  # fmt: skip
+
+    def fly(self, label: str, args: Sequence[str]) -> dict[str, Any]:
+        """One ``quadlink offboard --json`` flight (the one started beside the SITL if it
+        is ``label``); its figures, or DemoError."""
+        child = self.first_flight
+        if child is None or child.name != label:
+            child = self.start_flight(label, args)
+        self.first_flight = None
         self._finish(child, f"{label} flight", "quadlink offboard:")
         summary = json.loads("".join(child.stdout))
         self.flights[label] = summary
         return summary
 
     def fly_all(self) -> None:
-        paper = self.fly("paper", ["--scenario", "paper"])
+        paper = self.fly("paper", PAPER_ARGS)
         self.say(f"paper: z settled (2 %) at {paper['settle_2pct_s']['z']:.1f} s, handed back "
                  f"in {paper['handback']}")  # fmt: skip
         plan = self.config.out_dir / "waypoints.json"
         plan.write_text(json.dumps(waypoint_plan(self.config.altitude_m), indent=2) + "\n")
+        # The mission's vehicle starts while the waypoints fly (lockstep keeps one core
+        # busy; its start-up and kernel load take the other), disarmed on the ground.
+        mission_sitl, port = self.start_mission_vehicle()
         wp = self.fly("waypoints", ["--scenario", "waypoints", "--waypoints", str(plan)])
         self.say(f"waypoints: final z {wp['final']['z_m']:.3f} m, handed back in {wp['handback']}")
-        self.fly_mission()
+        self.fly_mission(mission_sitl, port)
 
-    def fly_mission(self) -> None:
-        """A second vehicle (system 2, free-running) flies the square mission of
-        ``demo_mission`` in AUTO.MISSION, uploaded and started with ``quadlink mission``."""
+    def start_mission_vehicle(self) -> tuple[Child, int]:
+        """The second vehicle (system 2, free-running) and its API port, recorded to
+        ``mission.tlog``; ``fly_mission`` waits for its READY."""
         from quadlink.apps import demo_mission
         from quadlink.logs.recorder import Recorder, RecorderConfig
 
         out = self.config.out_dir
-        plan = demo_mission.write_square_plan(out / "mission.plan")
         self.mission_recorder = Recorder(RecorderConfig(out / "mission.tlog", clock="vehicle"))
         self.mission_recorder.start()
         port = free_udp_port()
@@ -156,6 +177,15 @@ class Session:
             "--api", f"127.0.0.1:{port}", "--api-local-port", "0",
             "--gcs", gcs, "--gcs-local-port", "0",
             "--out", f"udpout:127.0.0.1:{self.mission_recorder.port}"])  # fmt: skip
+        return sitl, port
+
+    def fly_mission(self, sitl: Child, port: int) -> None:
+        """The second vehicle flies the square mission of ``demo_mission`` in
+        AUTO.MISSION, uploaded and started with ``quadlink mission``."""
+        from quadlink.apps import demo_mission
+
+        out = self.config.out_dir
+        plan = demo_mission.write_square_plan(out / "mission.plan")
         self.say(f"mission: a second vehicle (system 2, {demo_mission.SPEEDUP}x) for "
                  f"{len(plan.items)} items in AUTO.MISSION ...")  # fmt: skip
         try:

@@ -370,7 +370,9 @@ class Vehicle:
         (tens of milliseconds from the cache, seconds on a fresh one); a runner calls
         this before it serves, so the first armed step does not pay that inside the
         simulation (at 100x real time, 50 ms of wall time is 5 simulated seconds).
-        This vehicle is left as it was.
+        The motor-fault paths of a calm world are left to ``warm_up_faults`` (run when
+        SYS_FAILURE_EN turns 1): they were 60 % of a fresh machine's compile time, and a
+        vehicle that cannot be failed never flies them. This vehicle is left as it was.
         """
         scratch = Vehicle(self.config)
         scratch.commander.arm(force=True)
@@ -385,12 +387,24 @@ class Vehicle:
         ap = scratch.autopilot
         ap.velocity_to_tilt(scratch.estimate, *ap.position_to_velocity(scratch.estimate, 1.0, 1.0),
                             0.0, scratch.dt_s)
-        if scratch.world.calm:
-            # MAV_CMD_INJECT_FAILURE turns a calm world into a motor fault: the world's
-            # step and its fused Hold then run, so they are loaded now, not in flight.
-            scratch.world.set_motor_scale((0,), 0.5)
+        if int(self.params["SYS_FAILURE_EN"]) == 1:
+            self.warm_up_faults()
+
+    def warm_up_faults(self) -> None:
+        """Load (or compile) the kernels a motor fault flies in a calm world, on a scratch
+        vehicle: MAV_CMD_INJECT_FAILURE turns a calm world into a faulty one, whose step
+        and fused Hold then run. Called when failure injection is enabled
+        (SYS_FAILURE_EN = 1, which PX4 requires before it), so the first injection does
+        not compile in flight; a no-op outside a calm world (``warm_up`` loaded them)."""
+        scratch = Vehicle(self.config)
+        if not scratch.world.calm:
+            return
+        scratch.commander.arm(force=True)
+        scratch.world.set_motor_scale((0,), 0.5)
+        for mode in (modes.AUTO_TAKEOFF, modes.MANUAL):  # the world's step, both loops
+            scratch.request_mode(mode)
             scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
-            scratch._hold_in_the_air(2)
+        scratch._hold_in_the_air(2)  # the world's fused Hold
 
     def take_lockstep_request_s(self) -> float:
         """Simulated time clients asked to advance by since the last call (lockstep)."""
@@ -458,7 +472,9 @@ class Vehicle:
     def _on_param_changed(self, name: str, value: float) -> None:
         """A parameter the vehicle flies with changed: gains, stream rates, outer loops."""
         ap = self.autopilot
-        if name.startswith("QL_") and name[3:].split("_")[0] in ("Z", "PHI", "THE", "PSI"):
+        if name == "SYS_FAILURE_EN" and int(value) == 1:
+            self.warm_up_faults()
+        elif name.startswith("QL_") and name[3:].split("_")[0] in ("Z", "PHI", "THE", "PSI"):
             channels = []
             for ch in ("Z", "PHI", "THE", "PSI"):
                 lam, alpha, c = gain_param_names(ch)

@@ -96,7 +96,9 @@ def test_the_pid_inner_loop_flies_and_a_motor_failure_is_injected_as_px4_does() 
         assert command(conn, *inject) == M.MAV_RESULT_DENIED
         conn.mav.param_set_send(1, 1, b"SYS_FAILURE_EN", encode_param_value(1, INT32),
                                 M.MAV_PARAM_TYPE_INT32)  # fmt: skip
-        wait_for(conn, "PARAM_VALUE", 10, lambda m: m.param_id == "SYS_FAILURE_EN")
+        # The SITL loads the motor-fault kernels before it answers (compiles them on a
+        # fresh numba cache: tens of seconds on a loaded machine).
+        wait_for(conn, "PARAM_VALUE", 180, lambda m: m.param_id == "SYS_FAILURE_EN")
         assert command(conn, *inject) == M.MAV_RESULT_ACCEPTED
         at = wait_for(conn, "ATTITUDE", 10)
         # Rotor 2 (right, paper plus frame) gives no thrust: the right side drops, a
