@@ -27,6 +27,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from quadlink.bridge.json_out import Unwritable, Writer, build_writer
 from quadlink.mavlink.dialect import MavlinkMessage, mavlink2
 from quadlink.mavlink.signing import SigningSession
 
@@ -133,6 +134,8 @@ class JsonMapper:
         self._encoder = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
         """One encoder for every ``dumps`` (``json.dumps`` with options builds one a call)."""
         self._fields: dict[type[Any], tuple[_Field, ...]] = {}
+        self._writers: dict[type[Any], Writer] = {}
+        """``dumps``'s writer per class, built on first use."""
         self._by_name: dict[str, type[Any]] = {}
         for cls in dialect.mavlink_map.values():
             self._by_name[cls.msgname] = cls
@@ -181,7 +184,17 @@ class JsonMapper:
         }
 
     def dumps(self, msg: MavlinkMessage) -> bytes:
-        """``to_json`` as compact UTF-8 bytes (strict JSON: no NaN literals)."""
+        """``to_json`` as compact UTF-8 bytes (strict JSON: no NaN literals), by the
+        class's writer (``quadlink.bridge.json_out``) where it can write every value."""
+        cls = type(msg)
+        writer = self._writers.get(cls)
+        if writer is None and cls in self._fields:
+            writer = self._writers[cls] = build_writer(cls, self._fields[cls], self._enum_names)
+        if writer is not None:
+            try:
+                return writer(msg).encode()
+            except Unwritable:
+                pass
         return self._encoder.encode(self.to_json(msg)).encode()
 
     def _out_value(self, f: _Field, msg: MavlinkMessage) -> Any:
