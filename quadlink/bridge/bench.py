@@ -8,26 +8,25 @@ subscribes to ``<prefix>/out`` as well, so the bridge does all its work (it skip
 nobody subscribes to). Latency is arrival time minus the stamp; "added" is bridged minus
 direct. Throughput is a burst sent as fast as the sender can, counted at the receiver.
 
-The bridge runs as users run it, a ``quadlink bridge`` process of its own, with the
-sender and the receiver (direct or Zenoh) in this process both times
-(``bridge_process=False``: a bridge thread in this process, every part on one GIL, which
-measured that GIL more than the bridge).
+The bridge runs as users run it, a ``quadlink bridge`` process of its own, and so does
+each receiver, direct or Zenoh (``quadlink.bridge.bench_peer``: a GCS or a Zenoh client
+is a process of its own); the sender is this process. A receiver thread beside the sender
+measured the sender's GIL more than the link: the direct baseline swung between 12 000
+and 46 000 msg/s. ``bridge_process=False``: a bridge thread in this process.
 """
 
 from __future__ import annotations
 
 import json
 import socket
+import subprocess
 import threading
 import time
-from collections.abc import Callable
 from typing import Any
-
-import zenoh
 
 from quadlink.bridge.config import ZenohOptions
 from quadlink.bridge.keys import KeySpace, mavlink2
-from quadlink.bridge.transport import Bridge, BridgeConfig, open_session
+from quadlink.bridge.transport import Bridge, BridgeConfig
 from quadlink.io.process import Child
 from quadlink.mavlink.codec import MavlinkCodec
 
@@ -67,62 +66,55 @@ class _Sender:
         self._sock.close()
 
 
-class _Arrivals:
-    """(arrival ns, payload) per sample; the callback only appends (bounded by ``limit``)."""
+class _Peer:
+    """A receiving end in a process of its own (``bench_peer``), asked over its stdin."""
 
-    def __init__(self, limit: int) -> None:
-        self.items: list[tuple[int, bytes]] = []
-        self._limit = limit
-        self.done = threading.Event()
-        self.expect = limit
+    def __init__(self, *args: str) -> None:
+        self._child = Child.start("bench-peer", list(args), module="quadlink.bridge.bench_peer",
+                                  stdin=True)  # fmt: skip
+        try:
+            self._child.wait_ready(30.0)
+        except BaseException:
+            self._child.stop()
+            raise
 
-    def add(self, payload: bytes) -> None:
-        if len(self.items) < self._limit:
-            self.items.append((time.perf_counter_ns(), payload))
-        if len(self.items) >= self.expect:
-            self.done.set()
+    def _ask(self, command: str, answer: str, timeout_s: float = 30.0) -> str:
+        self._child.stdout.clear()  # only answers come on stdout, and none is pending
+        self._child.send_line(command)
+        return self._child.wait_line(answer, timeout_s)
 
-    def wait(self, timeout_s: float, idle_s: float = 0.5, settle_s: float = 0.1) -> None:
-        """Until ``expect`` samples came (then ``settle_s`` more of quiet, for stragglers),
-        nothing new came for ``idle_s``, or the timeout."""
-        deadline = time.monotonic() + timeout_s
-        count = -1
-        while time.monotonic() < deadline and count != len(self.items):
-            count = len(self.items)
-            if self.done.wait(idle_s):
-                break
-        while time.monotonic() < deadline and count != len(self.items):
-            count = len(self.items)
-            time.sleep(settle_s)  # not synchronisation: a quiet period that ends the count
+    def reset(self) -> None:
+        self._ask("reset", "reset")
 
-    def reset(self, expect: int) -> None:
-        self.items = []
-        self.expect = expect
-        self.done.clear()
+    def counts(self) -> tuple[int, int]:
+        raw, js = self._ask("count", "").split()
+        return int(raw), int(js)
+
+    def wait(self, stream: str, expect: int, timeout_s: float) -> None:
+        self._ask(f"wait {stream} {expect} {timeout_s:g}", "waited", timeout_s + 30.0)
+
+    def report(self) -> dict[str, list[list[int]]]:
+        report: dict[str, list[list[int]]] = json.loads(self._ask("report", "{"))
+        return report
+
+    def stop(self) -> None:
+        try:
+            self._child.send_line("quit")
+            self._child.proc.wait(timeout=5.0)
+        except (OSError, ValueError, subprocess.TimeoutExpired):
+            pass
+        self._child.stop()
 
 
-def _latencies_ms(
-    arrivals: list[tuple[int, bytes]], stamp: Callable[[bytes], tuple[int, int]]
-) -> list[float]:
+def _latencies_ms(arrivals: list[list[int]]) -> list[float]:
     """Latency of each benchmark frame (probes, numbered -1, left out), first copy only."""
     seen: set[int] = set()
     out = []
-    for t, payload in arrivals:
-        index, sent_ns = stamp(payload)
+    for t, index, sent_ns in arrivals:
         if index >= 0 and index not in seen:
             seen.add(index)
             out.append((t - sent_ns) / 1e6)
     return out
-
-
-def _raw_stamp(payload: bytes) -> tuple[int, int]:
-    (msg,) = mavlink2.MAVLink(None).parse_buffer(payload)
-    return msg.tc1, msg.ts1
-
-
-def _json_stamp(payload: bytes) -> tuple[int, int]:
-    body = json.loads(payload)["message"]
-    return int(body["tc1"]), int(body["ts1"])
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -134,47 +126,25 @@ def _pct(values: list[float], q: float) -> float:
 
 def _run_direct(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
     port = _free_port(socket.SOCK_DGRAM)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)  # as the bridge's
-    sock.bind(("127.0.0.1", port))
-    sock.settimeout(0.2)
-    codec = MavlinkCodec(255, 190)
-    arrivals = _Arrivals(max(n_paced, n_burst))
-    stop = threading.Event()
-
-    def receive() -> None:
-        while not stop.is_set():
-            try:
-                data = sock.recv(65535)
-            except TimeoutError:
-                continue
-            codec.decode(data)  # a GCS decodes what it receives; so does the bridge
-            arrivals.add(data)
-
-    thread = threading.Thread(target=receive, daemon=True)
-    thread.start()
+    peer = _Peer("udp", str(port))
     sender = _Sender(port)
     try:
-        arrivals.reset(n_paced)
         sender.send(n_paced, rate_hz)
-        arrivals.wait(2.0)
-        paced = list(arrivals.items)
-        arrivals.reset(n_burst)
+        peer.wait("raw", n_paced, 2.0)
+        paced = peer.report()["raw"]
         t0 = time.perf_counter_ns()
         sender.send(n_burst, None)
-        arrivals.wait(5.0)
-        burst = list(arrivals.items)
+        peer.wait("raw", n_burst, 5.0)
+        burst = peer.report()["raw"]
     finally:
-        stop.set()
-        thread.join(1.0)
+        peer.stop()
         sender.close()
-        sock.close()
-    lat = _latencies_ms(paced, _raw_stamp)
-    return {"paced": lat, "paced_n": len(lat), "burst_n": len(_latencies_ms(burst, _raw_stamp)),
+    lat = _latencies_ms(paced)
+    return {"paced": lat, "paced_n": len(lat), "burst_n": len(_latencies_ms(burst)),
             "burst_s": _span_s(t0, burst)}  # fmt: skip
 
 
-def _span_s(t0_ns: int, arrivals: list[tuple[int, bytes]]) -> float:
+def _span_s(t0_ns: int, arrivals: list[list[int]]) -> float:
     return (arrivals[-1][0] - t0_ns) / 1e9 if arrivals else float("nan")
 
 
@@ -228,65 +198,48 @@ def _run_bridged(n_paced: int, rate_hz: float, n_burst: int, process: bool) -> d
     bridge = (_BridgeProcess if process else _BridgeThread)(udp, endpoint, keys.prefix)
     try:
         bridge.wait_ready()  # listening: the peer below connects to it
-        session = open_session(ZenohOptions(mode="peer", connect=(endpoint,), listen=()))
+        peer = _Peer("zenoh", endpoint, keys.prefix)
     except BaseException:
         bridge.stop()
         raise
-    raw = _Arrivals(max(n_paced, n_burst))
-    js = _Arrivals(max(n_paced, n_burst))
-    subs: list[Any] = [
-        # On <prefix>/out too, so both JSON publications are made; into a ring of one that
-        # nobody reads: Zenoh drops them without calling Python (a callback here would
-        # take this process's GIL from the sender once per message).
-        session.declare_subscriber(keys.out, zenoh.handlers.RingChannel(1)),
-        session.declare_subscriber(keys.raw_out, lambda s: raw.add(s.payload.to_bytes())),
-        session.declare_subscriber(keys.message(1, 1, "TIMESYNC"),
-                                   lambda s: js.add(s.payload.to_bytes())),
-    ]  # fmt: skip
     sender = _Sender(udp)
     inbound_dropped = None
     try:
-        _wait_routes(sender, raw, js)
-        raw.reset(n_paced)
-        js.reset(n_paced)
+        _wait_routes(sender, peer)
+        peer.reset()
         sender.send(n_paced, rate_hz)
-        js.wait(2.0)
-        raw.wait(0.5)
-        paced_raw, paced_json = list(raw.items), list(js.items)
-        raw.reset(n_burst)
-        js.reset(n_burst)
+        peer.wait("json", n_paced, 2.0)
+        peer.wait("raw", n_paced, 0.5)
+        paced = peer.report()
         t0 = time.perf_counter_ns()
         sender.send(n_burst, None)
-        js.wait(10.0)
-        raw.wait(1.0)
-        burst_raw, burst_json = list(raw.items), list(js.items)
+        peer.wait("json", n_burst, 10.0)
+        peer.wait("raw", n_burst, 1.0)
+        burst = peer.report()
     finally:
-        for sub in subs:
-            sub.undeclare()
-        session.close()
+        peer.stop()
         inbound_dropped = bridge.stop()
         sender.close()
-    paced_json_ms = _latencies_ms(paced_json, _json_stamp)
+    paced_json_ms = _latencies_ms(paced["json"])
     return {
-        "paced_raw": _latencies_ms(paced_raw, _raw_stamp),
+        "paced_raw": _latencies_ms(paced["raw"]),
         "paced_json": paced_json_ms,
         "paced_n": len(paced_json_ms),
-        "burst_raw_n": len(_latencies_ms(burst_raw, _raw_stamp)),
-        "burst_raw_s": _span_s(t0, burst_raw),
-        "burst_json_n": len(_latencies_ms(burst_json, _json_stamp)),
-        "burst_json_s": _span_s(t0, burst_json),
+        "burst_raw_n": len(_latencies_ms(burst["raw"])),
+        "burst_raw_s": _span_s(t0, burst["raw"]),
+        "burst_json_n": len(_latencies_ms(burst["json"])),
+        "burst_json_s": _span_s(t0, burst["json"]),
         "inbound_dropped": inbound_dropped,
     }  # fmt: skip
 
 
-def _wait_routes(sender: _Sender, *arrivals: _Arrivals, timeout_s: float = 10.0) -> None:
-    """Send probes until one comes back on every key: the peer and the bridge have met."""
-    for a in arrivals:
-        a.reset(1)
+def _wait_routes(sender: _Sender, peer: _Peer, timeout_s: float = 10.0) -> None:
+    """Send probes until one comes back on both keys: the peer and the bridge have met."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         sender.send(1, None, first=-1)
-        if all(a.done.wait(0.05) for a in arrivals):
+        time.sleep(0.05)  # a probe's round; the counts below decide
+        if min(peer.counts()) > 0:
             return
     raise RuntimeError("the bench's Zenoh peer never received from the bridge")
 
@@ -337,7 +290,7 @@ def bench_bridge(
         "direct_latency_p50_ms": round(d50, 4),
         "setup": "loopback: UDP sender -> " + ("a quadlink bridge process" if bridge_process
                                                else "a bridge thread") +
-                 " -> Zenoh peer over TCP (sender and peer in one process)",
+                 " -> Zenoh peer over TCP; each receiver (direct or Zenoh) a process of its own",
     }
     return {"figures": figures, "notes": notes}
 

@@ -30,12 +30,18 @@ class Unwritable(Exception):
 class FieldSpec(Protocol):
     """What the writer needs of a field (``quadlink.bridge.keys._Field``)."""
 
-    name: str
-    json_name: str
-    wire_type: str
-    length: int
-    enum: str | None
-    bitmask: bool
+    @property
+    def name(self) -> str: ...
+    @property
+    def json_name(self) -> str: ...
+    @property
+    def wire_type(self) -> str: ...
+    @property
+    def length(self) -> int: ...
+    @property
+    def enum(self) -> str | None: ...
+    @property
+    def bitmask(self) -> bool: ...
 
 
 def _int(value: Any) -> str:
