@@ -371,7 +371,7 @@ class Vehicle:
         this before it serves, so the first armed step does not pay that inside the
         simulation (at 100x real time, 50 ms of wall time is 5 simulated seconds).
         The motor-fault paths of a calm world are left to ``warm_up_faults`` (run when
-        SYS_FAILURE_EN turns 1): they were 60 % of a fresh machine's compile time, and a
+        SYS_FAILURE_EN turns 1): they were over half of a fresh machine's compile, and a
         vehicle that cannot be failed never flies them. This vehicle is left as it was.
         """
         scratch = Vehicle(self.config)
