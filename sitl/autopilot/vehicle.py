@@ -65,8 +65,9 @@ from sitl.autopilot.setpoints import (
 )  # fmt: skip
 from sitl.autopilot.signing import SigningPolicy
 from sitl.autopilot.telemetry import DUE_TOLERANCE_S, StreamScheduler
-from sitl.autopilot.world_vehicle import DelayLine, VehicleWorld
+from sitl.autopilot.world_vehicle import DelayLine, VehicleWorld, world_hold_steps_kernel
 from sitl.plant.quadrotor import Quadrotor
+from sitl.world.plant import world_plant_step
 
 _ZERO4 = np.zeros(4)
 
@@ -395,7 +396,10 @@ class Vehicle:
         vehicle: MAV_CMD_INJECT_FAILURE turns a calm world into a faulty one, whose step
         and fused Hold then run. Called when failure injection is enabled
         (SYS_FAILURE_EN = 1, which PX4 requires before it), so the first injection does
-        not compile in flight; a no-op outside a calm world (``warm_up`` loaded them)."""
+        not compile in flight; a no-op outside a calm world (``warm_up`` loaded them) and
+        once this process has them (a fleet's vehicles share them)."""
+        if world_hold_steps_kernel.signatures and world_plant_step.signatures:
+            return
         scratch = Vehicle(self.config)
         if not scratch.world.calm:
             return
