@@ -68,3 +68,9 @@ def inline_kernel(function: F) -> F:
     every caller still computes the same bits.
     """
     return numba.njit(inline="always", **KERNEL_OPTIONS)(function)  # type: ignore[no-any-return]
+
+
+def is_loaded(function: Callable[..., Any]) -> bool:
+    """Whether the kernel ``function`` has a specialization compiled, or loaded from the
+    cache, in this process (so calling it again costs no compile or load)."""
+    return bool(getattr(function, "signatures", ()))

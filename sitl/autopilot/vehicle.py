@@ -35,6 +35,7 @@ import numpy as np
 from quadlink.control.hosmc import HosmcGains
 from quadlink.control.pid import CONTROLLER_NAMES
 from quadlink.control.supertwisting import SuperTwistingGains
+from quadlink.jit import is_loaded
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage
 from quadlink.model import VX, VZ, X, Y, Z
@@ -398,7 +399,7 @@ class Vehicle:
         (SYS_FAILURE_EN = 1, which PX4 requires before it), so the first injection does
         not compile in flight; a no-op outside a calm world (``warm_up`` loaded them) and
         once this process has them (a fleet's vehicles share them)."""
-        if world_hold_steps_kernel.signatures and world_plant_step.signatures:
+        if is_loaded(world_hold_steps_kernel) and is_loaded(world_plant_step):
             return
         scratch = Vehicle(self.config)
         if not scratch.world.calm:
