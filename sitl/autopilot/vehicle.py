@@ -35,6 +35,7 @@ import numpy as np
 from quadlink.control.hosmc import HosmcGains
 from quadlink.control.pid import CONTROLLER_NAMES
 from quadlink.control.supertwisting import SuperTwistingGains
+from quadlink.jit import is_loaded
 from quadlink.mavlink import px4_modes as modes
 from quadlink.mavlink.codec import MavlinkMessage
 from quadlink.mavlink.fastpack import PayloadPacker
@@ -66,8 +67,9 @@ from sitl.autopilot.setpoints import (
 )  # fmt: skip
 from sitl.autopilot.signing import SigningPolicy
 from sitl.autopilot.telemetry import DUE_TOLERANCE_S, LinkStreams
-from sitl.autopilot.world_vehicle import DelayLine, VehicleWorld
+from sitl.autopilot.world_vehicle import DelayLine, VehicleWorld, world_hold_steps_kernel
 from sitl.plant.quadrotor import Quadrotor
+from sitl.world.plant import world_plant_step
 
 _ZERO4 = np.zeros(4)
 
@@ -388,7 +390,9 @@ class Vehicle:
         (tens of milliseconds from the cache, seconds on a fresh one); a runner calls
         this before it serves, so the first armed step does not pay that inside the
         simulation (at 100x real time, 50 ms of wall time is 5 simulated seconds).
-        This vehicle is left as it was.
+        The motor-fault paths of a calm world are left to ``warm_up_faults`` (run when
+        SYS_FAILURE_EN turns 1): they were over half of a fresh machine's compile, and a
+        vehicle that cannot be failed never flies them. This vehicle is left as it was.
         """
         scratch = Vehicle(self.config)
         scratch.commander.arm(force=True)
@@ -403,12 +407,27 @@ class Vehicle:
         ap = scratch.autopilot
         ap.velocity_to_tilt(scratch.estimate, *ap.position_to_velocity(scratch.estimate, 1.0, 1.0),
                             0.0, scratch.dt_s)
-        if scratch.world.calm:
-            # MAV_CMD_INJECT_FAILURE turns a calm world into a motor fault: the world's
-            # step and its fused Hold then run, so they are loaded now, not in flight.
-            scratch.world.set_motor_scale((0,), 0.5)
+        if int(self.params["SYS_FAILURE_EN"]) == 1:
+            self.warm_up_faults()
+
+    def warm_up_faults(self) -> None:
+        """Load (or compile) the kernels a motor fault flies in a calm world, on a scratch
+        vehicle: MAV_CMD_INJECT_FAILURE turns a calm world into a faulty one, whose step
+        and fused Hold then run. Called when failure injection is enabled
+        (SYS_FAILURE_EN = 1, which PX4 requires before it), so the first injection does
+        not compile in flight; a no-op outside a calm world (``warm_up`` loaded them) and
+        once this process has them (a fleet's vehicles share them)."""
+        if is_loaded(world_hold_steps_kernel) and is_loaded(world_plant_step):
+            return
+        scratch = Vehicle(self.config)
+        if not scratch.world.calm:
+            return
+        scratch.commander.arm(force=True)
+        scratch.world.set_motor_scale((0,), 0.5)
+        for mode in (modes.AUTO_TAKEOFF, modes.MANUAL):  # the world's step, both loops
+            scratch.request_mode(mode)
             scratch.advance_to(scratch.now_s + 2 * scratch.dt_s)
-            scratch._hold_in_the_air(2)
+        scratch._hold_in_the_air(2)  # the world's fused Hold
 
     def name_links(self, links: list[str], packed: bool = False) -> None:
         """The links the runner serves, by name: each gets its own stream schedule with
@@ -490,7 +509,9 @@ class Vehicle:
     def _on_param_changed(self, name: str, value: float) -> None:
         """A parameter the vehicle flies with changed: gains, stream rates, outer loops."""
         ap = self.autopilot
-        if name.startswith("QL_") and name[3:].split("_")[0] in ("Z", "PHI", "THE", "PSI"):
+        if name == "SYS_FAILURE_EN" and int(value) == 1:
+            self.warm_up_faults()
+        elif name.startswith("QL_") and name[3:].split("_")[0] in ("Z", "PHI", "THE", "PSI"):
             channels = []
             for ch in ("Z", "PHI", "THE", "PSI"):
                 lam, alpha, c = gain_param_names(ch)
