@@ -106,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="extra endpoint that sends to HOST:PORT first (repeatable)",
     )
     p.add_argument(
+        "--out-mode", choices=("normal", "onboard"), default="normal",
+        help="the --out links' default streams, as PX4's `mavlink start -m`: normal (a "
+             "GCS's, the default) or onboard (the API link's full rates, e.g. for a logger)",
+    )  # fmt: skip
+    p.add_argument(
         "--in",
         dest="inputs",
         action="append",
@@ -353,6 +358,8 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         boot_unix_time_s=time.time(),
         world=world, world_seed=seed, controller=args.attitude_controller,
         autopilot=args.autopilot,
+        onboard_links=("api", *(f"out{i}" for i in range(len(args.out))
+                                if args.out_mode == "onboard")),
     )  # fmt: skip
     runner_config = RunnerConfig(speedup=speedup, lockstep=args.lockstep,
                                  duration_s=args.duration,

@@ -114,7 +114,8 @@ class Session:
                                     "--bind", "127.0.0.1",
                                     "--api", f"127.0.0.1:{self.api_port}", "--api-local-port", "0",
                                     "--gcs", gcs, "--gcs-local-port", "0",
-                                    "--out", f"udpout:127.0.0.1:{self.recorder.port}"])  # fmt: skip
+                                    "--out", f"udpout:127.0.0.1:{self.recorder.port}",
+                                    "--out-mode", "onboard"])  # fmt: skip
         self.say("starting the SITL (lockstep, paper initial state) ...")
         if self.config.headless:
             # The first flight's program starts beside the SITL, waiting for its heartbeat:
@@ -176,7 +177,7 @@ class Session:
             "sitl", "--sysid", "2", "--speedup", str(demo_mission.SPEEDUP), "--bind", "127.0.0.1",
             "--api", f"127.0.0.1:{port}", "--api-local-port", "0",
             "--gcs", gcs, "--gcs-local-port", "0",
-            "--out", f"udpout:127.0.0.1:{self.mission_recorder.port}"])  # fmt: skip
+            "--out", f"udpout:127.0.0.1:{self.mission_recorder.port}", "--out-mode", "onboard"])  # fmt: skip
         return sitl, port
 
     def fly_mission(self, sitl: Child, port: int) -> None:
@@ -287,11 +288,12 @@ def delivered_thrust_peaks(records: Sequence[Any], params: Any = None) -> list[f
         if kind == "HEARTBEAT":
             now = decode_custom_mode(msg.custom_mode)[0] == Px4MainMode.OFFBOARD
             if now and not in_offboard:
-                peaks.append(0.0)
+                peaks.append(math.nan)  # NaN until a sample: no data is not 0 N
             in_offboard = now
         elif kind == "ACTUATOR_OUTPUT_STATUS" and in_offboard:
             speeds = np.array(msg.actuator[:4], dtype=np.float64)
-            peaks[-1] = max(peaks[-1], float(rotor_controls(speeds, p)[0]))
+            u1 = float(rotor_controls(speeds, p)[0])
+            peaks[-1] = u1 if math.isnan(peaks[-1]) else max(peaks[-1], u1)
     return peaks
 
 
@@ -483,7 +485,7 @@ def _report(session: Session, out: Path, errors: list[str], wall_s: float) -> in
         hold = hold_error(records, session.config.altitude_m)
         for label, peak in zip(("paper", "waypoints"), delivered_thrust_peaks(records),
                                strict=False):  # fmt: skip
-            if label in session.flights:
+            if label in session.flights and not math.isnan(peak):
                 session.flights[label].setdefault("thrust_n", {})["delivered_peak"] = peak
     except TlogError as exc:
         errors.append(str(exc))

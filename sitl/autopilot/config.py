@@ -92,6 +92,10 @@ class VehicleConfig:
     autopilot: str = "px4"
     """The autopilot's face (``sitl.autopilot.flavours``): 'px4' or 'ardupilot'
     (ArduCopter's heartbeat, modes, parameters and GUIDED); same plant and loops."""
+    onboard_links: tuple[str, ...] = ("api",)
+    """Links (the runner's names) PX4 would start in MAVLINK_MODE_ONBOARD (``mavlink start
+    -m onboard``: the API link, ROMFS px4-rc.mavlink); every other link is NORMAL's, a
+    GCS's. ``quadlink sitl --out-mode onboard`` adds the ``--out`` links (a logger)."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.system_id <= 254:

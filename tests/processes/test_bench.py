@@ -44,11 +44,13 @@ def test_sitl_section_measures_a_flying_vehicle() -> None:
     # No speed is asserted here (targets live in the bench's own verdict); what is checked
     # is that the two figures measure the same run: datagrams the GCS side counted per wall
     # second, over simulated seconds per wall second, is the vehicle's telemetry per
-    # simulated second, which is PX4's default stream set on the GCS link (HEARTBEAT 1 Hz,
-    # ATTITUDE 100, ATTITUDE_QUATERNION 50, LOCAL_POSITION_NED 30, GLOBAL_POSITION_INT 50,
-    # HIGHRES_IMU 50, VFR_HUD 40, ...: 372 per second in all, docs/benchmarks.md).
+    # simulated second, which is PX4's NORMAL stream set on the GCS link (mavlink_main.cpp
+    # streams_mode_normal: HEARTBEAT 1 Hz, SYS_STATUS 1, EXTENDED_SYS_STATE 1, ATTITUDE 15,
+    # ATTITUDE_QUATERNION 10, LOCAL_POSITION_NED 1, GLOBAL_POSITION_INT 5, GPS_RAW_INT 5,
+    # BATTERY_STATUS 0.5, HOME_POSITION 0.5, SERVO_OUTPUT_RAW 1, ATTITUDE_TARGET 2, VFR_HUD 4;
+    # and quadlink's NAMED_VALUE_FLOAT sliding variables at 4: 51 per second in all).
     for state in ("flying_", ""):
         factor = figures[f"sitl_free_running_{state}real_time_factor"]
         rate = figures[f"sitl_free_running_{state}messages_per_s"]["value"]
         assert factor["baseline"] == 100.0 and factor["value"] > 0
-        assert rate / factor["value"] == pytest.approx(372.0, rel=0.05), (rate, factor)
+        assert rate / factor["value"] == pytest.approx(51.0, rel=0.05), (rate, factor)

@@ -87,12 +87,15 @@ def test_two_fleets_through_two_bridges_seen_by_one_gcs() -> None:
             sysid, kind = msg.get_srcSystem(), msg.get_type()
             if kind == "COMMAND_ACK":
                 acks.append((sysid, msg.result))
-                if sysid == 12:
-                    ack_ms = sim_ms.get(12, 0)
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 armed[sysid] = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-            elif kind == "ATTITUDE" and (ack_ms is not None or sysid == 12):
-                sim_ms[sysid] = msg.time_boot_ms
+            elif kind == "ATTITUDE" and acks:
+                # Vehicle 12's clock at its first ATTITUDE after the ACK (PX4 NORMAL streams
+                # it at 15 Hz on the GCS link), then every vehicle's from there on.
+                if ack_ms is None and sysid == 12:
+                    ack_ms = msg.time_boot_ms
+                if ack_ms is not None:
+                    sim_ms[sysid] = msg.time_boot_ms
         assert acks == [(12, M.MAV_RESULT_ACCEPTED)]
         assert {s for s, on in armed.items() if on} == {12}
         assert set(armed) == ALL

@@ -348,8 +348,11 @@ def test_commands_complete_through_retries_at_30_percent_loss(lossy_vehicle) -> 
     tries.append(n)
     wait_for(conn, "HEARTBEAT", 10.0, lambda m: m.get_srcComponent() == 1 and not m.base_mode & 128)
     stats = proxy.stats()
-    # the link really was lossy: 30 % of the vehicle's datagrams lost; ours (one per try)
-    # went through the same 30 % the other way
-    assert 0.25 < stats["fwd_dropped"] / stats["fwd_rx"] < 0.35, stats
+    # the link really was lossy: 30 % of the vehicle's datagrams lost (within 4 binomial
+    # standard deviations of 0.3 over the datagrams this short exchange saw); ours (one per
+    # try) went through the same 30 % the other way
+    rx = stats["fwd_rx"]
+    assert rx >= 50, stats
+    assert abs(stats["fwd_dropped"] / rx - 0.3) < 4 * math.sqrt(0.3 * 0.7 / rx), stats
     assert stats["back_rx"] == sum(tries), stats
     print("tries per command:", tries)

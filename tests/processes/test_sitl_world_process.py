@@ -24,9 +24,19 @@ pytestmark = pytest.mark.timeout(180)
 SPEEDUP = "4"
 
 
+#: The rates these tests judge at (Hz), asked for on the GCS link as a GCS asks
+#: (MAV_CMD_SET_MESSAGE_INTERVAL): PX4's NORMAL mode there streams LOCAL_POSITION_NED at
+#: 1 Hz and ATTITUDE at 15; these are PX4 ONBOARD's (mavlink_main.cpp).
+JUDGED_RATES_HZ = {M.MAVLINK_MSG_ID_ATTITUDE: 100.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0}
+
+
 def _take_off(conn) -> int:  # noqa: ANN001
-    """Arm, take off, wait for Hold; the vehicle time (ms) Hold began."""
+    """Ask for the judged rates, arm, take off, wait for Hold; the vehicle time (ms) Hold
+    began."""
     conn.wait_heartbeat(timeout=30)
+    for msg_id, rate_hz in JUDGED_RATES_HZ.items():
+        assert command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz) == (
+            M.MAV_RESULT_ACCEPTED)  # fmt: skip
     assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     assert command(conn, M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
     wait_for(conn, "HEARTBEAT", 60, lambda m: m.custom_mode == modes.AUTO_LOITER.custom_mode)

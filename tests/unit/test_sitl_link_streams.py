@@ -102,3 +102,14 @@ def test_ardupilot_srn_rates_are_per_serial_port() -> None:
     counts = _counts(vehicle, 4.0, ("serial0", "serial1", "serial2", "gcs"))
     assert counts["serial2"]["ATTITUDE"] == pytest.approx(4 * 4, abs=1)  # EXTRA1 at 4 Hz
     assert counts["serial1"]["ATTITUDE"] == 0
+
+
+def test_an_out_link_in_onboard_mode_streams_what_the_api_link_streams() -> None:
+    # PX4's `mavlink start -m onboard` on any link gives streams_mode_onboard: ATTITUDE
+    # 100 Hz there against NORMAL's 15 Hz (mavlink_main.cpp).
+    vehicle = Vehicle(VehicleConfig(onboard_links=("api", "out0")))
+    vehicle.name_links(["gcs", "api", "out0"])
+    counts = _counts(vehicle, 4.0, ("gcs", "api", "out0"))
+    assert counts["gcs"]["ATTITUDE"] == pytest.approx(4 * 15, abs=1)
+    assert counts["api"]["ATTITUDE"] == pytest.approx(4 * 100, abs=1)
+    assert counts["out0"]["ATTITUDE"] == pytest.approx(4 * 100, abs=1)

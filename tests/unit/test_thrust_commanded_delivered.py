@@ -83,3 +83,19 @@ def test_a_flight_reports_commanded_sent_and_delivered_apart() -> None:
     assert [r[0] for r in rows] == ["hover: peak thrust U1 commanded",
                                     "hover: peak thrust U1 delivered"]  # fmt: skip
     assert rows[1][3]  # the physics check in the demo's table holds
+
+
+def test_an_offboard_stretch_without_rotor_speeds_is_no_data_not_zero_newtons() -> None:
+    # A log whose link carried no ACTUATOR_OUTPUT_STATUS (PX4 NORMAL streams none) must
+    # not read as "0 N delivered, within the rotors' maximum".
+    from quadlink.mavlink.codec import mavlink2 as M
+    from quadlink.mavlink.px4_modes import OFFBOARD
+
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4,
+                                     M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, OFFBOARD.custom_mode,
+                                     M.MAV_STATE_ACTIVE, 3)  # fmt: skip
+    hb._header = M.MAVLink_header(0, srcSystem=1, srcComponent=1)
+    (peak,) = delivered_thrust_peaks([_Record(hb)])
+    assert math.isnan(peak)
+    rows = _thrust_rows("paper", {"peak_abs": {"U1": 5.0}, "thrust_n": {"vehicle_max": 11.78}})
+    assert rows[1][1] == "no ACTUATOR_OUTPUT_STATUS" and rows[1][3] is False

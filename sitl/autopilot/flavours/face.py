@@ -12,10 +12,6 @@ from sitl.autopilot.missions import PX4_RULES, MissionRules
 from sitl.autopilot.parameters import ParameterTable
 from sitl.autopilot.telemetry import PX4_NORMAL_RATES_HZ, PX4_ONBOARD_RATES_HZ
 
-#: The link PX4's SITL starts in onboard mode (``-m onboard``, udp 14540: the API link);
-#: every other link is a GCS's (``-m normal``), ROMFS px4-rc.mavlink.
-ONBOARD_LINK = "api"
-
 if TYPE_CHECKING:
     from sitl.autopilot.commands import Command
     from sitl.autopilot.setpoints import AttitudeSetpoint, PositionSetpoint
@@ -41,8 +37,10 @@ class AutopilotFace:
         """Once the core is built (its streams, its rooms)."""
 
     def link_rates(self, link: str) -> Mapping[int, float]:
-        """The default stream rates of ``link`` (PX4: the mode of its mavlink instance)."""
-        return PX4_ONBOARD_RATES_HZ if link == ONBOARD_LINK else PX4_NORMAL_RATES_HZ
+        """The default stream rates of ``link`` (PX4: the mode of its mavlink instance,
+        ``VehicleConfig.onboard_links``)."""
+        onboard = link in self.v.config.onboard_links
+        return PX4_ONBOARD_RATES_HZ if onboard else PX4_NORMAL_RATES_HZ
 
     def links_named(self) -> None:
         """The runner named the links (``Vehicle.name_links``): each has its schedule."""
