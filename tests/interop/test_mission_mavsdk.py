@@ -75,7 +75,13 @@ async def fly(port: int) -> list[tuple[int, int]]:
             progress.append((p.current, p.total))
             if p.current == p.total:
                 break
-        assert await raw.is_mission_finished()
+        # MAVSDK judges "finished" by the last MISSION_ITEM_REACHED, which may come in a
+        # later datagram than the progress that ended the loop (the vehicle repeats it
+        # with each 1 Hz MISSION_CURRENT): wait for that state, bounded.
+        deadline = time.monotonic() + 15
+        while not await raw.is_mission_finished():
+            assert time.monotonic() < deadline, "MAVSDK never saw the mission finished"
+            await asyncio.sleep(0.1)
         return progress
 
 

@@ -138,6 +138,10 @@ def test_parameter_edit_reaches_the_vehicle(rig: Rig) -> None:
                 "all params",
             )
             await press(pilot, "5", "slash")  # as a user would: tab 5, / to filter
+            # A user types once the cursor is in the filter; keys typed before it has the
+            # focus are the app's bindings ("t" is takeoff), so wait for it.
+            await until(pilot, lambda: app.main.query_one("#param-filter").has_focus, 10,
+                        "the filter focused")  # fmt: skip
             await press(pilot, *"takeoff", "enter")  # filter, then Enter moves to the table
             await until(pilot, lambda: app.focused is app.query_one("#param-table"), 10,
                         "the table focused")  # fmt: skip

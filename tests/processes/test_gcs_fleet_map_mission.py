@@ -59,7 +59,11 @@ def test_fleet_table_selects_a_vehicle_and_commands_reach_only_it(
             await until(pilot, lambda: table.row_count == 5, 10, "five rows")
             assert [row[1] for row in table.rows] == ["1", "2", "3", "4", "5"]
             await until(pilot, lambda: app.focused is table, 3, "the table focused")
-            await until(pilot, lambda: table.row_of(1)[0] == "▶", 3, "1 shown first")
+            # Shown: the first vehicle heard (as QGroundControl's first connected vehicle is
+            # active until the user picks), whichever of the five that was.
+            first = app.selected_sysid
+            assert first in (1, 2, 3, 4, 5)
+            await until(pilot, lambda: table.row_of(first)[0] == "▶", 3, "the first heard marked")
             await press(pilot, "down", "down", "down", "enter")  # the fourth row
             await until(pilot, lambda: app.selected_sysid == 4, 5, "vehicle 4 selected")
             await until(pilot, lambda: table.row_of(4)[0] == "▶", 3, "row 4 marked")
