@@ -126,12 +126,7 @@ class Link:
         """The frame for ``message``, or None if nobody is listening or pymavlink refuses
         it (then no sequence number is used, as before)."""
         if self.endpoint is not None and self.endpoint.destinations():
-            try:
-                if type(message) is Packed:
-                    return self.codec.encode_packed(message)
-                return self.codec.encode(message, framed_elsewhere=framed_elsewhere)
-            except Exception:  # noqa: BLE001 - struct.error and friends from pymavlink
-                self.encode_errors += 1
+            return self.frame(message, framed_elsewhere)
         return None
 
     def transmit(self, data: bytes) -> None:
