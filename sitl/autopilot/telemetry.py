@@ -227,7 +227,7 @@ class LinkStreams:
             self._links[EVERY_LINK] = StreamScheduler(self.streamable,
                                                       max_rate_hz=self.max_rate_hz,
                                                       now_s=now_s)  # fmt: skip
-        self._earliest = min(s.next_due_s for s in self._links.values())
+        self.changed()
 
     @property
     def links(self) -> tuple[str | None, ...]:
@@ -283,7 +283,6 @@ class LinkStreams:
         links = self._links
         if len(links) == 1:
             (name, schedule), = links.items()
-            self._earliest = math.inf
             out1 = [(msg_id, [name]) for msg_id in schedule.due(now_s)]
             self._earliest = schedule.next_due_s
             return out1
