@@ -351,8 +351,10 @@ def test_commands_complete_through_retries_at_30_percent_loss(lossy_vehicle) -> 
     # the link really was lossy: 30 % of the vehicle's datagrams lost (within 4 binomial
     # standard deviations of 0.3 over the datagrams this short exchange saw); ours (one per
     # try) went through the same 30 % the other way
+    # Enough datagrams that the band excludes a loss-free link: 0.3 > 4 sqrt(0.3 0.7 / n)
+    # needs n > 16 * 0.7 / 0.3, about 37.
     rx = stats["fwd_rx"]
-    assert rx >= 50, stats
+    assert rx > 16 * 0.7 / 0.3 and stats["fwd_dropped"] > 0, stats
     assert abs(stats["fwd_dropped"] / rx - 0.3) < 4 * math.sqrt(0.3 * 0.7 / rx), stats
     assert stats["back_rx"] == sum(tries), stats
     print("tries per command:", tries)
