@@ -113,6 +113,7 @@ def _receive(conn: mavutil.mavfile, n: int, timeout_s: float) -> list[tuple[floa
     return got
 
 
+@pytest.mark.xdist_group("wall-clock")  # judges the replay's pace on the wall clock
 @pytest.mark.parametrize("speed", [1.0, 4.0])
 def test_replay_to_udp_keeps_order_and_timing(tmp_path: Path, speed: float) -> None:
     log = tmp_path / "f.tlog"
