@@ -17,11 +17,15 @@ and 46 000 msg/s. ``bridge_process=False``: a bridge thread in this process.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import socket
+import statistics
 import subprocess
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from quadlink.bridge.config import ZenohOptions
@@ -83,6 +87,10 @@ class _Peer:
         self._child.send_line(command)
         return self._child.wait_line(answer, timeout_s)
 
+    @property
+    def pid(self) -> int:
+        return self._child.proc.pid
+
     def reset(self) -> None:
         self._ask("reset", "reset")
 
@@ -117,35 +125,15 @@ def _latencies_ms(arrivals: list[list[int]]) -> list[float]:
     return out
 
 
+def _span_s(t0_ns: int, arrivals: list[list[int]]) -> float:
+    return (arrivals[-1][0] - t0_ns) / 1e9 if arrivals else float("nan")
+
+
 def _pct(values: list[float], q: float) -> float:
     if not values:
         return float("nan")
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
-
-
-def _run_direct(n_paced: int, rate_hz: float, n_burst: int) -> dict[str, Any]:
-    port = _free_port(socket.SOCK_DGRAM)
-    peer = _Peer("udp", str(port))
-    sender = _Sender(port)
-    try:
-        sender.send(n_paced, rate_hz)
-        peer.wait("raw", n_paced, 2.0)
-        paced = peer.report()["raw"]
-        t0 = time.perf_counter_ns()
-        sender.send(n_burst, None)
-        peer.wait("raw", n_burst, 5.0)
-        burst = peer.report()["raw"]
-    finally:
-        peer.stop()
-        sender.close()
-    lat = _latencies_ms(paced)
-    return {"paced": lat, "paced_n": len(lat), "burst_n": len(_latencies_ms(burst)),
-            "burst_s": _span_s(t0, burst)}  # fmt: skip
-
-
-def _span_s(t0_ns: int, arrivals: list[list[int]]) -> float:
-    return (arrivals[-1][0] - t0_ns) / 1e9 if arrivals else float("nan")
 
 
 class _BridgeThread:
@@ -163,6 +151,8 @@ class _BridgeThread:
                                         args=(self._stop, lambda _: self._ready.set()),
                                         daemon=True)  # fmt: skip
         self._thread.start()
+
+    pid = None  # the bench's own process: its CPU is not the bridge's alone
 
     def wait_ready(self) -> None:
         self._ready.wait(10.0)
@@ -183,54 +173,16 @@ class _BridgeProcess:
                                              "--prefix", prefix, "--mode", "peer",
                                              "--zenoh-listen", endpoint])  # fmt: skip
 
+    @property
+    def pid(self) -> int:
+        return self._child.proc.pid
+
     def wait_ready(self) -> None:
         self._child.wait_ready(30.0)
 
     def stop(self) -> int | None:
         self._child.stop()
         return None  # in its summary line on stderr, not read here
-
-
-def _run_bridged(n_paced: int, rate_hz: float, n_burst: int, process: bool) -> dict[str, Any]:
-    udp, tcp = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_STREAM)
-    endpoint = f"tcp/127.0.0.1:{tcp}"
-    keys = KeySpace("bench")
-    bridge = (_BridgeProcess if process else _BridgeThread)(udp, endpoint, keys.prefix)
-    try:
-        bridge.wait_ready()  # listening: the peer below connects to it
-        peer = _Peer("zenoh", endpoint, keys.prefix)
-    except BaseException:
-        bridge.stop()
-        raise
-    sender = _Sender(udp)
-    inbound_dropped = None
-    try:
-        _wait_routes(sender, peer)
-        peer.reset()
-        sender.send(n_paced, rate_hz)
-        peer.wait("json", n_paced, 2.0)
-        peer.wait("raw", n_paced, 0.5)
-        paced = peer.report()
-        t0 = time.perf_counter_ns()
-        sender.send(n_burst, None)
-        peer.wait("json", n_burst, 10.0)
-        peer.wait("raw", n_burst, 1.0)
-        burst = peer.report()
-    finally:
-        peer.stop()
-        inbound_dropped = bridge.stop()
-        sender.close()
-    paced_json_ms = _latencies_ms(paced["json"])
-    return {
-        "paced_raw": _latencies_ms(paced["raw"]),
-        "paced_json": paced_json_ms,
-        "paced_n": len(paced_json_ms),
-        "burst_raw_n": len(_latencies_ms(burst["raw"])),
-        "burst_raw_s": _span_s(t0, burst["raw"]),
-        "burst_json_n": len(_latencies_ms(burst["json"])),
-        "burst_json_s": _span_s(t0, burst["json"]),
-        "inbound_dropped": inbound_dropped,
-    }  # fmt: skip
 
 
 def _wait_routes(sender: _Sender, peer: _Peer, timeout_s: float = 10.0) -> None:
@@ -250,47 +202,184 @@ def _figure(value: float, unit: str, baseline: float) -> dict[str, float | str]:
             "ratio": round(ratio, 3)}  # fmt: skip
 
 
+def _process_cpu_ns(pid: int) -> int:
+    """CPU time of every thread of ``pid`` so far (``/proc/PID/task/*/schedstat``, ns;
+    clock ticks from ``/proc/PID/stat`` where the kernel keeps no schedstat)."""
+    total = 0
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{tid}/schedstat") as f:
+                total += int(f.read().split()[0])
+        return total
+    except (OSError, ValueError, IndexError):
+        pass
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) * 1_000_000_000 // os.sysconf("SC_CLK_TCK")
+
+
+class _Burst:
+    """One path's bursts: the rates, and the CPU its processes spent on them."""
+
+    def __init__(self, pids: dict[str, int | None]) -> None:
+        self.rates: list[float] = []
+        self.delivered: list[int] = []
+        self.sent = 0
+        self._pids = pids
+        self.cpu_ns = dict.fromkeys(pids, 0)
+
+    def run(self, sender: _Sender, n: int, first: int, wait: Callable[[int], None],
+            report: Callable[[int], list[list[int]]]) -> None:  # fmt: skip
+        """Send ``n`` flat out; ``wait`` until the receiver has them (CPU read then,
+        before the ``report`` of the arrivals, given the start time: parsing them is
+        not the path's work)."""
+        before = {k: _process_cpu_ns(p) if p else 0 for k, p in self._pids.items()}
+        sender_before = time.thread_time_ns()
+        t0 = time.perf_counter_ns()
+        sender.send(n, None, first)
+        self.cpu_ns["sender"] = self.cpu_ns.get("sender", 0) + time.thread_time_ns() - sender_before
+        wait(n)
+        for k, p in self._pids.items():
+            if p:
+                self.cpu_ns[k] += _process_cpu_ns(p) - before[k]
+        arrivals = report(t0)
+        got = len(_latencies_ms(arrivals))
+        self.sent += n
+        self.delivered.append(got)
+        self.rates.append(got / _span_s(t0, arrivals))
+
+    def cpu_us_per_msg(self, name: str) -> float:
+        return self.cpu_ns[name] / 1e3 / self.sent if self.sent and name in self.cpu_ns else (
+            float("nan"))  # fmt: skip
+
+
 def bench_bridge(
-    *, rate_hz: float = 1000.0, duration_s: float = 2.0, burst: int = 4000,
+    *, rate_hz: float = 1000.0, duration_s: float = 2.0, burst: int = 5000, rounds: int = 5,
     bridge_process: bool = True,
 ) -> dict[str, Any]:
     """Throughput and latency of the bridge against a direct UDP link, on loopback.
 
+    Both paths are set up once and measured in the same run: latency at ``rate_hz`` for
+    ``duration_s`` on each, then ``rounds`` rounds of one burst of ``burst`` frames on
+    each (which goes first alternates), after a warm-up burst on each. Throughput is the
+    median burst rate of each path (a burst lasts 0.1-0.3 s: one alone can be a
+    scheduling accident on a shared machine, in either path).
+
     Returns ``{"figures": {name: {"value", "unit", "baseline", "ratio"}}, "notes": ...}``.
     For ``*_latency_*`` and ``*_throughput`` the baseline is the direct UDP link; for
     ``added_latency_p50`` it is the issue's 1 ms budget (ratio < 1 means within it); for
-    ``delivered_at_rate`` it is the number of frames sent at ``rate_hz``.
+    ``delivered_at_rate`` it is the number of frames sent at ``rate_hz``; for
+    ``bridge_cpu_per_msg`` (the bridge process's CPU, every thread, over the bursts) it
+    is the direct receiver's.
     """
     n_paced = int(rate_hz * duration_s)
-    direct = _run_direct(n_paced, rate_hz, burst)
-    bridged = _run_bridged(n_paced, rate_hz, burst, bridge_process)
-    d50, d99 = _pct(direct["paced"], 0.5), _pct(direct["paced"], 0.99)
-    j50, j99 = _pct(bridged["paced_json"], 0.5), _pct(bridged["paced_json"], 0.99)
-    r50, r99 = _pct(bridged["paced_raw"], 0.5), _pct(bridged["paced_raw"], 0.99)
-    direct_tput = direct["burst_n"] / direct["burst_s"]
+    udp_direct, udp_bridge = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_DGRAM)
+    endpoint = f"tcp/127.0.0.1:{_free_port(socket.SOCK_STREAM)}"
+    keys = KeySpace("bench")
+    stack = contextlib.ExitStack()
+    bridge_dropped: list[int | None] = []
+    with stack:
+        direct_peer = _Peer("udp", str(udp_direct))
+        stack.callback(direct_peer.stop)
+        bridge = (_BridgeProcess if bridge_process else _BridgeThread)(
+            udp_bridge, endpoint, keys.prefix)  # fmt: skip
+        stack.callback(lambda: bridge_dropped.append(bridge.stop()))
+        bridge.wait_ready()  # listening: the peer below connects to it
+        zenoh_peer = _Peer("zenoh", endpoint, keys.prefix)
+        stack.callback(zenoh_peer.stop)
+        to_direct, to_bridge = _Sender(udp_direct), _Sender(udp_bridge)
+        stack.callback(to_direct.close)
+        stack.callback(to_bridge.close)
+
+        to_direct.send(n_paced, rate_hz)
+        direct_peer.wait("raw", n_paced, 2.0)
+        direct_paced = _latencies_ms(direct_peer.report()["raw"])
+        _wait_routes(to_bridge, zenoh_peer)
+        zenoh_peer.reset()
+        to_bridge.send(n_paced, rate_hz)
+        zenoh_peer.wait("json", n_paced, 2.0)
+        zenoh_peer.wait("raw", n_paced, 0.5)
+        paced = zenoh_peer.report()
+
+        def wait_direct(n: int) -> None:
+            direct_peer.wait("raw", n, 5.0)
+
+        def wait_bridged(n: int) -> None:
+            zenoh_peer.wait("json", n, 10.0)
+            zenoh_peer.wait("raw", n, 1.0)
+
+        bridged_raw: list[float] = []
+
+        def report_direct(t0: int) -> list[list[int]]:
+            return direct_peer.report()["raw"]
+
+        def report_bridged(t0: int) -> list[list[int]]:
+            got = zenoh_peer.report()
+            bridged_raw.append(len(_latencies_ms(got["raw"])) / _span_s(t0, got["raw"]))
+            return got["json"]
+
+        direct_pids = {"receiver": direct_peer.pid}
+        bridge_pids = {"bridge": bridge.pid, "receiver": zenoh_peer.pid}
+        warm_d, warm_b = _Burst(direct_pids), _Burst(bridge_pids)
+        direct, bridged = _Burst(direct_pids), _Burst(bridge_pids)
+        first = 0
+        for i in range(rounds + 1):
+            d, b = (warm_d, warm_b) if i == 0 else (direct, bridged)
+            n = max(1, burst // 4) if i == 0 else burst
+            order = ("direct", "bridged") if i % 2 else ("bridged", "direct")
+            for path in order:
+                if path == "direct":
+                    d.run(to_direct, n, first, wait_direct, report_direct)
+                else:
+                    b.run(to_bridge, n, first, wait_bridged, report_bridged)
+                first += n
+    del bridged_raw[0]  # the warm-up's
+
+    d50, d99 = _pct(direct_paced, 0.5), _pct(direct_paced, 0.99)
+    paced_json, paced_raw = _latencies_ms(paced["json"]), _latencies_ms(paced["raw"])
+    j50, j99 = _pct(paced_json, 0.5), _pct(paced_json, 0.99)
+    r50, r99 = _pct(paced_raw, 0.5), _pct(paced_raw, 0.99)
+    direct_tput = statistics.median(direct.rates)
     figures = {
         "bridge_json_latency_p50": _figure(j50, "ms", d50),
         "bridge_json_latency_p99": _figure(j99, "ms", d99),
         "bridge_raw_latency_p50": _figure(r50, "ms", d50),
         "bridge_raw_latency_p99": _figure(r99, "ms", d99),
         "bridge_added_latency_p50": _figure(j50 - d50, "ms", TARGET_ADDED_P50_MS),
-        "bridge_delivered_at_rate": _figure(bridged["paced_n"], "msg", n_paced),
-        "bridge_json_throughput": _figure(
-            bridged["burst_json_n"] / bridged["burst_json_s"], "msg/s", direct_tput),
-        "bridge_raw_throughput": _figure(
-            bridged["burst_raw_n"] / bridged["burst_raw_s"], "msg/s", direct_tput),
+        "bridge_delivered_at_rate": _figure(len(paced_json), "msg", n_paced),
+        "bridge_json_throughput": _figure(statistics.median(bridged.rates), "msg/s",
+                                          direct_tput),
+        "bridge_raw_throughput": _figure(statistics.median(bridged_raw), "msg/s", direct_tput),
+        "bridge_cpu_per_msg": _figure(bridged.cpu_us_per_msg("bridge"), "us",
+                                      direct.cpu_us_per_msg("receiver")),
     }  # fmt: skip
     notes = {
         "rate_hz": rate_hz,
         "paced_sent": n_paced,
         "burst_sent": burst,
-        "burst_delivered_json": bridged["burst_json_n"],
-        "burst_delivered_raw": bridged["burst_raw_n"],
-        "burst_delivered_direct": direct["burst_n"],
+        "burst_rounds": rounds,
+        "burst_delivered_json": min(bridged.delivered),
+        "burst_delivered_direct": min(direct.delivered),
+        "burst_rates_json": [round(r) for r in bridged.rates],
+        "burst_rates_raw": [round(r) for r in bridged_raw],
+        "burst_rates_direct": [round(r) for r in direct.rates],
+        "burst_ratio_per_round": [round(b / d, 3) for b, d in
+                                  zip(bridged.rates, direct.rates, strict=True)],
+        "cpu_us_per_msg": {
+            "bridge": round(bridged.cpu_us_per_msg("bridge"), 2),
+            "zenoh_receiver": round(bridged.cpu_us_per_msg("receiver"), 2),
+            "direct_receiver": round(direct.cpu_us_per_msg("receiver"), 2),
+            "sender_to_bridge": round(bridged.cpu_us_per_msg("sender"), 2),
+            "sender_direct": round(direct.cpu_us_per_msg("sender"), 2),
+        },
+        "inbound_dropped": bridge_dropped[0] if bridge_dropped else None,
         "direct_latency_p50_ms": round(d50, 4),
+        "load_average": os.getloadavg()[0],
         "setup": "loopback: UDP sender -> " + ("a quadlink bridge process" if bridge_process
                                                else "a bridge thread") +
-                 " -> Zenoh peer over TCP; each receiver (direct or Zenoh) a process of its own",
+                 " -> Zenoh peer over TCP; each receiver (direct or Zenoh) a process of its own;"
+                 f" throughput: median of {rounds} bursts of {burst} per path, alternated,"
+                 " after a warm-up burst",
     }
     return {"figures": figures, "notes": notes}
 

@@ -21,7 +21,7 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Generic, TypeVar
@@ -45,11 +45,26 @@ from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing
 from quadlink.mavlink.tlog import TlogWriter
 
 T = TypeVar("T")
+Datagram = tuple[list[bytes], list[MavlinkMessage]]
+"""What the link read: (raw samples to forward, decoded messages)."""
 
 #: Largest UDP payload we read (MAVLink 2 frames are at most 280 bytes; be generous).
 _UDP_MAX = 65535
 #: Receive buffer asked for: about 4000 small datagrams on Linux.
 _RCVBUF = 4 * 1024 * 1024
+#: Datagrams the uplink reads before it publishes what they hold (only those already
+#: queued: at a telemetry rate that is one). 32 TIMESYNC-sized messages make ~96 samples,
+#: ~10 KB, well inside one 64 KB Zenoh batch; building them takes ~0.3 ms.
+UPLINK_BATCH = 32
+#: The bridge's session, unless its config file says otherwise: room for 16 batches
+#: (64 KB each, ~1 MB) of data-priority samples instead of Zenoh's 2. The uplink puts a
+#: read's samples back to back (``UPLINK_BATCH``); on a loaded machine Zenoh's transmit
+#: thread can wait tens of ms for a core, and with 2 batches the DROP publishers then
+#: lost a burst's samples (1016 of 4000 in one run at load 5). 1 MB is ~100 ms of a
+#: 30 000 msg/s burst; a subscriber slower than that still loses samples, not the bridge.
+BRIDGE_SESSION_DEFAULTS: tuple[tuple[str, str], ...] = (
+    ("transport/link/tx/queue/size/data", "16"),
+)
 #: Peers a ``udpin`` link keeps: a whole ``quadlink sitl --count 1000`` fleet.
 MAX_UDP_PEERS = 1024
 
@@ -92,11 +107,19 @@ class DropOldestQueue(Generic[T]):
         return len(self._items)
 
 
-def open_session(options: ZenohOptions) -> zenoh.Session:
-    """A Zenoh session from options (config file first, explicit options on top)."""
+def open_session(options: ZenohOptions,
+                 defaults: Sequence[tuple[str, str]] = ()) -> zenoh.Session:  # fmt: skip
+    """A Zenoh session from options (config file first, explicit options on top).
+
+    ``defaults``: (key, JSON5 value) pairs applied only where the config still holds
+    Zenoh's own default (a config file's choice wins)."""
     try:
         conf = zenoh.Config.from_file(str(options.config_file)) if options.config_file else (
             zenoh.Config())  # fmt: skip
+        stock = zenoh.Config()
+        for key, value in defaults:
+            if conf.get_json(key) == stock.get_json(key):
+                conf.insert_json5(key, value)
         for key, value in zenoh_settings(options):
             conf.insert_json5(key, value)
         return zenoh.open(conf)
@@ -165,17 +188,34 @@ class UdpLink:
         The raw sample is the datagram itself, so frames of unknown ids and signatures pass.
         """
         data = self.recv(timeout_s)
-        if data is None:
-            return None
-        dropped = self._codec.counters.dropped
-        messages = self._codec.decode(data)
+        return None if data is None else self._decode(data)
+
+    def read_many(self, timeout_s: float, limit: int) -> list[Datagram]:
+        """Up to ``limit`` datagrams as ``read`` gives them: the first waits up to
+        ``timeout_s``, the others are only those already queued (none waits)."""
+        first = self.read(timeout_s)
+        if first is None:
+            return []
+        out = [first]
+        while len(out) < limit:
+            data = self._recv_queued()
+            if data is None:
+                break
+            out.append(self._decode(data))
+        return out
+
+    def _decode(self, data: bytes) -> Datagram:
+        codec = self._codec
+        signed = codec.signing is not None
+        dropped = codec.counters.dropped if signed else 0  # a sum of counters: only if read
+        messages = codec.decode(data)
         addr = self._last_addr
         if addr is not None:
             for msg in messages:
                 self._by_sysid[msg.get_srcSystem()] = addr
-        if self._codec.signing is None:
+        if not signed:
             return [data], messages
-        verified = messages and self._codec.counters.dropped == dropped
+        verified = messages and codec.counters.dropped == dropped
         return ([data] if verified else []), messages
 
     @property
@@ -200,9 +240,22 @@ class UdpLink:
                 return None  # e.g. ICMP port unreachable surfacing on Linux
         except OSError:
             return None  # e.g. ICMP port unreachable surfacing on Linux
-        self._last_addr = addr
-        self._peers.learn(addr)  # one tuple replaced whole: the sending thread sees a table
+        self._learn(addr)
         return data
+
+    def _recv_queued(self) -> bytes | None:
+        """A datagram already queued on the socket, else None at once."""
+        try:
+            data, addr = self._sock.recvfrom(_UDP_MAX)
+        except OSError:  # BlockingIOError: none queued; others as in ``recv``
+            return None
+        self._learn(addr)
+        return data
+
+    def _learn(self, addr: Address) -> None:
+        if addr != self._last_addr:  # the last source is the newest peer: already known
+            self._peers.learn(addr)  # one tuple replaced whole: the sending thread sees a table
+        self._last_addr = addr
 
     def _destinations(self, data: bytes) -> tuple[Address, ...]:
         """The target system's address if every frame in ``data`` targets one system
@@ -293,6 +346,11 @@ class StreamLink:
                 good.append(msg)
         return [bytes(m.get_msgbuf()) for m in good], good
 
+    def read_many(self, timeout_s: float, limit: int) -> list[Datagram]:
+        """``read`` as a list (a chunk of the stream already holds every frame it completed)."""
+        got = self.read(timeout_s)
+        return [] if got is None else [got]
+
     def send(self, data: bytes) -> int:
         try:
             self._conn.write(data)
@@ -381,7 +439,7 @@ class Bridge:
             self._link.close()
             raise BridgeError(f"cannot write {config.tlog}: {exc.strerror}") from None
         try:
-            self._session = open_session(config.zenoh)
+            self._session = open_session(config.zenoh, BRIDGE_SESSION_DEFAULTS)
         except BridgeError:
             self._link.close()
             raise
@@ -390,7 +448,10 @@ class Bridge:
         self._matching: dict[str, list[bool]] = {}
         """Per publisher key: [anyone subscribes], set by its matching listener."""
         self._listeners: list[Any] = []
-        self._message_keys: dict[tuple[int, int, str], str] = {}
+        self._routes: dict[tuple[int, int, str], tuple[Callable[[bytes], Any], list[bool]]] = {}
+        """Per (sysid, compid, name): its own key's put and matching flag (``_route``)."""
+        self._out_put: Callable[[bytes], Any] = lambda payload: None
+        self._out_flag: list[bool] = [False]
         self._subs: list[Any] = []
 
     @property
@@ -437,30 +498,42 @@ class Bridge:
             session.declare_subscriber(keys.inbound, lambda s: inbound.put(("json", s))),
             session.declare_subscriber(keys.raw_in, lambda s: inbound.put(("raw", s))),
         ]
-        raw_pub = self._publisher(keys.raw_out)
-        out_pub = self._publisher(keys.out)
+        raw_put = self._publisher(keys.raw_out).put
+        self._out_put = self._publisher(keys.out).put
+        self._out_flag = self._matching[keys.out]
         down = threading.Thread(target=self._downlink, args=(stop,), name="bridge-down",
                                 daemon=True)  # fmt: skip
         down.start()
         if on_ready is not None:
             on_ready(self.ready_line())
         next_check = 0.0
+        counters, read_many = self.counters, self._link.read_many
         try:
             while not stop.is_set():
-                got = self._link.read(0.1)
+                batch = read_many(0.1, UPLINK_BATCH)
                 now = self._clock()
-                if got is not None:
-                    raw, messages = got
-                    for data in raw:
-                        if carries_signing_key(data):
-                            self.counters.key_frames_dropped += 1
-                            continue
-                        self.counters.frames_up += 1
-                        raw_pub.put(data)
-                        if self._tlog is not None:
-                            self._tlog.write_frame(data, time.time())
-                    for msg in messages:
-                        self._publish_decoded(out_pub, msg, now)
+                if batch:
+                    # Build every sample of what is queued, then put them back to back:
+                    # Zenoh's transmit thread then writes them as one batch, where a put
+                    # at a time woke it (and a TCP write, and the peer's receive) per
+                    # sample, which cost more than the bridging itself.
+                    puts: list[tuple[Callable[[bytes], Any], bytes]] = []
+                    born: list[int] = []
+                    for raw, messages in batch:
+                        for data in raw:
+                            if carries_signing_key(data):
+                                counters.key_frames_dropped += 1
+                                continue
+                            counters.frames_up += 1
+                            puts.append((raw_put, data))
+                            if self._tlog is not None:
+                                self._tlog.write_frame(data, time.time())
+                        for msg in messages:
+                            self._decoded(puts, born, msg, now)
+                    for put, payload in puts:
+                        put(payload)
+                    for sysid in born:
+                        self._declare_alive(sysid)
                 if now >= next_check:
                     next_check = now + 0.1
                     for sysid in self._tracker.expired(now):
@@ -472,32 +545,47 @@ class Bridge:
             stop.set()
             down.join(timeout=2.0)
 
-    def _publish_decoded(self, out_pub: Any, msg: MavlinkMessage, now: float) -> None:
+    def _decoded(self, puts: list[tuple[Callable[[bytes], Any], bytes]], born: list[int],
+                 msg: MavlinkMessage, now: float) -> None:  # fmt: skip
+        """Queue a decoded message's JSON on ``puts`` (if anyone subscribes to it), and
+        note on ``born`` a vehicle it makes alive."""
         self.counters.messages_up += 1
         ids = (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
-        key = self._message_keys.get(ids)
-        if key is None:
-            key = self.keys.message(*ids)
-            if len(self._message_keys) < 4096:
-                self._message_keys[ids] = key
-        own = self._publisher(key)
+        route = self._routes.get(ids)
+        if route is None:
+            route = self._route(ids)
+        own_put, own_flag = route
         # JSON costs as much as decoding; skip it when nobody subscribes (raw-only clients).
-        matching = self._matching
-        to_out = matching[self.keys.out][0]
-        to_own = own is None or matching[key][0]
-        if to_out or to_own:
+        to_out = self._out_flag[0]
+        if to_out or own_flag[0]:
             payload = self._mapper.dumps(msg)
             if to_out:
-                out_pub.put(payload)
-            if own is None:
-                self._session.put(key, payload)
-            elif to_own:
-                own.put(payload)
+                puts.append((self._out_put, payload))
+            if own_flag[0]:
+                puts.append((own_put, payload))
         sysid = self._tracker.observe(msg, now)
         if sysid is not None:
-            self.counters.vehicles_seen += 1
-            self._tokens[sysid] = self._session.liveliness().declare_token(self.keys.alive(sysid))
-            self._log(f"bridge: vehicle {sysid} alive on {self.keys.alive(sysid)}")
+            born.append(sysid)
+
+    def _route(self, ids: tuple[int, int, str]) -> tuple[Callable[[bytes], Any], list[bool]]:
+        """How a message of (sysid, compid, name) is put on its own key, and whether
+        anyone subscribes there; cached up to 4096 keys (then built per message)."""
+        key = self.keys.message(*ids)
+        own = self._publisher(key)
+        if own is None:  # past the publisher cap: a plain put, always made
+            session = self._session
+            route: tuple[Callable[[bytes], Any], list[bool]] = (
+                lambda payload: session.put(key, payload), [True])  # fmt: skip
+        else:
+            route = (own.put, self._matching[key])
+        if len(self._routes) < 4096:
+            self._routes[ids] = route
+        return route
+
+    def _declare_alive(self, sysid: int) -> None:
+        self.counters.vehicles_seen += 1
+        self._tokens[sysid] = self._session.liveliness().declare_token(self.keys.alive(sysid))
+        self._log(f"bridge: vehicle {sysid} alive on {self.keys.alive(sysid)}")
 
     def _downlink(self, stop: threading.Event) -> None:
         while not stop.is_set():
