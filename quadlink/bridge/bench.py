@@ -25,7 +25,7 @@ import statistics
 import subprocess
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from quadlink.bridge.config import ZenohOptions
@@ -202,46 +202,58 @@ def _figure(value: float, unit: str, baseline: float) -> dict[str, float | str]:
             "ratio": round(ratio, 3)}  # fmt: skip
 
 
-def _process_cpu_ns(pid: int) -> int:
-    """CPU time of every thread of ``pid`` so far (``/proc/PID/task/*/schedstat``, ns;
-    clock ticks from ``/proc/PID/stat`` where the kernel keeps no schedstat)."""
-    total = 0
-    try:
-        for tid in os.listdir(f"/proc/{pid}/task"):
-            with open(f"/proc/{pid}/task/{tid}/schedstat") as f:
-                total += int(f.read().split()[0])
-        return total
-    except (OSError, ValueError, IndexError):
-        pass
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) * 1_000_000_000 // os.sysconf("SC_CLK_TCK")
+def _thread_cpu_ns(pid: int) -> dict[str, int]:
+    """CPU time so far of the threads of ``pid`` by name (``/proc/PID/task/*``: ns from
+    ``schedstat``, else clock ticks from ``stat``): Python's threads are ``python``,
+    Zenoh's its own (``tx-0``, ``rx-0``, ``net-0``, ...)."""
+    out: dict[str, int] = {}
+    tick_ns = 1_000_000_000 // os.sysconf("SC_CLK_TCK")
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        task = f"/proc/{pid}/task/{tid}"
+        try:
+            with open(f"{task}/comm") as f:
+                name = f.read().strip()
+            try:
+                with open(f"{task}/schedstat") as f:
+                    ns = int(f.read().split()[0])
+            except OSError:
+                with open(f"{task}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+                ns = (int(fields[11]) + int(fields[12])) * tick_ns
+        except (OSError, ValueError, IndexError):
+            continue  # a thread that ended meanwhile
+        out[name] = out.get(name, 0) + ns
+    return out
 
 
 class _Burst:
     """One path's bursts: the rates, and the CPU its processes spent on them."""
 
-    def __init__(self, pids: dict[str, int | None]) -> None:
+    def __init__(self, pids: Mapping[str, int | None]) -> None:
         self.rates: list[float] = []
         self.delivered: list[int] = []
         self.sent = 0
         self._pids = pids
-        self.cpu_ns = dict.fromkeys(pids, 0)
+        self.cpu_ns: dict[str, dict[str, int]] = {k: {} for k in [*pids, "sender"]}
+        """Per process, per thread name: CPU spent during the bursts."""
 
     def run(self, sender: _Sender, n: int, first: int, wait: Callable[[int], None],
             report: Callable[[int], list[list[int]]]) -> None:  # fmt: skip
         """Send ``n`` flat out; ``wait`` until the receiver has them (CPU read then,
         before the ``report`` of the arrivals, given the start time: parsing them is
         not the path's work)."""
-        before = {k: _process_cpu_ns(p) if p else 0 for k, p in self._pids.items()}
+        before = {k: _thread_cpu_ns(p) for k, p in self._pids.items() if p}
         sender_before = time.thread_time_ns()
         t0 = time.perf_counter_ns()
         sender.send(n, None, first)
-        self.cpu_ns["sender"] = self.cpu_ns.get("sender", 0) + time.thread_time_ns() - sender_before
+        spent = self.cpu_ns["sender"]
+        spent["python"] = spent.get("python", 0) + time.thread_time_ns() - sender_before
         wait(n)
         for k, p in self._pids.items():
             if p:
-                self.cpu_ns[k] += _process_cpu_ns(p) - before[k]
+                spent = self.cpu_ns[k]
+                for name, ns in _thread_cpu_ns(p).items():
+                    spent[name] = spent.get(name, 0) + ns - before[k].get(name, 0)
         arrivals = report(t0)
         got = len(_latencies_ms(arrivals))
         self.sent += n
@@ -249,8 +261,12 @@ class _Burst:
         self.rates.append(got / _span_s(t0, arrivals))
 
     def cpu_us_per_msg(self, name: str) -> float:
-        return self.cpu_ns[name] / 1e3 / self.sent if self.sent and name in self.cpu_ns else (
-            float("nan"))  # fmt: skip
+        spent = self.cpu_ns.get(name)
+        return sum(spent.values()) / 1e3 / self.sent if spent and self.sent else float("nan")
+
+    def threads_us_per_msg(self, name: str) -> dict[str, float]:
+        return {thread: round(ns / 1e3 / self.sent, 2) for thread, ns in
+                sorted(self.cpu_ns.get(name, {}).items()) if self.sent and ns > 0}  # fmt: skip
 
 
 def bench_bridge(
@@ -372,6 +388,8 @@ def bench_bridge(
             "sender_to_bridge": round(bridged.cpu_us_per_msg("sender"), 2),
             "sender_direct": round(direct.cpu_us_per_msg("sender"), 2),
         },
+        "bridge_threads_us_per_msg": bridged.threads_us_per_msg("bridge"),
+        "zenoh_receiver_threads_us_per_msg": bridged.threads_us_per_msg("receiver"),
         "inbound_dropped": bridge_dropped[0] if bridge_dropped else None,
         "direct_latency_p50_ms": round(d50, 4),
         "load_average": os.getloadavg()[0],

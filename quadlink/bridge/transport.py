@@ -116,10 +116,7 @@ def open_session(options: ZenohOptions,
     try:
         conf = zenoh.Config.from_file(str(options.config_file)) if options.config_file else (
             zenoh.Config())  # fmt: skip
-        stock = zenoh.Config()
-        for key, value in defaults:
-            if conf.get_json(key) == stock.get_json(key):
-                conf.insert_json5(key, value)
+        apply_defaults(conf, defaults)
         for key, value in zenoh_settings(options):
             conf.insert_json5(key, value)
         return zenoh.open(conf)
@@ -128,6 +125,14 @@ def open_session(options: ZenohOptions,
         raise BridgeError(f"cannot open the Zenoh session{where}: {_one_line(exc)}") from None
     except OSError as exc:
         raise BridgeError(f"cannot read Zenoh config {options.config_file}: {exc}") from None
+
+
+def apply_defaults(conf: zenoh.Config, defaults: Sequence[tuple[str, str]]) -> None:
+    """Set each (key, JSON5 value) where ``conf`` still holds Zenoh's own default."""
+    stock = zenoh.Config()
+    for key, value in defaults:
+        if conf.get_json(key) == stock.get_json(key):
+            conf.insert_json5(key, value)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import socket
 import threading
+from pathlib import Path
 
 import pytest
+import zenoh
 from test_bridge_process import free_tcp_port
 
-from quadlink.bridge.transport import DropOldestQueue
+from quadlink.bridge.transport import (
+    BRIDGE_SESSION_DEFAULTS,
+    DropOldestQueue,
+    UdpLink,
+    apply_defaults,
+)
+from quadlink.io.process import free_udp_port
 from quadlink.links import LinkError, open_connection
+from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.endpoints import parse_endpoint
 
 
 def test_drop_oldest_queue_is_bounded_and_counts_what_it_drops() -> None:
@@ -46,3 +57,33 @@ def test_client_mode_without_anyone_to_join_fails_fast_in_one_line() -> None:
     with pytest.raises(LinkError, match="cannot open the Zenoh session") as info:
         open_connection(f"zenoh:?mode=client&connect=tcp/127.0.0.1:{port}")
     assert "\n" not in str(info.value) and ".rs" not in str(info.value)
+
+
+def test_udp_link_read_many_takes_only_what_is_queued_in_order() -> None:
+    link = UdpLink(parse_endpoint(f"udpin:127.0.0.1:{free_udp_port()}"))
+    mav = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)  # pymavlink packs the frames
+    frames = [mav.timesync_encode(i, 1000 + i).pack(mav) for i in range(5)]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+        try:
+            for frame in frames:  # loopback: queued at the link once sendto returns
+                vehicle.sendto(frame, ("127.0.0.1", link.local_port))
+            first = link.read_many(5.0, 3)
+            rest = link.read_many(5.0, 10)
+            assert link.read_many(0.01, 10) == []  # nothing queued: the wait ends empty
+        finally:
+            link.close()
+    assert [raw for raw, _ in first + rest] == [[f] for f in frames]  # each datagram once
+    assert [[m.tc1 for m in msgs] for _, msgs in first + rest] == [[0], [1], [2], [3], [4]]
+    assert len(first) == 3  # the limit holds
+
+
+def test_bridge_session_defaults_yield_to_what_a_config_file_sets(tmp_path: Path) -> None:
+    ((key, value),) = BRIDGE_SESSION_DEFAULTS
+    stock = zenoh.Config()
+    apply_defaults(stock, BRIDGE_SESSION_DEFAULTS)
+    assert stock.get_json(key) == value  # Zenoh's own default (2 batches) replaced
+    conf_file = tmp_path / "zenoh.json5"
+    conf_file.write_text("{transport: {link: {tx: {queue: {size: {data: 4}}}}}}")
+    own = zenoh.Config.from_file(str(conf_file))
+    apply_defaults(own, BRIDGE_SESSION_DEFAULTS)
+    assert own.get_json(key) == "4"
