@@ -270,7 +270,11 @@ class _Burst:
 
 
 def bench_bridge(
-    *, rate_hz: float = 1000.0, duration_s: float = 2.0, burst: int = 5000, rounds: int = 5,
+    *,
+    rate_hz: float = 1000.0,
+    duration_s: float = 2.0,
+    burst: int = 5000,
+    rounds: int = 5,
     bridge_process: bool = True,
 ) -> dict[str, Any]:
     """Throughput and latency of the bridge against a direct UDP link, on loopback.
@@ -379,8 +383,9 @@ def bench_bridge(
         "burst_rates_json": [round(r) for r in bridged.rates],
         "burst_rates_raw": [round(r) for r in bridged_raw],
         "burst_rates_direct": [round(r) for r in direct.rates],
-        "burst_ratio_per_round": [round(b / d, 3) for b, d in
-                                  zip(bridged.rates, direct.rates, strict=True)],
+        "burst_ratio_per_round": [
+            round(b / d, 3) for b, d in zip(bridged.rates, direct.rates, strict=True)
+        ],
         "cpu_us_per_msg": {
             "bridge": round(bridged.cpu_us_per_msg("bridge"), 2),
             "zenoh_receiver": round(bridged.cpu_us_per_msg("receiver"), 2),
@@ -393,11 +398,11 @@ def bench_bridge(
         "inbound_dropped": bridge_dropped[0] if bridge_dropped else None,
         "direct_latency_p50_ms": round(d50, 4),
         "load_average": os.getloadavg()[0],
-        "setup": "loopback: UDP sender -> " + ("a quadlink bridge process" if bridge_process
-                                               else "a bridge thread") +
-                 " -> Zenoh peer over TCP; each receiver (direct or Zenoh) a process of its own;"
-                 f" throughput: median of {rounds} bursts of {burst} per path, alternated,"
-                 " after a warm-up burst",
+        "setup": "loopback: UDP sender -> "
+        + ("a quadlink bridge process" if bridge_process else "a bridge thread")
+        + " -> Zenoh peer over TCP; each receiver (direct or Zenoh) a process of its own;"
+        f" throughput: median of {rounds} bursts of {burst} per path, alternated,"
+        " after a warm-up burst",
     }
     return {"figures": figures, "notes": notes}
 

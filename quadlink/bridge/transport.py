@@ -15,6 +15,7 @@ the UDP peer list forgets its oldest peer, the publisher cache is capped.
 from __future__ import annotations
 
 import collections
+import os
 import re
 import select
 import socket
@@ -65,6 +66,14 @@ UPLINK_BATCH = 32
 BRIDGE_SESSION_DEFAULTS: tuple[tuple[str, str], ...] = (
     ("transport/link/tx/queue/size/data", "16"),
 )
+#: Added to the nice value of Zenoh's transmit threads (``tx-N``) in the bridge's process.
+#: A put wakes the transmit thread when it is parked; at the same priority as the uplink,
+#: the woken thread preempted it at once, wrote the one or two samples queued so far and
+#: parked again: 0.6 wake-ups (eventfd writes) per message, ~10 us of its CPU and ~5 us
+#: more of the uplink's. Niced by 5 it no longer preempts the uplink on every put and
+#: writes what a read's puts queued: 0.2 wake-ups and ~4 us per message (by 10: 0.02 and
+#: 1 us, but a tenth of a core's share when the machine is busy: latency). Linux only.
+TX_THREAD_NICE = 5
 #: Peers a ``udpin`` link keeps: a whole ``quadlink sitl --count 1000`` fleet.
 MAX_UDP_PEERS = 1024
 
@@ -133,6 +142,31 @@ def apply_defaults(conf: zenoh.Config, defaults: Sequence[tuple[str, str]]) -> N
     for key, value in defaults:
         if conf.get_json(key) == stock.get_json(key):
             conf.insert_json5(key, value)
+
+
+def nice_transmit_threads(done: set[int], increment: int = TX_THREAD_NICE) -> None:
+    """Raise the nice value of this process's Zenoh transmit threads (named ``tx-N``) by
+    ``increment``, once each (``done``: the thread ids already seen). Where /proc or
+    per-thread priorities are missing, nothing happens."""
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except (OSError, ValueError):
+        return
+    for tid in tids:
+        if tid in done:
+            continue
+        try:
+            with open(f"/proc/self/task/{tid}/comm") as f:
+                name = f.read().strip()
+        except OSError:
+            continue  # ended meanwhile
+        if name.startswith("tx-") and name[3:].isdigit():
+            done.add(tid)
+            try:
+                nice = os.getpriority(os.PRIO_PROCESS, tid)
+                os.setpriority(os.PRIO_PROCESS, tid, min(19, nice + increment))
+            except OSError:
+                pass
 
 
 def _one_line(exc: BaseException) -> str:
@@ -511,7 +545,8 @@ class Bridge:
         down.start()
         if on_ready is not None:
             on_ready(self.ready_line())
-        next_check = 0.0
+        next_check = next_nice = 0.0
+        niced: set[int] = set()
         counters, read_many = self.counters, self._link.read_many
         try:
             while not stop.is_set():
@@ -541,6 +576,9 @@ class Bridge:
                         self._declare_alive(sysid)
                 if now >= next_check:
                     next_check = now + 0.1
+                    if now >= next_nice:  # Zenoh starts its transmit thread with a link
+                        next_nice = now + 1.0
+                        nice_transmit_threads(niced)
                     for sysid in self._tracker.expired(now):
                         token = self._tokens.pop(sysid, None)
                         if token is not None:

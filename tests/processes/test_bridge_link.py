@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import socket
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -16,7 +19,7 @@ from quadlink.bridge.transport import (
     UdpLink,
     apply_defaults,
 )
-from quadlink.io.process import free_udp_port
+from quadlink.io.process import die_with_parent, free_udp_port
 from quadlink.links import LinkError, open_connection
 from quadlink.mavlink.dialect import mavlink2
 from quadlink.mavlink.endpoints import parse_endpoint
@@ -87,3 +90,43 @@ def test_bridge_session_defaults_yield_to_what_a_config_file_sets(tmp_path: Path
     own = zenoh.Config.from_file(str(conf_file))
     apply_defaults(own, BRIDGE_SESSION_DEFAULTS)
     assert own.get_json(key) == "4"
+
+
+_NICE_CHILD = """
+import json, os, sys, time, zenoh
+from quadlink.bridge.transport import nice_transmit_threads
+def tx_nices():
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{tid}/comm") as f:
+            if f.read().strip().startswith("tx-"):
+                out[tid] = os.getpriority(os.PRIO_PROCESS, int(tid))
+    return out
+def session(key, value):
+    conf = zenoh.Config()
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5(key, json.dumps([sys.argv[1]]))
+    return zenoh.open(conf)
+a = session("listen/endpoints", None)
+b = session("connect/endpoints", None)
+deadline = time.monotonic() + 10.0
+while not tx_nices() and time.monotonic() < deadline:
+    b.put("t/x", b"1")  # a link and a put: Zenoh runs its transmit thread
+    time.sleep(0.01)
+before = tx_nices()
+done = set()
+nice_transmit_threads(done, 3)
+nice_transmit_threads(done, 3)  # once per thread, however often it is called
+print(json.dumps({"before": before, "after": tx_nices()}))
+"""
+
+
+@pytest.mark.timeout(60)
+def test_zenoh_transmit_threads_are_niced_once_each() -> None:
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    proc = subprocess.run([sys.executable, "-c", _NICE_CHILD, endpoint], capture_output=True,
+                          text=True, timeout=50, preexec_fn=die_with_parent)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-500:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["before"], "no tx- thread: Zenoh named its threads differently"
+    assert got["after"] == {tid: min(19, n + 3) for tid, n in got["before"].items()}
