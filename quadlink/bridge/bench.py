@@ -208,7 +208,11 @@ def _thread_cpu_ns(pid: int) -> dict[str, int]:
     Zenoh's its own (``tx-0``, ``rx-0``, ``net-0``, ...)."""
     out: dict[str, int] = {}
     tick_ns = 1_000_000_000 // os.sysconf("SC_CLK_TCK")
-    for tid in os.listdir(f"/proc/{pid}/task"):
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out  # no /proc (or the process is gone): the CPU figures come out as nan
+    for tid in tids:
         task = f"/proc/{pid}/task/{tid}"
         try:
             with open(f"{task}/comm") as f:
