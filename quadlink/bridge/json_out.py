@@ -80,16 +80,29 @@ def _text(raw: Any, value: Any) -> str:
     raise Unwritable
 
 
+def _inline_int(expr: str) -> str:
+    """``_int(expr)`` written out in the generated function: most fields are integers,
+    and a call per field cost about as much as the formatting (``expr`` evaluated once)."""
+    return f"(_repr(_v) if type(_v := {expr}) is int else _int(_v))"
+
+
+def _inline_float(expr: str) -> str:
+    """``_float(expr)`` written out for the common case, a finite float."""
+    return f"(_frepr(_v) if type(_v := {expr}) is float and _finite(_v) else _float(_v))"
+
+
 def build_writer(cls: type[Any], fields: Sequence[FieldSpec],
                  enum_names: Mapping[str, Mapping[int, str]]) -> Writer:  # fmt: skip
     """The function writing ``JsonMapper.to_json(msg)`` as compact JSON text for
     messages of ``cls`` (``fields`` in ``to_json``'s order)."""
     namespace: dict[str, Any] = {"_int": _int, "_float": _float, "_ints": _ints,
                                  "_floats": _floats, "_text": _text,
-                                 "_esc": encode_basestring_ascii}  # fmt: skip
-    parts = ['\'{"header":{"system_id":\'', "_int(msg.get_srcSystem())",
-             "',\"component_id\":'", "_int(msg.get_srcComponent())",
-             "',\"sequence\":'", "_int(msg.get_seq())",
+                                 "_esc": encode_basestring_ascii,
+                                 "_repr": int.__repr__, "_frepr": float.__repr__,
+                                 "_finite": math.isfinite}  # fmt: skip
+    parts = ['\'{"header":{"system_id":\'', _inline_int("msg.get_srcSystem()"),
+             "',\"component_id\":'", _inline_int("msg.get_srcComponent()"),
+             "',\"sequence\":'", _inline_int("msg.get_seq()"),
              "'},\"message\":{\"type\":'", "_esc(msg.get_type())"]  # fmt: skip
     for i, f in enumerate(fields):
         parts.append(repr("," + json.dumps(f.json_name) + ":"))
@@ -100,7 +113,7 @@ def build_writer(cls: type[Any], fields: Sequence[FieldSpec],
             parts.append(f"_floats({value})" if f.wire_type in ("float", "double")
                          else f"_ints({value})")  # fmt: skip
         elif f.wire_type in ("float", "double"):
-            parts.append(f"_float({value})")
+            parts.append(_inline_float(value))
         elif f.bitmask:
             parts.append(repr('{"bits":') + f" + _int({value}) + '}}'")
         elif f.enum is not None:
@@ -109,7 +122,7 @@ def build_writer(cls: type[Any], fields: Sequence[FieldSpec],
             namespace[f"_names{i}"] = names
             parts.append(f"(_names{i}.get({value}) or _int({value}))")
         else:
-            parts.append(f"_int({value})")
+            parts.append(_inline_int(value))
     parts.append("'}}'")
     source = "def write(msg):\n    return (" + "\n            + ".join(parts) + ")\n"
     exec(compile(source, f"<json_out {cls.__name__}>", "exec"), namespace)  # noqa: S102
