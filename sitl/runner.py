@@ -36,11 +36,12 @@ from quadlink.io.udp import (
     open_endpoint,
     pack_datagrams,
 )
-from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from quadlink.mavlink.codec import CodecCounters, MavlinkCodec, SingleFrameFields, mavlink2
 from quadlink.mavlink.fastpack import Packed
 from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
+from sitl.autopilot.setpoints import ATTITUDE_TARGET_WIRE_ORDER
 from sitl.autopilot.vehicle import Vehicle
 
 #: Longest wall-clock sleep between wake-ups, so incoming commands never wait long for
@@ -190,6 +191,10 @@ class Runner:
         self._wall0 = 0.0
         self._sim0 = 0.0
         self._polling = False
+        self._attitude_values = attitude_target_values(vehicle)
+        """How this runner reads a datagram that is one SET_ATTITUDE_TARGET (a lockstep
+        step's input): straight from the payload's bytes, when the vehicle takes it as
+        values and the dialect's wire order is the one it reads; None: as a message."""
 
     # --- life cycle ---
 
@@ -347,6 +352,17 @@ class Runner:
 
     def _handle_datagram(self, name: str, data: bytes) -> None:
         link = self._by_name[name]
+        if self._attitude_values is not None and self.tlog is None:
+            # A lockstep client's setpoint, one frame a datagram: its values, no object.
+            found = link.codec.decode_values(data, self._attitude_values)
+            if found is not None:
+                self._catch_up()
+                try:
+                    self.vehicle.receive_attitude_target_values(*found, name)
+                except Exception as exc:  # noqa: BLE001 - as for a decoded message
+                    self._handler_failed("SET_ATTITUDE_TARGET", exc)
+                self._answer()
+                return
         messages = link.codec.decode(data)
         if self.signing is not None and link.codec.counters.signature_rejected:
             self.vehicle.note_signing_rejections(
@@ -364,14 +380,29 @@ class Runner:
             try:
                 vehicle.receive(message, name)
             except Exception as exc:  # noqa: BLE001 - one bad message must not stop the vehicle
-                self.handler_errors += 1
-                vehicle.statustext(4, f"error handling {message.get_type()}: {type(exc).__name__}")
+                self._handler_failed(message.get_type(), exc)
             if self.config.lockstep:
-                request = vehicle.take_lockstep_request_s()
-                if request > 0.0:
-                    vehicle.advance_to(vehicle.now_s + request)
+                self._step_as_asked()
         self._apply_signing_change()
         self.flush()
+
+    def _answer(self) -> None:
+        """After the one message of a datagram: its lockstep step, then every reply."""
+        if self.config.lockstep:
+            self._step_as_asked()
+        self._apply_signing_change()
+        self.flush()
+
+    def _step_as_asked(self) -> None:
+        """Lockstep: run the simulated time the message just handled granted."""
+        vehicle = self.vehicle
+        request = vehicle.take_lockstep_request_s()
+        if request > 0.0:
+            vehicle.advance_to(vehicle.now_s + request)
+
+    def _handler_failed(self, kind: str, exc: Exception) -> None:
+        self.handler_errors += 1
+        self.vehicle.statustext(4, f"error handling {kind}: {type(exc).__name__}")
 
     def _tlog_stamp(self) -> float:
         return self.vehicle.config.boot_unix_time_s + self.vehicle.now_s
@@ -481,6 +512,18 @@ class Runner:
             last_sim = vehicle.now_s
             if self.config.duration_s is not None and vehicle.now_s >= self.config.duration_s:
                 break
+
+
+def attitude_target_values(vehicle: Vehicle) -> SingleFrameFields | None:
+    """The decoder of SET_ATTITUDE_TARGET payloads for ``vehicle``, or None when it must
+    be handed the message object (a face handles it, the dialect's fields differ)."""
+    cls = mavlink2.MAVLink_set_attitude_target_message
+    fields = SingleFrameFields(cls)
+    wire = list(zip(cls.ordered_fieldnames, cls.lengths, strict=True))
+    if (not vehicle.takes_attitude_target_values or not fields.enabled
+            or wire != list(ATTITUDE_TARGET_WIRE_ORDER)):  # fmt: skip
+        return None
+    return fields
 
 
 class Servable(Protocol):

@@ -98,6 +98,54 @@ def decode_whole_frames(
     return out
 
 
+class SingleFrameFields:
+    """The payload values of a datagram that is exactly one unsigned MAVLink 2 frame of
+    one message id, in wire order, with no message object: for a receiver whose hot path
+    is one message (a lockstep vehicle's SET_ATTITUDE_TARGET, one per step).
+
+    The checks ``mav.decode`` makes on that frame: marker, length, no incompat flags, the
+    id, the CRC with CRC_EXTRA (pymavlink's C CRC), a payload no longer than the message
+    (a trimmed one zero-filled, as pymavlink does), unpacked with the class's own
+    ``struct.Struct``. ``values`` returns None for anything else (another id, a bad CRC,
+    a signed frame, several frames): the caller then decodes the general way, which
+    finds and counts every error exactly as before.
+    """
+
+    def __init__(self, cls: Any) -> None:
+        self.cls = cls
+        self._unpacker = cls.unpacker
+        self._size = int(cls.unpacker.size)
+        self._crc_extra = bytes((cls.crc_extra,))
+        self._id = (cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)
+        self._crc: Any = getattr(mavlink2, "mcrf4xx", None)
+        self.enabled = self._crc is not None
+        """pymavlink's C CRC is there; without it the general path is as fast."""
+
+    def values(self, datagram: bytes) -> tuple[int, int, tuple[Any, ...]] | None:
+        """(source system, source component, the payload's values in wire order), or None."""
+        n = len(datagram)
+        if (
+            n < _V2_OVERHEAD
+            or datagram[0] != mavlink2.PROTOCOL_MARKER_V2
+            or datagram[1] + _V2_OVERHEAD != n
+            or datagram[2] != 0
+            or (datagram[7], datagram[8], datagram[9]) != self._id
+            or datagram[1] > self._size
+            or not self.enabled
+        ):
+            return None
+        crc_at = n - 2
+        mcrf4xx = self._crc
+        if mcrf4xx(self._crc_extra, mcrf4xx(datagram[1:crc_at])) != (
+            datagram[crc_at] | datagram[crc_at + 1] << 8
+        ):
+            return None
+        payload = datagram[mavlink2.HEADER_LEN_V2 : crc_at]
+        if len(payload) < self._size:
+            payload += bytes(self._size - len(payload))
+        return datagram[5], datagram[6], self._unpacker.unpack(payload)
+
+
 def count_frames(datagram: bytes) -> int:
     """How many MAVLink frames a datagram holds, from their headers' length fields alone
     (no CRC check: for counting a sender's messages, e.g. a benchmark's listener, now that
@@ -224,6 +272,25 @@ class MavlinkCodec:
         mav.seq = (mav.seq + 1) % 256
         self.counters.sent += 1
         return data
+
+    def decode_values(
+        self, datagram: bytes, fields: SingleFrameFields
+    ) -> tuple[int, int, tuple[Any, ...]] | None:
+        """``decode`` for a datagram that is one frame of ``fields``' message: its values
+        (``SingleFrameFields.values``), counted as ``decode`` counts that message; None
+        (nothing counted) when it is not that case or the link signs: then ``decode``."""
+        mav = self._mav
+        if mav.signing.secret_key is not None or mav.callback is not None:
+            return None
+        found = fields.values(datagram)
+        if found is None:
+            return None
+        c = self.counters
+        c.datagrams += 1
+        c.messages += 1
+        mav.total_packets_received += 1
+        mav.total_bytes_received += len(datagram)
+        return found
 
     def decode(self, datagram: bytes) -> list[MavlinkMessage]:
         """The valid messages in one datagram; everything else is counted and dropped."""

@@ -8,6 +8,7 @@ a frame other than LOCAL_NED) as None, so the vehicle counts a bad setpoint and 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from quadlink.frames import euler_ned_to_nwu, quaternion_to_euler
@@ -28,6 +29,16 @@ _IGN_ATTITUDE = 128
 _IGN_POS = 0b111
 _IGN_VEL = 0b111000
 _IGN_YAW = 1024
+#: SET_ATTITUDE_TARGET's payload as ``Vehicle.receive_attitude_target_values`` reads it:
+#: (field, values) in wire order (common.xml's fields sorted by type size, as pymavlink's
+#: ``ordered_fieldnames`` and ``lengths`` give them); a dialect that differs (a new
+#: extension field) keeps the message-object path.
+ATTITUDE_TARGET_WIRE_ORDER = (("time_boot_ms", 1), ("q", 4), ("body_roll_rate", 1),
+                              ("body_pitch_rate", 1), ("body_yaw_rate", 1), ("thrust", 1),
+                              ("target_system", 1), ("target_component", 1),
+                              ("type_mask", 1))  # fmt: skip
+#: thrust_body when the message has none (a dialect without the field, or all zeros).
+_NO_THRUST_BODY = (0.0, 0.0, 0.0)
 
 
 
@@ -54,45 +65,61 @@ class PositionSetpoint:
 
 
 def decode_attitude_target(msg: MavlinkMessage) -> AttitudeSetpoint | None:
-    """SET_ATTITUDE_TARGET -> paper-frame setpoint, honouring type_mask (contract §9.1).
+    """SET_ATTITUDE_TARGET -> paper-frame setpoint (``attitude_target_setpoint``)."""
+    return attitude_target_setpoint(msg.type_mask, msg.q, msg.body_roll_rate,
+                                    msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust,
+                                    getattr(msg, "thrust_body", None))  # fmt: skip
+
+
+def attitude_target_setpoint(
+    type_mask: int, q: Sequence[float], body_roll_rate: float, body_pitch_rate: float,
+    body_yaw_rate: float, thrust: float, thrust_body: Sequence[float] | None,
+) -> AttitudeSetpoint | None:  # fmt: skip
+    """SET_ATTITUDE_TARGET's fields -> paper-frame setpoint, honouring type_mask (contract
+    §9.1); from a message object or straight from a frame's payload (the lockstep path).
 
     q is NED -> FRD; it is not looked at when ATTITUDE_IGNORE is set (MAVSDK then sends
-    zeros). thrust 0..1 (clamped), or -thrust_body[2] with THRUST_BODY_SET. None if
-    malformed: a NaN anywhere used, or a quaternion whose norm is off 1 by more than
-    ``QUATERNION_NORM_TOLERANCE`` (a sender's bug, not rounding: float32 is good to 1e-7).
+    zeros). thrust 0..1 (clamped), or -thrust_body[2] with THRUST_BODY_SET (zeros when the
+    dialect has no thrust_body). None if malformed: a NaN anywhere used, or a quaternion
+    whose norm is off 1 by more than ``QUATERNION_NORM_TOLERANCE`` (a sender's bug, not
+    rounding: float32 is good to 1e-7). Written out field by field: this runs once per
+    lockstep step.
     """
-    mask = msg.type_mask
+    mask = type_mask
     angles = None
     if not mask & _IGN_ATTITUDE:
-        q = [float(v) for v in msg.q]
-        norm = math.sqrt(sum(v * v for v in q))
+        q0, q1, q2, q3 = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+        norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         if not (math.isfinite(norm) and abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE):
             return None
-        w, x, y, z = (v / norm for v in q)
-        angles = euler_ned_to_nwu(*quaternion_to_euler(w, x, y, z))
-    rates: list[float | None] = []
-    for bit, value, sign in ((_IGN_ROLL_RATE, msg.body_roll_rate, 1.0),
-                             (_IGN_PITCH_RATE, msg.body_pitch_rate, -1.0),
-                             (_IGN_YAW_RATE, msg.body_yaw_rate, -1.0)):  # fmt: skip
-        if mask & bit:
-            rates.append(None)
-        elif not math.isfinite(value):
+        angles = euler_ned_to_nwu(*quaternion_to_euler(q0 / norm, q1 / norm, q2 / norm,
+                                                       q3 / norm))  # fmt: skip
+    # FRD body rates -> FLU: roll as is, pitch and yaw negated.
+    roll_rate = pitch_rate = yaw_rate = None
+    if not mask & _IGN_ROLL_RATE:
+        if not math.isfinite(body_roll_rate):
             return None
-        else:
-            rates.append(sign * value)
-    thrust: float | None
+        roll_rate = 1.0 * body_roll_rate
+    if not mask & _IGN_PITCH_RATE:
+        if not math.isfinite(body_pitch_rate):
+            return None
+        pitch_rate = -1.0 * body_pitch_rate
+    if not mask & _IGN_YAW_RATE:
+        if not math.isfinite(body_yaw_rate):
+            return None
+        yaw_rate = -1.0 * body_yaw_rate
+    value: float | None
     if mask & _IGN_THROTTLE:
-        thrust = None
+        value = None
     elif mask & _THRUST_BODY_SET:
-        tb = getattr(msg, "thrust_body", None) or [0.0, 0.0, 0.0]
-        thrust = -float(tb[2])
+        value = -float((thrust_body or _NO_THRUST_BODY)[2])
     else:
-        thrust = float(msg.thrust)
-    if thrust is not None:
-        if not math.isfinite(thrust):
+        value = float(thrust)
+    if value is not None:
+        if not math.isfinite(value):
             return None
-        thrust = max(0.0, min(1.0, thrust))
-    return AttitudeSetpoint(angles, (rates[0], rates[1], rates[2]), thrust)
+        value = max(0.0, min(1.0, value))
+    return AttitudeSetpoint(angles, (roll_rate, pitch_rate, yaw_rate), value)
 
 
 

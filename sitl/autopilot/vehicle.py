@@ -27,8 +27,9 @@ detector's "on the ground" are the plant's (a contact switch, not an estimate).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,7 @@ from sitl.autopilot.services import Services
 from sitl.autopilot.setpoints import (
     AttitudeSetpoint,
     PositionSetpoint,
-    decode_attitude_target,
+    attitude_target_setpoint,
     decode_position_target,
 )  # fmt: skip
 from sitl.autopilot.signing import SigningPolicy
@@ -538,9 +539,38 @@ class Vehicle:
     # --- offboard and sticks ---
 
     def _on_set_attitude_target(self, msg: MavlinkMessage, link: str) -> None:
-        if not self.targets_us(msg.target_system, msg.target_component):
+        self._take_attitude_target(msg.target_system, msg.target_component, msg.type_mask,
+                                   msg.q, msg.body_roll_rate, msg.body_pitch_rate,
+                                   msg.body_yaw_rate, msg.thrust,
+                                   getattr(msg, "thrust_body", None))  # fmt: skip
+
+    @property
+    def takes_attitude_target_values(self) -> bool:
+        """SET_ATTITUDE_TARGET is the core's to handle (no face takes it over), so a runner
+        may hand it in as values (``receive_attitude_target_values``)."""
+        return bool(self._handlers.get("SET_ATTITUDE_TARGET") == self._on_set_attitude_target)
+
+    def receive_attitude_target_values(self, src_system: int, src_component: int,
+                                       wire: tuple[Any, ...], link: str) -> None:  # fmt: skip
+        """``receive`` of a SET_ATTITUDE_TARGET given as its payload's values in wire order
+        (``ATTITUDE_TARGET_WIRE_ORDER``; ``codec.SingleFrameFields``), without a message
+        object: what a lockstep runner does once per step, when
+        ``takes_attitude_target_values``."""
+        if src_system == self.config.system_id and src_component == self.config.component_id:
+            return  # our own messages echoed back (PX4 ignores same SYS/COMP)
+        _, q0, q1, q2, q3, roll_rate, pitch_rate, yaw_rate, thrust, system, component, mask = wire
+        self._take_attitude_target(system, component, mask, (q0, q1, q2, q3), roll_rate,
+                                   pitch_rate, yaw_rate, thrust, None)  # fmt: skip
+
+    def _take_attitude_target(
+        self, target_system: int, target_component: int, type_mask: int, q: Sequence[float],
+        roll_rate: float, pitch_rate: float, yaw_rate: float, thrust: float,
+        thrust_body: Sequence[float] | None,
+    ) -> None:  # fmt: skip
+        if not self.targets_us(target_system, target_component):
             return
-        setpoint = decode_attitude_target(msg)
+        setpoint = attitude_target_setpoint(type_mask, q, roll_rate, pitch_rate, yaw_rate,
+                                            thrust, thrust_body)  # fmt: skip
         if setpoint is None:
             self.counters["bad_setpoint"] += 1
             return
