@@ -33,6 +33,8 @@ from sitl.plant.quadrotor import Quadrotor
 M = mavlink2
 #: Earth field at PX4's default SITL home (Zurich), gauss, NED (WMM, rounded).
 MAG_FIELD_NED_GAUSS = (0.21, 0.01, 0.43)
+_MAG_FIELD_NWU_GAUSS = (MAG_FIELD_NED_GAUSS[0], -MAG_FIELD_NED_GAUSS[1],
+                        -MAG_FIELD_NED_GAUSS[2])  # fmt: skip
 
 # SYS_STATUS sensor bits this vehicle has (contract §2.3: present = enabled = healthy).
 _SENSORS = (
@@ -294,24 +296,24 @@ class TelemetryBuilder:
         return (self.time_boot_ms, s[PHI], -s[THETA], wrap_angle(-s[PSI]), s[P], -s[Q], -s[R])
 
     def _attitude_quaternion(self) -> tuple[Any, ...]:
-        roll, pitch, yaw = self.attitude_ned()
-        p, q, r = self.body_rates_frd()
-        w, x, y, z = euler_to_quaternion(roll, pitch, yaw)
-        return self.time_boot_ms, w, x, y, z, p, q, r, _ZERO_QUATERNION
+        s = self.v.estimate.tolist()  # ``attitude_ned`` and ``body_rates_frd``, read once
+        w, x, y, z = euler_to_quaternion(s[PHI], -s[THETA], wrap_angle(-s[PSI]))
+        return self.time_boot_ms, w, x, y, z, s[P], -s[Q], -s[R], _ZERO_QUATERNION
 
     def _local_position_ned(self) -> tuple[Any, ...]:
         s = self.v.estimate.tolist()
         return (self.time_boot_ms, s[X], -s[Y], -s[Z], s[VX], -s[VY], -s[VZ])
 
     def _global_position_int(self) -> tuple[Any, ...]:
-        n, e, d = self.position_ned()
-        vn, ve, vd = self.velocity_ned()
+        v = self.v
+        s = v.estimate.tolist()  # ``position_ned``, ``velocity_ned``, ``attitude_ned``, once
+        n, e, d = s[X], -s[Y], -s[Z]
         lat, lon = self._latlon_e7(n, e)
-        alt_mm = int(round((self.v.config.home_alt_m - d) * 1000))
-        rel_mm = int(round((self.v.home_ned_m[2] - d) * 1000))
-        hdg = int(round(math.degrees(self.attitude_ned()[2]) * 100)) % 36000
-        return (self.time_boot_ms, lat, lon, alt_mm, rel_mm, _i16(vn * 100), _i16(ve * 100),
-                _i16(vd * 100), hdg)  # fmt: skip
+        alt_mm = int(round((v.config.home_alt_m - d) * 1000))
+        rel_mm = int(round((v.home_ned_m[2] - d) * 1000))
+        hdg = int(round(math.degrees(wrap_angle(-s[PSI])) * 100)) % 36000
+        return (self.time_boot_ms, lat, lon, alt_mm, rel_mm, _i16(s[VX] * 100),
+                _i16(-s[VY] * 100), _i16(-s[VZ] * 100), hdg)  # fmt: skip
 
     def _gps_raw_int(self) -> tuple[Any, ...]:
         n, e, d = self.position_ned()
@@ -335,16 +337,15 @@ class TelemetryBuilder:
 
     def _highres_imu(self) -> tuple[Any, ...]:
         """Specific force and rates in body FRD (≈ [0, 0, -g] at rest), field, baro."""
-        s = self.v.estimate
+        s = self.v.estimate.tolist()
         g = self.v.config.quad.gravity_m_s2
         ax, ay, az = self.v.accel_nwu_m_s2
         f_world = (ax, ay, az + g)  # NWU: specific force = a - g_vec, g_vec = (0, 0, -g)
-        phi, theta, psi = float(s[PHI]), float(s[THETA]), float(s[PSI])
-        fb = _world_to_body(f_world, phi, theta, psi)  # FLU
-        mag_nwu = (MAG_FIELD_NED_GAUSS[0], -MAG_FIELD_NED_GAUSS[1], -MAG_FIELD_NED_GAUSS[2])
-        mb = _world_to_body(mag_nwu, phi, theta, psi)
+        rotation = _world_to_body_rotation(s[PHI], s[THETA], s[PSI])
+        fb = _rotate(rotation, f_world)  # FLU
+        mb = _rotate(rotation, _MAG_FIELD_NWU_GAUSS)
         p, q, r = self._gyro_frd()
-        alt = self.v.config.home_alt_m + float(s[Z])
+        alt = self.v.config.home_alt_m + s[Z]
         pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
         return (self.time_usec, fb[0], -fb[1], -fb[2], p, q, r, mb[0], -mb[1], -mb[2],
                 pressure_hpa, 0.0, alt, 20.0, 0b1101111111111, 0)  # fmt: skip
@@ -368,7 +369,8 @@ class TelemetryBuilder:
         if not self.v.armed:
             return [900] * 4
         return [
-            int(1000 + 1000 * min(1.0, abs(w) / w_max)) for w in self.v.plant.rotor_speeds_rad_s
+            int(1000 + 1000 * min(1.0, abs(w) / w_max))
+            for w in self.v.plant.rotor_speeds_rad_s.tolist()
         ]
 
     def _servo_output_raw(self) -> tuple[Any, ...]:
@@ -376,16 +378,14 @@ class TelemetryBuilder:
 
     def _actuator_output_status(self) -> tuple[Any, ...]:
         """Rotor speeds in rad/s (not normalised): the plant's real input."""
-        speeds = [float(w) for w in self.v.plant.rotor_speeds_rad_s] + [0.0] * 28
+        speeds = self.v.plant.rotor_speeds_rad_s.tolist() + [0.0] * 28
         return self.time_usec, 0b1111, speeds
 
     def _attitude_target(self) -> tuple[Any, ...]:
-        ref = self.v.autopilot.reference
-        roll, pitch, yaw = float(ref[PHI]), float(-ref[THETA]), wrap_angle(float(-ref[PSI]))
-        q = list(euler_to_quaternion(roll, pitch, yaw))
+        ref = self.v.autopilot.reference.tolist()
+        q = list(euler_to_quaternion(ref[PHI], -ref[THETA], wrap_angle(-ref[PSI])))
         thrust = self._thrust_fraction()
-        rates = (float(ref[P]), float(-ref[Q]), float(-ref[R]))
-        return (self.time_boot_ms, 0, q, *rates, thrust)
+        return (self.time_boot_ms, 0, q, ref[P], -ref[Q], -ref[R], thrust)
 
     def _sliding_variable(self) -> tuple[Any, ...]:
         """The next of the four sliding variables sigma = c e + e' (eq. 3.6, 3.9, 3.12,
@@ -396,12 +396,12 @@ class TelemetryBuilder:
         return self.time_boot_ms, SLIDING_VARIABLE_NAMES[channel], sigma
 
     def _vfr_hud(self) -> tuple[Any, ...]:
-        vn, ve, vd = self.velocity_ned()
-        speed = math.hypot(vn, ve)
-        heading = int(round(math.degrees(self.attitude_ned()[2]))) % 360
+        s = self.v.estimate.tolist()  # ``velocity_ned``, ``attitude_ned``, ``position_ned``
+        speed = math.hypot(s[VX], -s[VY])
+        heading = int(round(math.degrees(wrap_angle(-s[PSI])))) % 360
         throttle = int(round(100 * self._thrust_fraction()))
-        alt = self.v.config.home_alt_m - self.position_ned()[2]
-        return speed, speed, heading, throttle, alt, -vd
+        alt = self.v.config.home_alt_m + s[Z]  # minus NED down
+        return speed, speed, heading, throttle, alt, s[VZ]  # climb: minus NED vd
 
     def _system_time(self) -> tuple[Any, ...]:
         unix_us = int((self.v.config.boot_unix_time_s + self.v.now_s) * 1e6)
@@ -429,16 +429,23 @@ def _i16(value: float) -> int:
     return max(-32768, min(32767, int(round(value))))
 
 
-def _world_to_body(
-    v: tuple[float, float, float], phi: float, theta: float, psi: float
-) -> tuple[float, float, float]:
-    """R^T v for the paper's R = Rz(psi) Ry(theta) Rx(phi) (NWU world -> FLU body)."""
+_Rotation = tuple[float, float, float, float, float, float, float, float, float]
+
+
+def _world_to_body_rotation(phi: float, theta: float, psi: float) -> _Rotation:
+    """R^T for the paper's R = Rz(psi) Ry(theta) Rx(phi) (NWU world -> FLU body), row by
+    row (the rows of R^T are the columns of R): once for both vectors a message turns."""
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
+    return (cp * ct, sp * ct, st,
+            cp * st * sf - sp * cf, sp * st * sf + cp * cf, ct * sf,
+            cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf)  # fmt: skip
+
+
+def _rotate(r: _Rotation, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """R^T v (``_world_to_body_rotation``)."""
     x, y, z = v
-    # rows of R^T are the columns of R
-    bx = cp * ct * x + sp * ct * y - st * z
-    by = (cp * st * sf - sp * cf) * x + (sp * st * sf + cp * cf) * y + ct * sf * z
-    bz = (cp * st * cf + sp * sf) * x + (sp * st * cf - cp * sf) * y + ct * cf * z
-    return bx, by, bz
+    return (r[0] * x + r[1] * y - r[2] * z,
+            r[3] * x + r[4] * y + r[5] * z,
+            r[6] * x + r[7] * y + r[8] * z)  # fmt: skip
