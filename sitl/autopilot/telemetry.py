@@ -9,6 +9,7 @@ step size divides, and a late caller gets one message, not a burst.
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -106,6 +107,9 @@ class StreamScheduler:
         """The physics rate: no stream can be faster than one message per step."""
         self._defaults = {m: r for m, r in defaults_hz.items() if m in self.streamable}
         self._streams: dict[int, _Stream] = {}
+        self._queue: list[tuple[float, int]] = []
+        """(next_due_s, msg_id) of every enabled stream, a heap: ``due`` looks at the
+        streams due, not at all of them."""
         self._started = False
         # Sorted: at equal deadlines HEARTBEAT (id 0) goes first, as a client expects.
         for msg_id in sorted(self.streamable):
@@ -115,7 +119,11 @@ class StreamScheduler:
         self._earliest = self._compute_earliest()
 
     def _compute_earliest(self) -> float:
-        return min((s.next_due_s for s in self._streams.values()), default=math.inf)
+        """The next deadline, after a rate change: the heap made afresh."""
+        self._queue = [(s.next_due_s, msg_id) for msg_id, s in self._streams.items()
+                       if s.next_due_s < math.inf]  # fmt: skip
+        heapq.heapify(self._queue)
+        return self._queue[0][0] if self._queue else math.inf
 
     @property
     def next_due_s(self) -> float:
@@ -174,18 +182,20 @@ class StreamScheduler:
         limit = now_s + DUE_TOLERANCE_S
         if limit < self._earliest:
             return []
+        queue = self._queue
         out: list[int] = []
-        earliest = math.inf  # the next deadline, found in the same pass
-        for msg_id, stream in self._streams.items():
+        while queue and queue[0][0] <= limit:
+            out.append(heapq.heappop(queue)[1])
+        streams = self._streams
+        for msg_id in out:
+            stream = streams[msg_id]
+            stream.next_due_s += stream.interval_s
             if stream.next_due_s <= limit:
-                out.append(msg_id)
-                stream.next_due_s += stream.interval_s
-                if stream.next_due_s <= limit:
-                    # Fell behind by more than an interval (a stalled caller): skip ahead.
-                    stream.next_due_s = now_s + stream.interval_s
-            if stream.next_due_s < earliest:
-                earliest = stream.next_due_s
-        self._earliest = earliest
+                # Fell behind by more than an interval (a stalled caller): skip ahead.
+                stream.next_due_s = now_s + stream.interval_s
+            heapq.heappush(queue, (stream.next_due_s, msg_id))
+        out.sort()
+        self._earliest = queue[0][0] if queue else math.inf
         return out
 
 
