@@ -417,7 +417,7 @@ class Runner:
         pending = self._pending
         if not outgoing and not self._held_count:
             return
-        if not self._held_count:
+        if hold and not self._held_count:  # only a holding flush reads it
             self._held_since = self._clock()
         links, by_name, tlog = self.links, self._by_name, self.tlog
         # Who listens, once per flush: a link nobody listens on frames nothing (no
@@ -431,12 +431,12 @@ class Runner:
         recorded = framed = False
         for message, target in outgoing:
             if target is None:
-                targets = listening
+                targets: Sequence[Link] = listening
             else:
                 link = by_name.get(target)
                 if link is None or link not in listening:
                     continue
-                targets = [link]
+                targets = (link,)
             if message is not last_message:
                 last_message, recorded, framed = message, tlog is None, False
             for link in targets:
@@ -466,8 +466,12 @@ class Runner:
             elif len(frames) == 1:
                 link.transmit(frames[0])
             else:
-                for datagram in pack_datagrams(frames, pack):
-                    link.transmit(datagram)
+                joined = b"".join(frames)  # a lockstep step's telemetry: one datagram
+                if len(joined) <= pack:
+                    link.transmit(joined)
+                else:
+                    for datagram in pack_datagrams(frames, pack):
+                        link.transmit(datagram)
             frames.clear()
 
     async def run(self) -> None:

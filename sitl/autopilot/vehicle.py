@@ -216,12 +216,14 @@ class Vehicle:
     def advance_to(self, t_s: float) -> None:
         """Run physics steps until simulated time reaches ``t_s`` (never backwards)."""
         # Half a step of slack: float time must not skip or repeat a step.
-        while self.now_s + 0.5 * self.dt_s <= t_s:
+        half = 0.5 * self.dt_s
+        while self.now_s + half <= t_s:
             n = self._quiet_steps(t_s)
             if n <= 1:
                 self.step()
             elif self.armed and self.mode is modes.OFFBOARD:
-                self._offboard_in_the_air(n)
+                # ``_offboard_in_the_air``, inlined: a lockstep step's usual path
+                self._finish_steps(*self.navigator.offboard_steps(n))
             elif self.armed:
                 self._hold_in_the_air(n)
             else:
@@ -314,7 +316,8 @@ class Vehicle:
         1 everywhere else."""
         plant = self.plant
         world_on = not self.world.calm
-        if self.armed and self.mode is modes.OFFBOARD:
+        offboard = self.armed and self.mode is modes.OFFBOARD
+        if offboard:
             if (world_on or self.held or self.landed or plant.on_ground
                     or self.navigator.offboard_angles() is None):  # fmt: skip
                 return 1
@@ -329,7 +332,10 @@ class Vehicle:
                 return 1  # the land detector changes its mind this step
         dt = self.dt_s
         count = self.step_count
-        earliest = min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
+        earliest = self.streams.next_due_s
+        delay = self._telemetry_delay
+        if delay.active:
+            earliest = min(earliest, delay.next_due_s)
         earliest -= DUE_TOLERANCE_S
         # The first n >= 1 where the step would pass a deadline or ``t_s``: guessed by
         # division, then settled on the very comparisons a step-by-step count makes
@@ -342,7 +348,7 @@ class Vehicle:
             n -= 1
         while (count + n) * dt < earliest and (count + n) * dt + half <= t_s:
             n += 1
-        if self.armed and self.mode is modes.OFFBOARD and n > 1:
+        if offboard and n > 1:
             # The timers must have nothing to do before the last step: the GCS and
             # offboard-loss deadlines stay beyond it (time only brings them closer).
             end = (count + n) * dt
