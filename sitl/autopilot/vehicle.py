@@ -219,11 +219,12 @@ class Vehicle:
         half = 0.5 * self.dt_s
         while self.now_s + half <= t_s:
             n = self._quiet_steps(t_s)
-            if n <= 1:
-                self.step()
-            elif self.armed and self.mode is modes.OFFBOARD:
-                # ``_offboard_in_the_air``, inlined: a lockstep step's usual path
+            if n >= 1 and self.armed and self.mode is modes.OFFBOARD:
+                # ``_offboard_in_the_air``, inlined: a lockstep step's usual path (one
+                # fused step too: the same bits as ``step()``, for less Python)
                 self._finish_steps(*self.navigator.offboard_steps(n))
+            elif n <= 1:
+                self.step()
             elif self.armed:
                 self._hold_in_the_air(n)
             else:
@@ -313,14 +314,14 @@ class Vehicle:
         timers have nothing to do until the ground contact changes (the kernels stop
         there); only the last step can emit telemetry (streamed or delayed). In a world
         that is not calm, Hold fuses the world too; disarmed there is no fused path.
-        1 everywhere else."""
+        1 everywhere else, 0 in OFFBOARD (there 1 is one fused step)."""
         plant = self.plant
         world_on = not self.world.calm
         offboard = self.armed and self.mode is modes.OFFBOARD
         if offboard:
             if (world_on or self.held or self.landed or plant.on_ground
                     or self.navigator.offboard_angles() is None):  # fmt: skip
-                return 1
+                return 0
         elif self.armed:
             if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
                 return 1
