@@ -298,12 +298,14 @@ class LinkStreams:
             return out1
         found: list[tuple[str | None, list[int]]] = []
         earliest = math.inf
+        limit = now_s + DUE_TOLERANCE_S
         for name, schedule in links.items():
-            ids = schedule.due(now_s)
-            if ids:
-                found.append((name, ids))
-            if schedule.next_due_s < earliest:
-                earliest = schedule.next_due_s
+            if limit >= schedule._earliest:  # ``due`` would say [] otherwise
+                ids = schedule.due(now_s)
+                if ids:
+                    found.append((name, ids))
+            if schedule._earliest < earliest:
+                earliest = schedule._earliest
         self._earliest = earliest
         if len(found) == 1:  # the usual case: one link's streams are due
             name, ids = found[0]
