@@ -185,6 +185,11 @@ class Runner:
             self._set_signing(config.signing_key, 0)
         self._pending: dict[Link, list[bytes]] = {link: [] for link in self.links}
         """Each link's encoded frames not sent yet (``flush(hold=True)``), in order."""
+        self._send_order: dict[Link | None, tuple[Link, ...]] = {
+            first: (first, *(link for link in self.links if link is not first))
+            for first in self.links}  # fmt: skip
+        """The order ``flush(first=...)`` sends the links' datagrams in."""
+        self._send_order[None] = tuple(self.links)
         self._held_count = 0
         self._held_since = 0.0
         self._stop = asyncio.Event()
@@ -361,7 +366,7 @@ class Runner:
                     self.vehicle.receive_attitude_target_values(*found, name)
                 except Exception as exc:  # noqa: BLE001 - as for a decoded message
                     self._handler_failed("SET_ATTITUDE_TARGET", exc)
-                self._answer()
+                self._answer(link)
                 return
         messages = link.codec.decode(data)
         if self.signing is not None and link.codec.counters.signature_rejected:
@@ -384,14 +389,15 @@ class Runner:
             if self.config.lockstep:
                 self._step_as_asked()
         self._apply_signing_change()
-        self.flush()
+        self.flush(first=link)
 
-    def _answer(self) -> None:
-        """After the one message of a datagram: its lockstep step, then every reply."""
+    def _answer(self, link: Link) -> None:
+        """After the one message of a datagram: its lockstep step, then every reply (the
+        asking link's first)."""
         if self.config.lockstep:
             self._step_as_asked()
         self._apply_signing_change()
-        self.flush()
+        self.flush(first=link)
 
     def _step_as_asked(self) -> None:
         """Lockstep: run the simulated time the message just handled granted."""
@@ -407,12 +413,14 @@ class Runner:
     def _tlog_stamp(self) -> float:
         return self.vehicle.config.boot_unix_time_s + self.vehicle.now_s
 
-    def flush(self, hold: bool = False) -> None:
+    def flush(self, hold: bool = False, first: Link | None = None) -> None:
         """Send everything the vehicle has queued: all frames are encoded first, then sent
         back to back, each link's packed into as few datagrams as ``pack_bytes`` allows
         (in order; a frame is never split), so a lockstep client finds a step's telemetry
         in one datagram and wakes once per step. ``hold`` (packing only): keep them until
-        a link has ``HOLD_DATAGRAMS`` full datagrams' worth or ``HOLD_WALL_S`` passed."""
+        a link has ``HOLD_DATAGRAMS`` full datagrams' worth or ``HOLD_WALL_S`` passed.
+        ``first``: the link whose datagram answers the one just handled goes out before
+        the others' (a lockstep client waits for it; a GCS link's send is ~10 µs here)."""
         outgoing = self.vehicle.drain()
         pending = self._pending
         if not outgoing and not self._held_count:
@@ -457,7 +465,8 @@ class Runner:
                 and self._clock() - self._held_since < HOLD_WALL_S):  # fmt: skip
             return
         self._held_count = 0
-        for link, frames in pending.items():
+        for link in self._send_order[first]:
+            frames = pending[link]
             if not frames:
                 continue
             if pack <= 0:
