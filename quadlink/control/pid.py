@@ -268,7 +268,7 @@ def new_pid_state() -> np.ndarray:
     return np.zeros(PID_STATE_SIZE, dtype=np.float64)
 
 
-@inline_kernel
+@kernel
 def _lowpass_alpha(cutoff_hz: float, dt_s: float) -> float:
     """Weight of the new sample in PX4's first-order low-pass (AlphaFilter:
     alpha = dt / (dt + 1 / (2 pi f_c))); 1 = off."""
@@ -277,12 +277,12 @@ def _lowpass_alpha(cutoff_hz: float, dt_s: float) -> float:
     return dt_s / (dt_s + 1.0 / (2.0 * math.pi * cutoff_hz))
 
 
-@inline_kernel
+@kernel
 def _clamp(value: float, low: float, high: float) -> float:
     return min(max(value, low), high)
 
 
-@inline_kernel
+@kernel
 def _qmul(
     aw: float, ax: float, ay: float, az: float, bw: float, bx: float, by: float, bz: float
 ) -> tuple[float, float, float, float]:
@@ -295,13 +295,13 @@ def _qmul(
     )
 
 
-@inline_kernel
+@kernel
 def _dcm_z(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """Third column of the rotation matrix of q (matrix::Quaternion::dcm_z)."""
     return 2.0 * (w * y + x * z), 2.0 * (y * z - w * x), w * w - x * x - y * y + z * z
 
 
-@inline_kernel
+@kernel
 def _quat_between(
     sx: float, sy: float, sz: float, dx: float, dy: float, dz: float
 ) -> tuple[float, float, float, float]:
@@ -323,7 +323,7 @@ def _quat_between(
     return w / n, cx / n, cy / n, cz / n
 
 
-@inline_kernel
+@kernel
 def _canonical(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
     """q or -q, whichever has w >= 0 (the same rotation, the short way)."""
     if w < 0.0:
@@ -331,7 +331,7 @@ def _canonical(w: float, x: float, y: float, z: float) -> tuple[float, float, fl
     return w, x, y, z
 
 
-@inline_kernel
+@kernel
 def attitude_rate_setpoint(
     phi: float, theta: float, psi: float, phi_sp: float, theta_sp: float, psi_sp: float,
     yaw_rate_sp: float, gains: np.ndarray,
@@ -373,7 +373,7 @@ def attitude_rate_setpoint(
     )
 
 
-@inline_kernel
+@kernel
 def z_chain(
     z_m: float, vz_m_s: float, z_sp_m: float, vz_ff_m_s: float, cos_tilt_sp: float,
     hover_norm: float, pid_state: np.ndarray, gains: np.ndarray, dt_s: float,
@@ -415,7 +415,7 @@ def z_chain(
     return _clamp(thrust, gains[G_THR_MIN], gains[G_THR_MAX])
 
 
-@inline_kernel
+@kernel
 def _rate_axis(
     axis: int, rate_sp: float, rate: float, pid_state: np.ndarray, gains: np.ndarray,
     int_limit: float, dt_s: float, first: bool,

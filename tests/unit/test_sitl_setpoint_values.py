@@ -46,11 +46,12 @@ def _setpoints() -> list[Any]:
            CLS(12, 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5),
            CLS(13, 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, math.nan),
            CLS(14, 1, 1, 0, [0.7, 0.1, -0.1, 0.7], 0.3, math.inf, -0.2, 0.6)]  # fmt: skip
-    for i in range(40):
+    for _ in range(40):
         q = [rng.uniform(-1, 1) for _ in range(4)]
+        rates = [rng.uniform(-3, 3) for _ in range(3)]
         out.append(CLS(rng.randrange(2**32), rng.randrange(3), rng.randrange(3),
-                       rng.choice([0, 7, 64, 128, 135, 32 | 7]), q,
-                       *(rng.uniform(-3, 3) for _ in range(3)), rng.uniform(-0.5, 1.5)))  # fmt: skip
+                       rng.choice([0, 7, 64, 128, 135, 32 | 7]), q, *rates,
+                       rng.uniform(-0.5, 1.5)))  # fmt: skip
     return out
 
 
