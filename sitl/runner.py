@@ -36,11 +36,12 @@ from quadlink.io.udp import (
     open_endpoint,
     pack_datagrams,
 )
-from quadlink.mavlink.codec import CodecCounters, MavlinkCodec
+from quadlink.mavlink.codec import CodecCounters, MavlinkCodec, SingleFrameFields, mavlink2
 from quadlink.mavlink.fastpack import Packed
 from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey, SigningSession
 from quadlink.mavlink.tlog import TlogWriter
+from sitl.autopilot.setpoints import ATTITUDE_TARGET_WIRE_ORDER
 from sitl.autopilot.vehicle import Vehicle
 
 #: Longest wall-clock sleep between wake-ups, so incoming commands never wait long for
@@ -184,12 +185,21 @@ class Runner:
             self._set_signing(config.signing_key, 0)
         self._pending: dict[Link, list[bytes]] = {link: [] for link in self.links}
         """Each link's encoded frames not sent yet (``flush(hold=True)``), in order."""
+        self._send_order: dict[Link | None, tuple[Link, ...]] = {
+            first: (first, *(link for link in self.links if link is not first))
+            for first in self.links}  # fmt: skip
+        """The order ``flush(first=...)`` sends the links' datagrams in."""
+        self._send_order[None] = tuple(self.links)
         self._held_count = 0
         self._held_since = 0.0
         self._stop = asyncio.Event()
         self._wall0 = 0.0
         self._sim0 = 0.0
         self._polling = False
+        self._attitude_values = attitude_target_values(vehicle)
+        """How this runner reads a datagram that is one SET_ATTITUDE_TARGET (a lockstep
+        step's input): straight from the payload's bytes, when the vehicle takes it as
+        values and the dialect's wire order is the one it reads; None: as a message."""
 
     # --- life cycle ---
 
@@ -347,6 +357,17 @@ class Runner:
 
     def _handle_datagram(self, name: str, data: bytes) -> None:
         link = self._by_name[name]
+        if self._attitude_values is not None and self.tlog is None:
+            # A lockstep client's setpoint, one frame a datagram: its values, no object.
+            found = link.codec.decode_values(data, self._attitude_values)
+            if found is not None:
+                self._catch_up()
+                try:
+                    self.vehicle.receive_attitude_target_values(*found, name)
+                except Exception as exc:  # noqa: BLE001 - as for a decoded message
+                    self._handler_failed("SET_ATTITUDE_TARGET", exc)
+                self._answer(link)
+                return
         messages = link.codec.decode(data)
         if self.signing is not None and link.codec.counters.signature_rejected:
             self.vehicle.note_signing_rejections(
@@ -364,29 +385,47 @@ class Runner:
             try:
                 vehicle.receive(message, name)
             except Exception as exc:  # noqa: BLE001 - one bad message must not stop the vehicle
-                self.handler_errors += 1
-                vehicle.statustext(4, f"error handling {message.get_type()}: {type(exc).__name__}")
+                self._handler_failed(message.get_type(), exc)
             if self.config.lockstep:
-                request = vehicle.take_lockstep_request_s()
-                if request > 0.0:
-                    vehicle.advance_to(vehicle.now_s + request)
+                self._step_as_asked()
         self._apply_signing_change()
-        self.flush()
+        self.flush(first=link)
+
+    def _answer(self, link: Link) -> None:
+        """After the one message of a datagram: its lockstep step, then every reply (the
+        asking link's first)."""
+        if self.config.lockstep:
+            self._step_as_asked()
+        self._apply_signing_change()
+        self.flush(first=link)
+
+    def _step_as_asked(self) -> None:
+        """Lockstep: run the simulated time the message just handled granted."""
+        vehicle = self.vehicle
+        request = vehicle.take_lockstep_request_s()
+        if request > 0.0:
+            vehicle.advance_to(vehicle.now_s + request)
+
+    def _handler_failed(self, kind: str, exc: Exception) -> None:
+        self.handler_errors += 1
+        self.vehicle.statustext(4, f"error handling {kind}: {type(exc).__name__}")
 
     def _tlog_stamp(self) -> float:
         return self.vehicle.config.boot_unix_time_s + self.vehicle.now_s
 
-    def flush(self, hold: bool = False) -> None:
+    def flush(self, hold: bool = False, first: Link | None = None) -> None:
         """Send everything the vehicle has queued: all frames are encoded first, then sent
         back to back, each link's packed into as few datagrams as ``pack_bytes`` allows
         (in order; a frame is never split), so a lockstep client finds a step's telemetry
         in one datagram and wakes once per step. ``hold`` (packing only): keep them until
-        a link has ``HOLD_DATAGRAMS`` full datagrams' worth or ``HOLD_WALL_S`` passed."""
+        a link has ``HOLD_DATAGRAMS`` full datagrams' worth or ``HOLD_WALL_S`` passed.
+        ``first``: the link whose datagram answers the one just handled goes out before
+        the others' (a lockstep client waits for it; a GCS link's send is ~10 µs here)."""
         outgoing = self.vehicle.drain()
         pending = self._pending
         if not outgoing and not self._held_count:
             return
-        if not self._held_count:
+        if hold and not self._held_count:  # only a holding flush reads it
             self._held_since = self._clock()
         links, by_name, tlog = self.links, self._by_name, self.tlog
         # Who listens, once per flush: a link nobody listens on frames nothing (no
@@ -400,12 +439,12 @@ class Runner:
         recorded = framed = False
         for message, target in outgoing:
             if target is None:
-                targets = listening
+                targets: Sequence[Link] = listening
             else:
                 link = by_name.get(target)
                 if link is None or link not in listening:
                     continue
-                targets = [link]
+                targets = (link,)
             if message is not last_message:
                 last_message, recorded, framed = message, tlog is None, False
             for link in targets:
@@ -426,7 +465,8 @@ class Runner:
                 and self._clock() - self._held_since < HOLD_WALL_S):  # fmt: skip
             return
         self._held_count = 0
-        for link, frames in pending.items():
+        for link in self._send_order[first]:
+            frames = pending[link]
             if not frames:
                 continue
             if pack <= 0:
@@ -435,8 +475,12 @@ class Runner:
             elif len(frames) == 1:
                 link.transmit(frames[0])
             else:
-                for datagram in pack_datagrams(frames, pack):
-                    link.transmit(datagram)
+                joined = b"".join(frames)  # a lockstep step's telemetry: one datagram
+                if len(joined) <= pack:
+                    link.transmit(joined)
+                else:
+                    for datagram in pack_datagrams(frames, pack):
+                        link.transmit(datagram)
             frames.clear()
 
     async def run(self) -> None:
@@ -481,6 +525,18 @@ class Runner:
             last_sim = vehicle.now_s
             if self.config.duration_s is not None and vehicle.now_s >= self.config.duration_s:
                 break
+
+
+def attitude_target_values(vehicle: Vehicle) -> SingleFrameFields | None:
+    """The decoder of SET_ATTITUDE_TARGET payloads for ``vehicle``, or None when it must
+    be handed the message object (a face handles it, the dialect's fields differ)."""
+    cls = mavlink2.MAVLink_set_attitude_target_message
+    fields = SingleFrameFields(cls)
+    wire = list(zip(cls.ordered_fieldnames, cls.lengths, strict=True))
+    if (not vehicle.takes_attitude_target_values or not fields.enabled
+            or wire != list(ATTITUDE_TARGET_WIRE_ORDER)):  # fmt: skip
+        return None
+    return fields
 
 
 class Servable(Protocol):

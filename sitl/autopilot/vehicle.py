@@ -27,8 +27,9 @@ detector's "on the ground" are the plant's (a contact switch, not an estimate).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,7 @@ from sitl.autopilot.services import Services
 from sitl.autopilot.setpoints import (
     AttitudeSetpoint,
     PositionSetpoint,
-    decode_attitude_target,
+    attitude_target_setpoint,
     decode_position_target,
 )  # fmt: skip
 from sitl.autopilot.signing import SigningPolicy
@@ -215,12 +216,15 @@ class Vehicle:
     def advance_to(self, t_s: float) -> None:
         """Run physics steps until simulated time reaches ``t_s`` (never backwards)."""
         # Half a step of slack: float time must not skip or repeat a step.
-        while self.now_s + 0.5 * self.dt_s <= t_s:
+        half = 0.5 * self.dt_s
+        while self.now_s + half <= t_s:
             n = self._quiet_steps(t_s)
-            if n <= 1:
+            if n >= 1 and self.armed and self.mode is modes.OFFBOARD:
+                # ``_offboard_in_the_air``, inlined: a lockstep step's usual path (one
+                # fused step too: the same bits as ``step()``, for less Python)
+                self._finish_steps(*self.navigator.offboard_steps(n))
+            elif n <= 1:
                 self.step()
-            elif self.armed and self.mode is modes.OFFBOARD:
-                self._offboard_in_the_air(n)
             elif self.armed:
                 self._hold_in_the_air(n)
             else:
@@ -310,13 +314,14 @@ class Vehicle:
         timers have nothing to do until the ground contact changes (the kernels stop
         there); only the last step can emit telemetry (streamed or delayed). In a world
         that is not calm, Hold fuses the world too; disarmed there is no fused path.
-        1 everywhere else."""
+        1 everywhere else, 0 in OFFBOARD (there 1 is one fused step)."""
         plant = self.plant
         world_on = not self.world.calm
-        if self.armed and self.mode is modes.OFFBOARD:
+        offboard = self.armed and self.mode is modes.OFFBOARD
+        if offboard:
             if (world_on or self.held or self.landed or plant.on_ground
                     or self.navigator.offboard_angles() is None):  # fmt: skip
-                return 1
+                return 0
         elif self.armed:
             if self.mode is not modes.AUTO_LOITER or self.landed or plant.on_ground:
                 return 1
@@ -328,7 +333,10 @@ class Vehicle:
                 return 1  # the land detector changes its mind this step
         dt = self.dt_s
         count = self.step_count
-        earliest = min(self.streams.next_due_s, self._telemetry_delay.next_due_s)
+        earliest = self.streams.next_due_s
+        delay = self._telemetry_delay
+        if delay.active:
+            earliest = min(earliest, delay.next_due_s)
         earliest -= DUE_TOLERANCE_S
         # The first n >= 1 where the step would pass a deadline or ``t_s``: guessed by
         # division, then settled on the very comparisons a step-by-step count makes
@@ -341,7 +349,7 @@ class Vehicle:
             n -= 1
         while (count + n) * dt < earliest and (count + n) * dt + half <= t_s:
             n += 1
-        if self.armed and self.mode is modes.OFFBOARD and n > 1:
+        if offboard and n > 1:
             # The timers must have nothing to do before the last step: the GCS and
             # offboard-loss deadlines stay beyond it (time only brings them closer).
             end = (count + n) * dt
@@ -538,9 +546,38 @@ class Vehicle:
     # --- offboard and sticks ---
 
     def _on_set_attitude_target(self, msg: MavlinkMessage, link: str) -> None:
-        if not self.targets_us(msg.target_system, msg.target_component):
+        self._take_attitude_target(msg.target_system, msg.target_component, msg.type_mask,
+                                   msg.q, msg.body_roll_rate, msg.body_pitch_rate,
+                                   msg.body_yaw_rate, msg.thrust,
+                                   getattr(msg, "thrust_body", None))  # fmt: skip
+
+    @property
+    def takes_attitude_target_values(self) -> bool:
+        """SET_ATTITUDE_TARGET is the core's to handle (no face takes it over), so a runner
+        may hand it in as values (``receive_attitude_target_values``)."""
+        return bool(self._handlers.get("SET_ATTITUDE_TARGET") == self._on_set_attitude_target)
+
+    def receive_attitude_target_values(self, src_system: int, src_component: int,
+                                       wire: tuple[Any, ...], link: str) -> None:  # fmt: skip
+        """``receive`` of a SET_ATTITUDE_TARGET given as its payload's values in wire order
+        (``ATTITUDE_TARGET_WIRE_ORDER``; ``codec.SingleFrameFields``), without a message
+        object: what a lockstep runner does once per step, when
+        ``takes_attitude_target_values``."""
+        if src_system == self.config.system_id and src_component == self.config.component_id:
+            return  # our own messages echoed back (PX4 ignores same SYS/COMP)
+        _, q0, q1, q2, q3, roll_rate, pitch_rate, yaw_rate, thrust, system, component, mask = wire
+        self._take_attitude_target(system, component, mask, (q0, q1, q2, q3), roll_rate,
+                                   pitch_rate, yaw_rate, thrust, None)  # fmt: skip
+
+    def _take_attitude_target(
+        self, target_system: int, target_component: int, type_mask: int, q: Sequence[float],
+        roll_rate: float, pitch_rate: float, yaw_rate: float, thrust: float,
+        thrust_body: Sequence[float] | None,
+    ) -> None:  # fmt: skip
+        if not self.targets_us(target_system, target_component):
             return
-        setpoint = decode_attitude_target(msg)
+        setpoint = attitude_target_setpoint(type_mask, q, roll_rate, pitch_rate, yaw_rate,
+                                            thrust, thrust_body)  # fmt: skip
         if setpoint is None:
             self.counters["bad_setpoint"] += 1
             return
