@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from dataclasses import fields, replace
 
-import numba
 import numpy as np
 import pytest
 
@@ -33,6 +32,7 @@ from quadlink.control.pid import (
     pid_step,
 )
 from quadlink.control.select import CONTROLLER_HOSMC, CONTROLLER_NAMES, CONTROLLER_PID
+from quadlink.jit import kernel
 from quadlink.model import PAPER_INITIAL_STATE, PAPER_PARAMS, PHI, PSI, THETA, Z, initial_state
 from sitl.plant import dynamics
 from sitl.plant.mixer import mix_kernel
@@ -46,7 +46,7 @@ HOVER = 6.0
 HOVER_THRUST_N = P.hover_thrust_n
 
 
-@numba.njit
+@kernel  # cached on disk: compiling these loops cost each worker ~4 s
 def _fly(x, p, gains, pid_state, reference, n, disturbance, rotor_scale, states, errors):  # type: ignore[no-untyped-def]
     """pid_step -> (+ a torque disturbance) -> mixer -> (a weak rotor) -> plant, n steps."""
     work = np.empty((dynamics.WORK_ROWS, 12))
@@ -268,7 +268,7 @@ def test_told_saturation_stops_integration_into_the_limit() -> None:
     assert state[S_RATE_INT] > 0.0
 
 
-@numba.njit
+@kernel  # cached on disk: compiling these loops cost each worker ~4 s
 def _inner_loop(controller, x, p, hg, integrals, pg, pid_state, reference, n, out):  # type: ignore[no-untyped-def]
     work = np.empty((dynamics.WORK_ROWS, 12))
     speeds, u, aux = np.zeros(4), np.zeros(4), np.zeros(4)
@@ -281,7 +281,7 @@ def _inner_loop(controller, x, p, hg, integrals, pg, pid_state, reference, n, ou
         dynamics.step(x, speeds, p, 0.001, dynamics.EULER, False, True, work)
 
 
-@numba.njit
+@kernel  # cached on disk: compiling these loops cost each worker ~4 s
 def _hosmc_loop(x, p, hg, integrals, reference, n, out):  # type: ignore[no-untyped-def]
     work = np.empty((dynamics.WORK_ROWS, 12))
     speeds, u, aux = np.zeros(4), np.zeros(4), np.zeros(4)
