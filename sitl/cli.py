@@ -29,8 +29,6 @@ from quadlink.mavlink.endpoints import (
     ARDUPILOT_TCP_PORT,
 )  # fmt: skip
 from quadlink.mavlink.tlog import TlogWriter
-from quadlink.model import PAPER_INITIAL_STATE
-from sitl.plant.quadrotor import ModelOptions
 
 #: PX4 SITL ports (docs/en/simulation/index.md): remote GCS 14550 from local 18570,
 #: remote offboard API 14540 from local 14580.
@@ -285,9 +283,6 @@ def ardupilot_tcp_links(instance: int, tcp_port: int | None, bind: str) -> list[
 
 
 def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, params, tlog)
-    from sitl.autopilot.config import VehicleConfig
-    from sitl.runner import RunnerConfig
-
     args = build_parser().parse_args(list(argv))
     if not 0 <= args.instance <= 200:
         raise UsageError("--instance must be 0..200")
@@ -318,7 +313,7 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         raise UsageError("--lockstep-period-ms must be in (0, 1000]")
     if args.duration is not None and not args.duration > 0.0:
         raise UsageError("--duration must be > 0")
-    from quadlink.control.pid import CONTROLLER_NAMES
+    from quadlink.control.select import CONTROLLER_NAMES  # no numba before a usage error
 
     if args.attitude_controller not in CONTROLLER_NAMES:
         raise UsageError(f"--attitude-controller must be one of {', '.join(CONTROLLER_NAMES)}, "
@@ -345,6 +340,11 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
     specs += [_endpoint(t, "udpin", f"in{i}") for i, t in enumerate(args.inputs)]
     if not specs:
         raise UsageError("no links: give at least one of --gcs, --api, --out, --in")
+
+    from quadlink.model import PAPER_INITIAL_STATE  # numba and numpy: after the usage checks
+    from sitl.autopilot.config import VehicleConfig
+    from sitl.plant.quadrotor import ModelOptions
+    from sitl.runner import RunnerConfig
 
     paper = args.initial == "paper"
     vehicle_config = VehicleConfig(

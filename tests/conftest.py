@@ -44,11 +44,13 @@ subprocess.Popen.__init__ = _popen_dying_with_the_tests  # type: ignore[method-a
 
 #: The xdist group of the tests judged on the wall clock (scripts/test.sh).
 WALL_CLOCK_GROUP = "wall-clock"
-#: The niceness of a worker once it runs a test outside that group: CFS weight 335
-#: against 1024 at nice 0 (kernel/sched/core.c sched_prio_to_weight), so a wall-clock
-#: test gets about three times the CPU share of each other test's process, while the
-#: others still get a third of a share (their waits are for a stuck run, not a pace).
-BACKGROUND_NICENESS = 5
+#: The niceness of a worker once it runs a test outside that group: CFS weight 526
+#: against 1024 at nice 0 (kernel/sched/core.c, sched_prio_to_weight), so a wall-clock
+#: test's process gets about twice the CPU share of each other test's process when the
+#: cores are contended (the GCS fleet test needs a third of a core beside the others),
+#: while the others keep half a share: their waits allow three times an idle run
+#: (tests/gcs_pilot.py) and are for a stuck run, not a pace.
+BACKGROUND_NICENESS = 3
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

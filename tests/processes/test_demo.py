@@ -19,8 +19,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-from quadlink.logs.tlogfile import read_tlog
+from tlog_scan import scan
 
 # Not in the "wall-clock" xdist group: the demo's flights are lockstep (the SITL steps on
 # setpoints) and the mission vehicle flies its own mission, so no assertion here depends
@@ -101,23 +100,20 @@ def test_headless_demo_passes_and_leaves_log_plots_summary(demo) -> None:  # typ
     assert summary["hold"]["altitude_m"] <= 0.05
     for stem in ("altitude", "attitude", "controls"):
         assert (out / f"{stem}.png").stat().st_size > 10_000
-    records = read_tlog(out / "flight.tlog")
-    kinds = {r.msg.get_type() for r in records}
+    flight = scan(out / "flight.tlog")  # decodes what is read, not the 80 000 records
     assert {"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "ATTITUDE_TARGET",
-            "SERVO_OUTPUT_RAW"} <= kinds  # fmt: skip
+            "SERVO_OUTPUT_RAW"} <= flight.kinds  # fmt: skip
     # Vehicle clock: the log spans the flights' simulated time (150 s + ~50 s), not the
     # ~25 s of wall time a lockstep run takes.
-    span = records[-1].stamp_s - records[0].stamp_s
+    span = flight.last_s - flight.first_s
     assert 180 < span < 260, span
     # The mission flight: a second vehicle flew the 10 m square in AUTO.MISSION; its
     # track came within 1 m of each corner (north, east) = (10, 0), (10, 10), (0, 10).
-    mission = read_tlog(out / "mission.tlog")
-    track = [(r.msg.x, r.msg.y) for r in mission if r.msg.get_type() == "LOCAL_POSITION_NED"
-             and r.msg.get_srcSystem() == 2]  # fmt: skip
+    positions = scan(out / "mission.tlog", ["LOCAL_POSITION_NED"]).messages["LOCAL_POSITION_NED"]
+    track = [(m.x, m.y) for m in positions if m.get_srcSystem() == 2]
     for corner in ((10.0, 0.0), (10.0, 10.0), (0.0, 10.0)):
         assert min(math.dist(p, corner) for p in track) < 1.0, corner
-    assert max(-z for z in (r.msg.z for r in mission
-                            if r.msg.get_type() == "LOCAL_POSITION_NED")) > 4.5  # 5 m up
+    assert max(-m.z for m in positions) > 4.5  # 5 m up
     assert (out / "mission_track.png").stat().st_size > 10_000
 
 
