@@ -313,7 +313,7 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
         raise UsageError("--lockstep-period-ms must be in (0, 1000]")
     if args.duration is not None and not args.duration > 0.0:
         raise UsageError("--duration must be > 0")
-    from quadlink.control.select import CONTROLLER_NAMES  # no numba before a usage error
+    from quadlink.control.select import CONTROLLER_NAMES  # light: before any usage error
 
     if args.attitude_controller not in CONTROLLER_NAMES:
         raise UsageError(f"--attitude-controller must be one of {', '.join(CONTROLLER_NAMES)}, "
@@ -341,7 +341,7 @@ def parse_args(argv: Sequence[str]):  # noqa: ANN201 - (vehicle, links, runner, 
     if not specs:
         raise UsageError("no links: give at least one of --gcs, --api, --out, --in")
 
-    from quadlink.model import PAPER_INITIAL_STATE  # numba and numpy: after the usage checks
+    from quadlink.model import PAPER_INITIAL_STATE  # the compiled plant: after the usage checks
     from sitl.autopilot.config import VehicleConfig
     from sitl.plant.quadrotor import ModelOptions
     from sitl.runner import RunnerConfig
