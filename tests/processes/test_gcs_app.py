@@ -137,7 +137,12 @@ def test_parameter_edit_reaches_the_vehicle(rig: Rig) -> None:
                 10,
                 "all params",
             )
-            await press(pilot, "5", "slash")  # as a user would: tab 5, / to filter
+            # As a user would: tab 5, and once it shows, / to filter ("/" pressed while the
+            # tab is still being laid out focuses a hidden input: under load that lost the key).
+            await press(pilot, "5")
+            await until(pilot, lambda: app.main.query_one("#param-filter").region.area > 0, 10,
+                        "the params tab shown")  # fmt: skip
+            await press(pilot, "slash")
             # A user types once the cursor is in the filter; keys typed before it has the
             # focus are the app's bindings ("t" is takeoff), so wait for it.
             await until(pilot, lambda: app.main.query_one("#param-filter").has_focus, 10,

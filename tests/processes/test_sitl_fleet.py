@@ -81,6 +81,23 @@ class FleetGcs:
             data, addr = self.sock.recvfrom(65536)
         except TimeoutError:
             return
+        self._take(data, addr)
+
+    def drain(self) -> None:
+        """Take in every datagram already queued: all the vehicles sent before this call
+        (loopback queues a datagram at its send), however far behind the parsing ran."""
+        self.sock.setblocking(False)
+        try:
+            while True:
+                try:
+                    data, addr = self.sock.recvfrom(65536)
+                except BlockingIOError:
+                    return
+                self._take(data, addr)
+        finally:
+            self.sock.setblocking(True)
+
+    def _take(self, data: bytes, addr: tuple[str, int]) -> None:
         for msg in self.parser.parse_buffer(data) or []:
             if msg.get_type() == "BAD_DATA":
                 continue
@@ -231,10 +248,13 @@ def an_offboard_flight_of_vehicle_3_while_the_rest_hold(fleet) -> None:  # noqa:
 
         def track() -> bool:
             nonlocal cursor
+            done = proc.poll() is not None
+            if done:  # the flight's telemetry may still be queued behind a busy parser
+                gcs.drain()
             for s, m in gcs.messages("GLOBAL_POSITION_INT", cursor):
                 highest[s] = max(highest[s], m.relative_alt / 1000.0)  # type: ignore[attr-defined]
             cursor = gcs.mark("GLOBAL_POSITION_INT")
-            return proc.poll() is not None
+            return done
 
         gcs.until(track, 120, "the offboard program's end")
         out, err = proc.communicate()
@@ -316,16 +336,19 @@ def two_offboard_programs_fly_two_vehicles_at_once(fleet) -> None:  # noqa: ANN0
 
         def track() -> bool:
             nonlocal cursor
+            done = all(p.poll() is not None for p in procs.values())
+            if done:  # the flights' telemetry may still be queued behind a busy parser
+                gcs.drain()
             for s, m in gcs.messages("GLOBAL_POSITION_INT", cursor):
                 highest[s] = max(highest[s], m.relative_alt / 1000.0)  # type: ignore[attr-defined]
             cursor = gcs.mark("GLOBAL_POSITION_INT")
-            return all(p.poll() is not None for p in procs.values())
+            return done
 
         gcs.until(track, 150, "both offboard programs' end")
         for sysid, proc in procs.items():
             _, err = proc.communicate()
             assert proc.returncode == 0, (sysid, err)
-            assert highest[sysid] > 1.5, sysid
+            assert highest[sysid] > 1.5, (sysid, highest[sysid])
         assert all(highest[s] < 0.05 for s in range(1, COUNT + 1) if s not in (3, 5, 12))
     finally:
         for proc in procs.values():
