@@ -25,8 +25,14 @@ from quadlink.control.cascade import tilt_for_acceleration_kernel
 from quadlink.control.hosmc import PAPER_GAINS
 from quadlink.control.pid import PAPER_PID_GAINS, PidGains, new_pid_state, z_chain
 from quadlink.control.select import CONTROLLER_NAMES
-from quadlink.control.supertwisting import SaturationOn, SuperTwisting, SuperTwistingGains
-from quadlink.frames import euler_to_quaternion, wrap_angle
+from quadlink.control.supertwisting import (
+    SaturationOn,
+    SuperTwisting,
+    SuperTwistingGains,
+    super_twisting_step,
+)
+from quadlink.frames import euler_to_quaternion, wrap_angle, wrap_angle_kernel
+from quadlink.jit import kernel
 from quadlink.model import PAPER_PARAMS
 from quadlink.offboard.scenarios import Target
 
@@ -100,10 +106,16 @@ class Setpoint(NamedTuple):
     sigma_z: float
     """Altitude sliding variable (eq. 3.6), for logs and plots; with the PID, the
     altitude error (altitude - target, m), which plays the same part."""
+    q: tuple[float, float, float, float] | None = None
+    """The attitude as a quaternion if the step already computed it (the fused kernel
+    does); None: ``quaternion`` computes it from the angles."""
 
     @property
     def quaternion(self) -> tuple[float, float, float, float]:
         """(w, x, y, z), NED/FRD: the attitude field of SET_ATTITUDE_TARGET."""
+        q = self.q
+        if q is not None:
+            return q
         return euler_to_quaternion(self.roll_rad, self.pitch_rad, self.yaw_rad)
 
 
@@ -140,6 +152,55 @@ def pid_gains_for_vehicle(vehicle: VehicleModel, gains: PidGains = PAPER_PID_GAI
     )
 
 
+@kernel
+def hosmc_setpoint_kernel(
+    altitude_m: float, climb_m_s: float, target_alt_m: float, integral: float,
+    lam: float, alpha: float, surface_c: float, u_max: float, saturation_on: int,
+    boundary_layer: float, dt_s: float, feedforward: bool, hover_thrust_n: float,
+    roll_rad: float, pitch_rad: float, yaw_rad: float, max_thrust_n: float,
+    hold: bool, vn: float, ve: float, speed: float, v_north: float, v_east: float,
+    vel_p: float, max_speed: float, gravity: float, max_tilt: float, target_yaw: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float,
+           float]:  # fmt: skip
+    """One step of the HOSMC offboard law in one compiled call (a lockstep step makes one
+    a setpoint, and the Python around four small kernels cost more than their maths):
+    the z loop (sigma = c e + e', eq. 3.6; eq. 3.3 by ``super_twisting_step``), the
+    tilt-compensated hover feed-forward, the x/y cascade's velocity limit and tilt
+    (``tilt_for_acceleration_kernel``), the 0..1 thrust clamp and the attitude
+    quaternion (``quadlink.frames.euler_to_quaternion``'s equations, the same operations
+    in the same order, so the same bits). ``vn``, ``ve`` and their ``speed`` (Python's
+    ``math.hypot``, which rounds differently from the compiled one) come in computed.
+
+    Returns (roll, pitch, yaw, thrust N, thrust 0..1, sigma, next integral, U, qw, qx,
+    qy, qz)."""
+    sigma = surface_c * (altitude_m - target_alt_m) + climb_m_s
+    control, next_integral = super_twisting_step(
+        sigma, integral, lam, alpha, u_max, saturation_on, boundary_layer, dt_s)
+    thrust = control
+    if feedforward:
+        tilt = math.cos(roll_rad) * math.cos(pitch_rad)
+        thrust += hover_thrust_n / max(tilt, 0.5)
+    if hold:
+        if speed > max_speed:
+            vn, ve = vn * max_speed / speed, ve * max_speed / speed
+        an = vel_p * (vn - v_north)
+        ae = vel_p * (ve - v_east)
+        # The SITL's own tilt equation, in the paper's frame: NED -> NWU is west = -east
+        # and psi = -yaw; back to FRD, roll is shared and pitch negated (quadlink/frames.py).
+        phi, theta = tilt_for_acceleration_kernel(an, -ae, -yaw_rad, gravity, max_tilt)
+        roll, pitch = phi, -theta
+    else:
+        roll, pitch = 0.0, 0.0
+    yaw = wrap_angle_kernel(target_yaw)
+    thrust_norm = min(1.0, max(0.0, thrust / max_thrust_n))
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (roll, pitch, yaw, thrust, thrust_norm, sigma, next_integral, control,
+            cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)  # fmt: skip
+
+
 class OffboardController:
     """Altitude loop + x/y cascade, with the altitude loop's memory as explicit state."""
 
@@ -174,6 +235,13 @@ class OffboardController:
         self.pid_state = new_pid_state()
         """The PID's integrator and filters (``quadlink.control.pid`` S_* slots)."""
         self._started = False
+        z = self.z_loop.gains
+        g = position_gains
+        self._z_constants = (z.lam, z.alpha, z.surface_c_per_s, z.u_max, int(z.saturation_on),
+                             z.boundary_layer)  # fmt: skip
+        self._xy_constants = (g.vel_p_per_s, g.max_speed_m_s, vehicle.gravity_m_s2,
+                              g.max_tilt_rad)  # fmt: skip
+        """The fused kernel's constants, unpacked once (the gains are frozen)."""
 
     def reset(self) -> None:
         self.z_loop.reset()
@@ -184,6 +252,8 @@ class OffboardController:
         """The setpoint for this estimate and target, advancing the z loop by ``dt_s``."""
         if self.controller == "pid":
             return self._update_pid(estimate, target, dt_s)
+        if self._started:
+            return self._update_fused(estimate, target, dt_s)
         altitude = -estimate.down_m
         climb = -estimate.v_down_m_s
         sigma = self.z_loop.surface(altitude - target.altitude_m, climb)
@@ -209,6 +279,30 @@ class OffboardController:
             thrust_norm=min(1.0, max(0.0, thrust / self.vehicle.max_thrust_n)),
             sigma_z=sigma,
         )
+
+    def _update_fused(self, est: Estimate, target: Target, dt_s: float) -> Setpoint:
+        """``update`` after the first step, as one kernel call (``hosmc_setpoint_kernel``):
+        the same operations as the step-by-step path, so the same bits."""
+        hold = target.hold_position and not target.land
+        if hold:
+            pos_p = self.position_gains.pos_p_per_s
+            vn = pos_p * (target.north_m - est.north_m)
+            ve = pos_p * (target.east_m - est.east_m)
+            speed = math.hypot(vn, ve)
+        else:
+            vn = ve = speed = 0.0
+        z_loop = self.z_loop
+        vehicle = self.vehicle
+        (roll, pitch, yaw, thrust, thrust_norm, sigma, integral, control,
+         qw, qx, qy, qz) = hosmc_setpoint_kernel(
+            -est.down_m, -est.v_down_m_s, target.altitude_m, z_loop.integral,
+            *self._z_constants, dt_s, self.z_start == "feedforward", vehicle.hover_thrust_n,
+            est.roll_rad, est.pitch_rad, est.yaw_rad, vehicle.max_thrust_n,
+            hold, vn, ve, speed, est.v_north_m_s, est.v_east_m_s, *self._xy_constants,
+            target.yaw_rad,
+        )  # fmt: skip
+        z_loop.sigma, z_loop.control, z_loop.integral = sigma, control, integral
+        return Setpoint(roll, pitch, yaw, thrust, thrust_norm, sigma, (qw, qx, qy, qz))
 
     def _update_pid(self, estimate: Estimate, target: Target, dt_s: float) -> Setpoint:
         """PX4's order: the tilt first, then the collective thrust projected on it."""
