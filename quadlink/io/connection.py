@@ -152,6 +152,25 @@ class MavConnection(LinkBase):
             return None
         return msg
 
+    def recv_batch(self, timeout_s: float) -> list[mavlink2.MAVLink_message]:
+        """UDP: the messages of one datagram (those parsed earlier first), counted and
+        recorded as ``recv`` does; other links: ``LinkBase.recv_batch``."""
+        if not self._datagrams:
+            return super().recv_batch(timeout_s)
+        pending = self._pending
+        if not pending:
+            first = self._recv_datagram(timeout_s)
+            if first is None:
+                return []
+            pending.appendleft(first)
+        out = list(pending)
+        pending.clear()
+        self._received += len(out)
+        if self._tlog is not None:
+            for msg in out:
+                self._tlog.write(msg, time.time())
+        return out
+
     def _recv_datagram(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         """UDP's receive path without ``recv_match``: one read per datagram, a one-frame
         or packed datagram decoded in one go. mavutil's receive loop (a select and a time

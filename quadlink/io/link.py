@@ -140,6 +140,19 @@ class LinkBase:
                 self._tlog.write(msg, time.time())
         return msg
 
+    def recv_batch(self, timeout_s: float) -> list[mavlink2.MAVLink_message]:
+        """What ``recv`` would return, waiting up to ``timeout_s`` for the first, followed
+        by every message already waiting (``recv(0)`` until None); [] if none came. A
+        datagram link returns the messages of one datagram instead (the rest wait for the
+        next call): a lockstep client reads its step's telemetry with one system call."""
+        msg = self.recv(timeout_s)
+        if msg is None:
+            return []
+        out = [msg]
+        while (msg := self.recv(0.0)) is not None:
+            out.append(msg)
+        return out
+
     def read_only(self, message_ids: frozenset[int] | None) -> None:
         """A hint: the client reads only these message ids (None: all), so a link may
         leave the others undecoded and unreturned (and uncounted); a link need not. A

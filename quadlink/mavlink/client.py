@@ -64,6 +64,8 @@ CLIENT_READS = frozenset({
     M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_COMMAND_ACK, M.MAVLINK_MSG_ID_PARAM_VALUE,
     M.MAVLINK_MSG_ID_PARAM_ERROR,
 })  # fmt: skip
+#: Their type names (``msg.get_type()``): a reader may skip ``on_message`` for the rest.
+CLIENT_READ_TYPES = frozenset(M.mavlink_map[i].msgname for i in CLIENT_READS)
 
 
 def is_vehicle_heartbeat(msg: Any) -> bool:

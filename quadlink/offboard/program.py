@@ -27,6 +27,7 @@ from quadlink.io.link import LinkBase
 from quadlink.links import Link
 from quadlink.mavlink.ardupilot_modes import GUID_OPTIONS_THRUST_AS_THRUST
 from quadlink.mavlink.client import (
+    CLIENT_READ_TYPES,
     CLIENT_READS,
     DEFAULT_POLICY,
     Command,
@@ -230,25 +231,50 @@ class OffboardProgram:
         """``send(cls(*values))``; a real link frames the values without the object."""
         if isinstance(conn, LinkBase):
             conn.read_only(PROGRAM_READS | CLIENT_READS)  # the rest is left undecoded
+        self._recv_batch: Callable[[float], list[Any]] = (
+            conn.recv_batch if isinstance(conn, LinkBase) else self._recv_batch_of(conn))
+        """``conn.recv_batch``; a bare ``Link`` (a test double) drained with ``recv``."""
+
+    @staticmethod
+    def _recv_batch_of(conn: Link) -> Callable[[float], list[Any]]:
+        def recv_batch(timeout_s: float) -> list[Any]:
+            msg = conn.recv(timeout_s)
+            if msg is None:
+                return []
+            out = [msg]
+            while (msg := conn.recv(0.0)) is not None:
+                out.append(msg)
+            return out
+
+        return recv_batch
 
     # --- receiving ---------------------------------------------------------------
 
-    def pump(self, timeout_s: float) -> bool:
-        """Read everything waiting (up to ``timeout_s`` for the first); True if any."""
-        got = False
-        msg = self.conn.recv(timeout_s)
-        while msg is not None:
-            got = True
-            self._apply(msg)
-            msg = self.conn.recv(0.0)
-        return got
+    def pump(self, timeout_s: float, *, drain: bool = True) -> bool:
+        """Read everything waiting (up to ``timeout_s`` for the first); True if any.
+        ``drain=False``: only the first batch (a datagram link: one datagram), for a
+        lockstep step, whose telemetry comes in one datagram: the rest, if any, is read
+        by the next call, and the step's read is one system call."""
+        recv_batch = self._recv_batch
+        batch = recv_batch(timeout_s)
+        if not batch:
+            return False
+        apply = self._apply
+        while batch:
+            now = self.clock()
+            for msg in batch:
+                apply(msg, now)
+            if not drain:
+                break
+            batch = recv_batch(0.0)
+        return True
 
-    def _apply(self, msg: Any) -> None:
-        now = self.clock()
-        self.client.on_message(msg, now)
+    def _apply(self, msg: Any, now: float) -> None:
+        kind = msg.get_type()
+        if kind in CLIENT_READ_TYPES:  # the core ignores the rest
+            self.client.on_message(msg, now)
         if msg.get_srcSystem() != self.conn.target_system:
             return
-        kind = msg.get_type()
         tm = self.tm
         if kind == "ATTITUDE":
             tm.attitude, tm.arrived_s = msg, now
@@ -505,7 +531,8 @@ class OffboardProgram:
         nan_reported = False
         while True:
             if not tm.fresh_since(used_att_ms, used_pos_ms):
-                got = self.pump(LOST_POLL_S if self._lost_since is not None else 0.2)
+                got = self.pump(LOST_POLL_S if self._lost_since is not None else 0.2,
+                                drain=not cfg.lockstep)  # fmt: skip
                 self._watch_link((tm.stamp_ms - start_ms) / 1000.0)
                 if self._lost_since is not None:
                     self._keep_alive()  # the vehicle has setpoints the instant it is back
