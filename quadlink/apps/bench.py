@@ -327,24 +327,32 @@ def bench_sitl_free_running(quick: bool) -> dict[str, Figure]:
     }  # fmt: skip
 
 
+#: The lockstep loop's datagrams: SET_ATTITUDE_TARGET (39-byte payload + 12 of MAVLink 2
+#: framing) out; back, the step's telemetry, which the SITL packs into one datagram:
+#: ATTITUDE and LOCAL_POSITION_NED (28-byte payloads + 12 each) on every step (the
+#: slower streams ride along on some steps only).
+PING_BYTES = 51
+PONG_BYTES = 80
+
+
 def _pingpong_server(port_file: str) -> None:
-    """Child side of the UDP floor: answer each 51-byte datagram with two of 40 bytes."""
+    """Child side of the UDP floor: answer each datagram with one of ``PONG_BYTES``, as the
+    lockstep SITL answers a setpoint with one datagram of the step's telemetry."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     Path(port_file).write_text(str(sock.getsockname()[1]))
-    reply = bytes(40)
+    reply = bytes(PONG_BYTES)
     while True:
         data, addr = sock.recvfrom(2048)
         if data == b"stop":
             return
         sock.sendto(reply, addr)
-        sock.sendto(reply, addr)
 
 
 def bench_udp_floor(n: int) -> tuple[float, float, float]:
     """Round trips/s, p50 and p99 (us) of a bare ping-pong between two Python processes
-    with the lockstep loop's datagram sizes: SET_ATTITUDE_TARGET (51 B) out, ATTITUDE and
-    LOCAL_POSITION_NED (40 B each) back."""
+    with the lockstep loop's datagrams: SET_ATTITUDE_TARGET (51 B) out, one datagram of
+    ATTITUDE + LOCAL_POSITION_NED (80 B) back, as the SITL packs a step's telemetry."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -363,13 +371,12 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.connect(("127.0.0.1", port))
             sock.settimeout(2.0)
-            ping = bytes(51)
+            ping = bytes(PING_BYTES)
             rtts = []
             started = time.perf_counter()
             for _ in range(n):
                 t0 = time.perf_counter()
                 sock.send(ping)
-                sock.recv(2048)
                 sock.recv(2048)
                 rtts.append(time.perf_counter() - t0)
             wall = time.perf_counter() - started
@@ -387,6 +394,8 @@ def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
     whoever listens) and ``quadlink offboard`` with no flags (it reads QL_LOCKSTEP_US and
     flies one setpoint per step), beside a bare two-process UDP ping-pong in the same run."""
     warm_compile_cache()
+    floor_n = 5_000 if quick else 20_000
+    floor_before = bench_udp_floor(floor_n)
     api = free_udp_port()
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
@@ -408,17 +417,25 @@ def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
     if "vehicle runs lockstep" not in proc.stderr:
         raise RuntimeError("offboard did not find the vehicle's lockstep (QL_LOCKSTEP_US)")
     flight = json.loads(proc.stdout)
-    floor_rate, floor_p50, floor_p99 = bench_udp_floor(5_000 if quick else 20_000)
+    # The ping-pong before and after the flight, the faster as the baseline: a load that
+    # comes or goes mid-run must not make the floor look slower than the machine offers.
+    floor_rate, floor_p50, floor_p99 = max(floor_before, bench_udp_floor(floor_n))
     loop = flight["loop_interval_us"]
     return {
         "lockstep_steps_per_s": figure(flight["steps_per_s"], "steps/s", floor_rate,
                                        "quadlink sitl --lockstep (both links) + quadlink "
-                                       "offboard (no flags) vs a bare UDP ping-pong, same run; "
-                                       "issue 17's target: ratio >= 0.25"),
+                                       "offboard (no flags) vs a bare UDP ping-pong (51 B out, "
+                                       "one 80 B datagram back, as the SITL packs a step's "
+                                       "telemetry), the faster of one before and one after, "
+                                       "same run; issue 17's target: ratio >= 0.25"),
         "lockstep_round_trip_p50_us": figure(loop["p50"], "us", floor_p50, "setpoint to setpoint"),
         "lockstep_round_trip_p99_us": figure(loop["p99"], "us", floor_p99, "setpoint to setpoint"),
         "lockstep_real_time_factor": figure(flight["real_time_factor"], "x", math.nan,
                                             "simulated s per wall s at 4 ms per step"),
+        "lockstep_offboard_cpu_us_per_step": figure(
+            flight["cpu_us_per_step"], "us", math.nan,
+            "quadlink offboard's CPU time over its flight loop per setpoint (its busy wait "
+            "for the step's answer included): the figure a shared machine distorts least"),
     }  # fmt: skip
 
 

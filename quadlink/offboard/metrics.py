@@ -37,54 +37,75 @@ def _samples() -> array[float]:
     return array("d")
 
 
+#: The per-setpoint samples, in the order of a row of ``FlightLog.rows``.
+COLUMNS = ("t_s", "z_m", "phi", "theta", "psi", "target_alt_m", "thrust_n", "thrust_norm",
+           "send_wall_s", "controller_s")  # fmt: skip
+_T, _Z, _PHI, _THETA, _PSI, _TARGET, _THRUST, _NORM, _SENT, _CONTROLLER = range(len(COLUMNS))
+
+
+def _column(index: int, doc: str) -> property:
+    def get(self: FlightLog) -> np.ndarray:
+        """A copy: a view would pin ``rows`` (an array exporting its buffer cannot grow)."""
+        rows = self.rows
+        if not rows:
+            return np.empty(0)
+        return np.frombuffer(rows, dtype=np.float64)[index::len(COLUMNS)].copy()
+
+    return property(get, doc=doc)
+
+
 @dataclass(slots=True)
 class FlightLog:
-    """Samples of one flight, one per setpoint sent (kept whole: the settling figures need
-    every sample, so memory grows with the flight: ten columns, 80 bytes a setpoint)."""
+    """Samples of one flight, one row per setpoint sent (kept whole: the settling figures
+    need every sample, so memory grows with the flight: ten float64 a setpoint, 80 bytes).
+    One ``extend`` a setpoint instead of ten ``append``s: a lockstep step is short."""
 
-    t_s: array[float] = field(default_factory=_samples)
-    """Scenario time (vehicle clock) of each setpoint's estimate."""
-    z_m: array[float] = field(default_factory=_samples)
-    phi: array[float] = field(default_factory=_samples)
-    theta: array[float] = field(default_factory=_samples)
-    psi: array[float] = field(default_factory=_samples)
-    target_alt_m: array[float] = field(default_factory=_samples)
-    thrust_n: array[float] = field(default_factory=_samples)
-    """The collective thrust the controller commanded (U1, before any limit)."""
-    thrust_norm: array[float] = field(default_factory=_samples)
-    """What the setpoint carried: U1 / max thrust, clamped to the 0..1 a vehicle accepts."""
-    send_wall_s: array[float] = field(default_factory=_samples)
-    controller_s: array[float] = field(default_factory=_samples)
-    """Telemetry arrival -> setpoint sent, inside this program."""
+    rows: array[float] = field(default_factory=_samples)
+    """``COLUMNS`` of each setpoint, row after row; read them as the column properties."""
     end_to_end_s: array[float] = field(default_factory=_samples)
     """Vehicle state stamp -> setpoint at the vehicle (sent + half the shortest TIMESYNC
     round trip), on the vehicle's clock via TIMESYNC; stamps are whole milliseconds."""
     wall_s: float = 0.0
+    cpu_s: float = 0.0
+    """This process's CPU time over the flight loop (all threads), s: with ``setpoints``
+    the CPU a step costs, the figure a shared machine does not distort as it does wall."""
     handback: str | None = None
     max_thrust_n: float = math.nan
     """The vehicle's thrust at a normalised 1.0 (QL_THR_MAX_N), set by the program."""
+
+    t_s = _column(_T, "Scenario time (vehicle clock) of each setpoint's estimate.")
+    z_m = _column(_Z, "Altitude (up), m.")
+    phi = _column(_PHI, "Roll, paper frame (NWU/FLU), rad.")
+    theta = _column(_THETA, "Pitch, paper frame, rad.")
+    psi = _column(_PSI, "Yaw error from the target heading, paper frame, rad.")
+    target_alt_m = _column(_TARGET, "Target altitude, m.")
+    thrust_n = _column(_THRUST, "The collective thrust the controller commanded (U1, before "
+                                "any limit), N.")  # fmt: skip
+    thrust_norm = _column(_NORM, "What the setpoint carried: U1 / max thrust, clamped to the "
+                                 "0..1 a vehicle accepts.")  # fmt: skip
+    send_wall_s = _column(_SENT, "Program clock when each setpoint was sent, s.")
+    controller_s = _column(_CONTROLLER, "Telemetry arrival -> setpoint sent, inside this "
+                                        "program, s.")  # fmt: skip
+
+    @property
+    def setpoints(self) -> int:
+        return len(self.rows) // len(COLUMNS)
 
     def record(self, t_s: float, est: Estimate, target: Target, sp: Setpoint, sent_s: float,
                arrived_s: float, stamp_ms: int, offset_ns: float | None,
                rtt_ns: float, now_ns: int) -> None:  # fmt: skip
         phi, theta, psi = euler_ned_to_nwu(est.roll_rad, est.pitch_rad, est.yaw_rad)
-        self.t_s.append(t_s)
-        self.z_m.append(-est.down_m)
-        self.phi.append(phi)
-        self.theta.append(theta)
-        self.psi.append(wrap_angle(psi + target.yaw_rad))  # error from the target heading
-        self.target_alt_m.append(target.altitude_m)
-        self.thrust_n.append(sp.thrust_n)
-        self.thrust_norm.append(sp.thrust_norm)
-        self.send_wall_s.append(sent_s)
-        self.controller_s.append(sent_s - arrived_s)
+        self.rows.extend((t_s, -est.down_m, phi, theta,
+                          wrap_angle(psi + target.yaw_rad),  # error from the target heading
+                          target.altitude_m, sp.thrust_n, sp.thrust_norm, sent_s,
+                          sent_s - arrived_s))  # fmt: skip
         if offset_ns is not None:
             at_vehicle_ns = now_ns + offset_ns + rtt_ns / 2
             self.end_to_end_s.append((at_vehicle_ns - stamp_ms * 1e6) * 1e-9)
 
     def summary(self, *, lockstep: bool) -> dict[str, Any]:
-        t = np.asarray(self.t_s)
-        out: dict[str, Any] = {"setpoints": len(self.t_s), "wall_s": self.wall_s,
+        t = self.t_s
+        out: dict[str, Any] = {"setpoints": self.setpoints, "wall_s": self.wall_s,
                                "handback": self.handback}  # fmt: skip
         if t.size < 2:
             return out
@@ -137,7 +158,8 @@ class FlightLog:
         }
         intervals = np.diff(np.asarray(self.send_wall_s))
         out["sim_s"] = sim_s
-        out["steps_per_s"] = len(self.t_s) / self.wall_s if self.wall_s > 0 else math.inf
+        out["steps_per_s"] = self.setpoints / self.wall_s if self.wall_s > 0 else math.inf
+        out["cpu_us_per_step"] = self.cpu_s / self.setpoints * 1e6
         out["real_time_factor"] = sim_s / self.wall_s if self.wall_s > 0 else math.inf
         out["loop_interval_us"] = {**(_percentiles_us(list(intervals)) or {}),
                                    "std": float(intervals.std() * 1e6)}  # fmt: skip

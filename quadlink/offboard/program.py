@@ -524,7 +524,7 @@ class OffboardProgram:
         used_ms = -1
         used_att_ms = used_pos_ms = -1
         period_ms = 1000.0 / cfg.rate_hz
-        wall_start = self.clock()
+        wall_start, cpu_start = self.clock(), time.process_time()
         self._timesync()
         on_ground_since: float | None = None
         armed_seen = False
@@ -589,6 +589,7 @@ class OffboardProgram:
             if int(t_s) != int(t_s - dt):
                 self._timesync()
         self.flight.wall_s = self.clock() - wall_start
+        self.flight.cpu_s = time.process_time() - cpu_start
 
     # --- link loss and recovery ----------------------------------------------------------
 
