@@ -276,13 +276,20 @@ class MavConnection(LinkBase):
         whole = None
         if mav.buf_len() == 0:
             # A recording keeps every message; otherwise frames nobody reads stay undecoded.
-            wanted = self.wanted if self._tlog is None else None
-            whole = self._unpacker.decode_frames(mav, data, wanted)
+            # Light tuples only where nothing needs the frame (a recording, signing checks).
+            if self._tlog is None:
+                light = self.light if self.signing is None else frozenset()
+                whole = self._unpacker.decode_frames(mav, data, self.wanted, light)
+            else:
+                whole = self._unpacker.decode_frames(mav, data, None)
         messages = whole if whole is not None else (mav.parse_buffer(data) or [])
         now = time.time()
         pending = self._pending
         signing = self.signing
         for msg in messages:
+            if isinstance(msg, tuple):  # a light one: nothing to mark, never BAD_DATA
+                pending.append(msg)
+                continue
             msg._posted = True
             msg._timestamp = now
             if msg.get_type() != "BAD_DATA" and (signing is None or not self._refused_v1(msg)):

@@ -62,6 +62,13 @@ class Link(Protocol):
         clock: Callable[[], float] = time.monotonic,
     ) -> Any: ...  # fmt: skip
 
+    def read_light(self, message_ids: frozenset[int]) -> None:
+        """A hint: the client reads only the fields, the type and the sender of these
+        (``get_type``, ``get_srcSystem``, ``get_srcComponent``), so a link may return
+        them as ``quadlink.mavlink.fastunpack.light_class`` tuples instead of message
+        objects (an unsigned, unrecorded UDP link does); a link need not."""
+        self.light = message_ids
+
     def stats(self) -> LinkStats: ...
 
     def close(self) -> None: ...
@@ -77,6 +84,8 @@ class LinkBase:
     ``quadlink.io.connection``). 0: sleep at once."""
     wanted: frozenset[int] | None = None
     """Set by ``read_only``: the message ids the client reads (None: all)."""
+    light: frozenset[int] = frozenset()
+    """Set by ``read_light``: ids the client reads as numbers only."""
 
     def __init__(self, endpoint: Any, mav: mavlink2.MAVLink) -> None:
         self.endpoint = endpoint
@@ -158,6 +167,13 @@ class LinkBase:
         leave the others undecoded and unreturned (and uncounted); a link need not. A
         recording (``record``) still gets every message."""
         self.wanted = message_ids
+
+    def read_light(self, message_ids: frozenset[int]) -> None:
+        """A hint: the client reads only the fields, the type and the sender of these
+        (``get_type``, ``get_srcSystem``, ``get_srcComponent``), so a link may return
+        them as ``quadlink.mavlink.fastunpack.light_class`` tuples instead of message
+        objects (an unsigned, unrecorded UDP link does); a link need not."""
+        self.light = message_ids
 
     def stats(self) -> LinkStats:
         return LinkStats(self._received, self._sent, self._dropped() + self._refused)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections import namedtuple
 from collections.abc import Callable, Container
 from typing import Any
 
@@ -38,6 +39,50 @@ Build = Callable[[tuple[Any, ...]], Any]
 _Plan = tuple[struct.Struct, int, bytes, Build]
 #: Marks a message id not yet compared with pymavlink.
 _UNCHECKED: Any = object()
+#: Light decoding: (unpacker, payload size, CRC_EXTRA byte, build(values, sysid, compid)).
+_LightPlan = tuple[struct.Struct, int, bytes, Callable[[tuple[Any, ...], int, int], Any]]
+
+
+def light_class(cls: type[Any]) -> type[Any] | None:
+    """A named tuple of ``cls``'s fields and its sender (``src_system``, ``src_component``)
+    that answers ``get_type``, ``get_msgId``, ``get_srcSystem`` and ``get_srcComponent``
+    as the message does: what a reader of a telemetry message's numbers needs, made in one
+    tuple instead of a message object, its header object and two buffer copies. None for
+    a class with arrays or text (only plain numbers are worth it, and safe to compare)."""
+    if any(cls.array_lengths) or "char" in cls.fieldtypes:
+        return None
+    base = namedtuple(f"Light{cls.msgname.title().replace('_', '')}",  # type: ignore[misc]
+                      [*cls.fieldnames, "src_system", "src_component"])  # fmt: skip
+    msgname, msg_id = cls.msgname, cls.id
+
+    class Light(base):  # type: ignore[valid-type,misc]
+        __slots__ = ()
+
+        def get_type(self) -> str:
+            return msgname  # type: ignore[no-any-return]
+
+        def get_msgId(self) -> int:  # noqa: N802 - pymavlink's name
+            return msg_id  # type: ignore[no-any-return]
+
+        def get_srcSystem(self) -> int:  # noqa: N802 - pymavlink's name
+            return self.src_system  # type: ignore[no-any-return]
+
+        def get_srcComponent(self) -> int:  # noqa: N802 - pymavlink's name
+            return self.src_component  # type: ignore[no-any-return]
+
+    Light.__name__ = Light.__qualname__ = base.__name__
+    return Light
+
+
+def _light_plan(cls: type[Any]) -> _LightPlan | None:
+    light = light_class(cls)
+    if light is None:
+        return None
+    args = ", ".join(f"t[{order}]" for order in cls.orders)
+    namespace: dict[str, Any] = {"new": tuple.__new__, "L": light}
+    source = f"def build(t, s, c):\n    return new(L, ({args}, s, c))\n"
+    exec(compile(source, f"<fastunpack light {cls.__name__}>", "exec"), namespace)  # noqa: S102
+    return cls.unpacker, cls.unpacker.size, bytes((cls.crc_extra,)), namespace["build"]
 
 
 def _build_function(cls: type[Any]) -> Build:
@@ -112,6 +157,7 @@ class FrameUnpacker:
         self._dialect = dialect
         self._map: dict[int, Any] = dialect.mavlink_map
         self._plans: dict[int, _Plan | None] = {}
+        self._light_plans: dict[int, _LightPlan | None] = {}
         self._crc: Any = getattr(dialect, "mcrf4xx", None)
         self.enabled = self._crc is not None
         """pymavlink's C CRC (fastcrc) is there; without it nothing is faster than decode."""
@@ -128,15 +174,17 @@ class FrameUnpacker:
             return self._first(mav, frame, msg_id)
         return self._decode(plan, frame, msg_id)
 
-    def decode_frames(self, mav: Any, data: bytes, wanted: Container[int] | None = None
-                      ) -> list[Any] | None:  # fmt: skip
+    def decode_frames(self, mav: Any, data: bytes, wanted: Container[int] | None = None,
+                      light: Container[int] = ()) -> list[Any] | None:  # fmt: skip
         """The messages of ``data`` if it is whole unsigned MAVLink 2 frames back to back
         (a packed datagram, or whole frames cut from a stream), else None: then the caller
         gives all of ``data`` to pymavlink's parser and nothing has been counted.
 
         ``codec.decode_whole_frames`` with a filter: a frame whose id is not in ``wanted``
         (None: every id is) is passed over undecoded, its CRC unchecked: nobody reads it,
-        so nothing is decided on bytes left unverified. ``mav`` counts what was returned."""
+        so nothing is decided on bytes left unverified. ``mav`` counts what was returned.
+        A frame whose id is in ``light`` comes back as a ``light_class`` tuple (checked
+        against pymavlink's decode on first use, as the message objects are)."""
         if mav.signing.secret_key is not None or mav.callback is not None or not self.enabled:
             return None
         n, i = len(data), 0
@@ -152,6 +200,16 @@ class FrameUnpacker:
             if wanted is not None and msg_id not in wanted:
                 i = end
                 continue
+            if msg_id in light:
+                light_plan = self._light_plans.get(msg_id, _UNCHECKED)
+                if light_plan is _UNCHECKED:
+                    light_plan = self._first_light(mav, data[i:end], msg_id)
+                if light_plan is not None:
+                    msg = self._decode_light(light_plan, data, i, end)
+                    if msg is not None:
+                        out.append(msg)
+                        i = end
+                        continue
             frame = data[i:end]
             plan = plans.get(msg_id, _UNCHECKED)
             if plan is _UNCHECKED:
@@ -172,6 +230,50 @@ class FrameUnpacker:
         mav.total_packets_received += len(out)
         mav.total_bytes_received += n
         return out
+
+    def _decode_light(self, plan: _LightPlan, data: bytes, start: int, end: int) -> Any:
+        """The ``light_class`` tuple of the frame at ``data[start:end]``, or None (a bad
+        CRC: the message path then decides, as for any frame)."""
+        unpacker, size, crc_extra, build = plan
+        crc_at = end - _CRC_LEN
+        mcrf4xx = self._crc
+        if mcrf4xx(crc_extra, mcrf4xx(data[start + 1:crc_at])) != (data[crc_at] |
+                                                                   data[crc_at + 1] << 8):
+            return None
+        at = start + _HEADER_LEN
+        if crc_at - at == size:
+            values = unpacker.unpack_from(data, at)
+        else:  # MAVLink 2 trims trailing zero bytes of a payload; longer: ours is older
+            payload = data[at:crc_at]
+            values = unpacker.unpack(payload + bytes(size - len(payload)) if len(payload) < size
+                                     else payload[:size])  # fmt: skip
+        return build(values, data[start + 5], data[start + 6])
+
+    def _first_light(self, mav: Any, frame: bytes, msg_id: int) -> _LightPlan | None:
+        """The light plan of ``msg_id`` if its tuple holds what pymavlink's object holds
+        for ``frame`` (every field, the sender); else None for good. A frame pymavlink
+        refuses decides nothing (checked again on the next)."""
+        cls = self._map.get(msg_id)
+        try:
+            plan = None if cls is None else _light_plan(cls)
+        except Exception:  # noqa: BLE001 - an unusual generated class: the message path
+            plan = None
+        if plan is None:
+            self._light_plans[msg_id] = None
+            return None
+        ours = self._decode_light(plan, frame, 0, len(frame))
+        if ours is None:
+            return None
+        try:
+            reference = mav.decode(bytearray(frame))
+        except Exception:  # noqa: BLE001
+            return None
+        same = ours.src_system == reference.get_srcSystem() and \
+            ours.src_component == reference.get_srcComponent() and \
+            all(_same(getattr(reference, name), getattr(ours, name))
+                for name in reference.fieldnames)  # fmt: skip
+        self._light_plans[msg_id] = plan if same else None
+        return self._light_plans[msg_id]
 
     def _decode(self, plan: _Plan, frame: bytes, msg_id: int) -> Any:
         unpacker, size, crc_extra, build = plan

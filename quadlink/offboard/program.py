@@ -92,6 +92,9 @@ PROGRAM_READS = frozenset({
     M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_HEARTBEAT,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, M.MAVLINK_MSG_ID_TIMESYNC, M.MAVLINK_MSG_ID_STATUSTEXT,
 })  # fmt: skip
+#: Of those, the ones read for their numbers alone (``Telemetry.attitude``/``position``:
+#: fields and sender, every step): a link may hand them over as light tuples.
+TELEMETRY_READS = frozenset({M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
 
 
 class FlightError(Exception):
@@ -231,6 +234,7 @@ class OffboardProgram:
         """``send(cls(*values))``; a real link frames the values without the object."""
         if isinstance(conn, LinkBase):
             conn.read_only(PROGRAM_READS | CLIENT_READS)  # the rest is left undecoded
+            conn.read_light(TELEMETRY_READS)  # numbers only: no message objects
         self._recv_batch: Callable[[float], list[Any]] = (
             conn.recv_batch if isinstance(conn, LinkBase) else self._recv_batch_of(conn))
         """``conn.recv_batch``; a bare ``Link`` (a test double) drained with ``recv``."""
