@@ -129,13 +129,27 @@ class MavConnection(LinkBase):
         if buf is None:
             self.send(cls(*values))
             return
-        mav.file.write(buf)
+        self._write(buf)
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
         self._sent += 1
         if self._tlog is not None:
             self._tlog.write_frame(buf, time.time())
+
+    def _write(self, buf: bytes) -> None:
+        """``mav.file.write(buf)``; a ``udpin`` link with its one peer sends straight to it
+        (mavutil's write does the same, after a clock read and a set of peers to expire,
+        which it never expires while it has one), errors dropped as mavutil drops them."""
+        conn = self._conn
+        if self._datagrams and conn.udp_server and len(conn.clients) == 1:
+            for address in conn.clients:
+                try:
+                    conn.port.sendto(buf, address)
+                except OSError:
+                    pass
+            return
+        conn.write(buf)
 
     def enable_signing(self, key: SigningKey, *, link_id: int = 0) -> None:
         """As every link; and mavutil's switch to MAVLink 1 on a MAVLink 1 peer is off."""

@@ -177,9 +177,6 @@ class Telemetry:
         """Vehicle time of the estimate: the newer of its two messages."""
         return max(self.attitude.time_boot_ms, self.position.time_boot_ms)
 
-    def fresh_since(self, attitude_ms: int, position_ms: int) -> bool:
-        """Both messages are newer than the ones last used: one setpoint per update."""
-        return self.attitude.time_boot_ms > attitude_ms and self.position.time_boot_ms > position_ms
 
 
 class OffboardProgram:
@@ -533,38 +530,42 @@ class OffboardProgram:
         on_ground_since: float | None = None
         armed_seen = False
         nan_reported = False
+        drain = not cfg.lockstep  # a lockstep step's telemetry is one datagram
         while True:
-            if not tm.fresh_since(used_att_ms, used_pos_ms):
+            att_ms, pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
+            # One setpoint per update: both messages newer than the ones last used.
+            if att_ms <= used_att_ms or pos_ms <= used_pos_ms:
                 got = self.pump(LOST_POLL_S if self._lost_since is not None else 0.2,
-                                drain=not cfg.lockstep)  # fmt: skip
-                self._watch_link((tm.stamp_ms - start_ms) / 1000.0)
+                                drain=drain)  # fmt: skip
+                self._watch_link(start_ms)
                 if self._lost_since is not None:
                     self._keep_alive()  # the vehicle has setpoints the instant it is back
                 elif not got and cfg.lockstep:
                     self._resend_setpoint()  # a lost datagram must not stall lockstep
                 continue
-            stamp_ms = tm.stamp_ms
+            stamp_ms = max(att_ms, pos_ms)  # tm.stamp_ms
             t_s = (stamp_ms - start_ms) / 1000.0
             if self._lost_since is not None:
                 self._link_back(t_s)
             if t_s > duration:
                 break
-            armed_seen = armed_seen or tm.armed
+            armed = tm.armed
+            armed_seen = armed_seen or armed
             if not armed_seen and t_s > ARM_CONFIRM_S:
                 raise FlightError("vehicle acknowledged arming but never reported armed")
-            if armed_seen and not tm.armed:
+            if armed_seen and not armed:
                 raise FlightError(f"vehicle disarmed at t = {t_s:.1f} s (in {tm.mode})")
             if tm.mode != self._offboard_mode:
-                if tm.armed and self._failsafe_of_ours(t_s):
+                if armed and self._failsafe_of_ours(t_s):
                     self._reenter_offboard(t_s)
                     used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
                     continue
                 raise FlightError(f"vehicle left OFFBOARD at t = {t_s:.1f} s (now {tm.mode}, "
-                                  f"{'armed' if tm.armed else 'disarmed'})")  # fmt: skip
+                                  f"{'armed' if armed else 'disarmed'})")  # fmt: skip
             self._failsafe_since = None
             dt = (stamp_ms - used_ms) / 1000.0 if used_ms >= 0 else period_ms / 1000.0
             used_ms = stamp_ms
-            used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
+            used_att_ms, used_pos_ms = att_ms, pos_ms
             est = tm.estimate()
             if not est.is_finite():
                 # A real autopilot sends NaN before its estimator converges: never turn
@@ -597,8 +598,9 @@ class OffboardProgram:
 
     # --- link loss and recovery ----------------------------------------------------------
 
-    def _watch_link(self, t_s: float) -> None:
-        """Report a link that went silent for ``link_timeout_s``; give up after ``recover_s``."""
+    def _watch_link(self, start_ms: int) -> None:
+        """Report a link that went silent for ``link_timeout_s``; give up after ``recover_s``.
+        ``start_ms``: the vehicle time the scenario started (for the report)."""
         cfg, now = self.config, self.clock()
         silent_s = now - self.tm.arrived_s
         if silent_s > GAP_S:
@@ -606,6 +608,7 @@ class OffboardProgram:
         if self._lost_since is None:
             if silent_s <= cfg.link_timeout_s:
                 return
+            t_s = (self.tm.stamp_ms - start_ms) / 1000.0
             if cfg.recover_s <= 0.0:
                 raise FlightError(f"telemetry stopped for {cfg.link_timeout_s:g} s: link lost")
             self._lost_since = self.tm.arrived_s
