@@ -189,7 +189,7 @@ class FrameUnpacker:
             return None
         n, i = len(data), 0
         out: list[Any] = []
-        plans = self._plans
+        plans, light_plans, decode_light = self._plans, self._light_plans, self._decode_light
         while i < n:
             if n - i < _MIN_FRAME or data[i] != _MARKER_V2 or data[i + 2]:
                 return None
@@ -201,11 +201,11 @@ class FrameUnpacker:
                 i = end
                 continue
             if msg_id in light:
-                light_plan = self._light_plans.get(msg_id, _UNCHECKED)
+                light_plan = light_plans.get(msg_id, _UNCHECKED)
                 if light_plan is _UNCHECKED:
                     light_plan = self._first_light(mav, data[i:end], msg_id)
                 if light_plan is not None:
-                    msg = self._decode_light(light_plan, data, i, end)
+                    msg = decode_light(light_plan, data, i, end)
                     if msg is not None:
                         out.append(msg)
                         i = end

@@ -241,7 +241,8 @@ class OffboardController:
                              z.boundary_layer)  # fmt: skip
         self._xy_constants = (g.vel_p_per_s, g.max_speed_m_s, vehicle.gravity_m_s2,
                               g.max_tilt_rad)  # fmt: skip
-        """The fused kernel's constants, unpacked once (the gains are frozen)."""
+        self._feedforward = (z_start == "feedforward", vehicle.hover_thrust_n)
+        """The fused kernel's constants, unpacked once (gains and vehicle are frozen)."""
 
     def reset(self) -> None:
         self.z_loop.reset()
@@ -292,14 +293,12 @@ class OffboardController:
         else:
             vn = ve = speed = 0.0
         z_loop = self.z_loop
-        vehicle = self.vehicle
         (roll, pitch, yaw, thrust, thrust_norm, sigma, integral, control,
          qw, qx, qy, qz) = hosmc_setpoint_kernel(
             -est.down_m, -est.v_down_m_s, target.altitude_m, z_loop.integral,
-            *self._z_constants, dt_s, self.z_start == "feedforward", vehicle.hover_thrust_n,
-            est.roll_rad, est.pitch_rad, est.yaw_rad, vehicle.max_thrust_n,
-            hold, vn, ve, speed, est.v_north_m_s, est.v_east_m_s, *self._xy_constants,
-            target.yaw_rad,
+            *self._z_constants, dt_s, *self._feedforward, est.roll_rad, est.pitch_rad,
+            est.yaw_rad, self.vehicle.max_thrust_n, hold, vn, ve, speed, est.v_north_m_s,
+            est.v_east_m_s, *self._xy_constants, target.yaw_rad,
         )  # fmt: skip
         z_loop.sigma, z_loop.control, z_loop.integral = sigma, control, integral
         return Setpoint(roll, pitch, yaw, thrust, thrust_norm, sigma, (qw, qx, qy, qz))

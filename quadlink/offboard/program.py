@@ -178,7 +178,6 @@ class Telemetry:
         return max(self.attitude.time_boot_ms, self.position.time_boot_ms)
 
 
-
 class OffboardProgram:
     """Flies one scenario on one vehicle over one connection."""
 
