@@ -38,6 +38,10 @@ UDP_MAX_DATAGRAM = 65535
 TCP_READ_BYTES = 65536
 #: ``struct timeval`` for SO_RCVTIMEO / SO_SNDTIMEO (seconds, microseconds; native longs).
 _TIMEVAL = struct.Struct("@ll")
+#: How much longer than asked a kept SO_RCVTIMEO may be (``_wait_datagram``): under a
+#: jiffy (1 ms at HZ=1000, the finest Linux offers), so a wait ends no later than the
+#: kernel's own rounding would have ended it anyway.
+RCVTIMEO_SLACK_S = 0.001
 #: Longest a UDP send may wait for room in the socket's send buffer before the datagram
 #: is dropped: a 250 Hz lockstep step is 4 ms, so a stall stays below one step.
 SEND_TIMEOUT_S = 0.002
@@ -172,11 +176,8 @@ class MavConnection(LinkBase):
         if not self._datagrams:
             return super().recv_batch(timeout_s)
         pending = self._pending
-        if not pending:
-            first = self._recv_datagram(timeout_s)
-            if first is None:
-                return []
-            pending.appendleft(first)
+        if not pending and not self._read_datagram(timeout_s):
+            return []
         out = list(pending)
         pending.clear()
         self._received += len(out)
@@ -197,8 +198,14 @@ class MavConnection(LinkBase):
         ``post_message`` tables cost as much as decoding and nothing reads them here.
         recv(0) reads what is already waiting instead of returning at once."""
         pending = self._pending
-        if pending:
+        if pending or self._read_datagram(timeout_s):
             return pending.popleft()
+        return None
+
+    def _read_datagram(self, timeout_s: float) -> bool:
+        """Read datagrams (waiting up to ``timeout_s`` in all) until one brings a message
+        for ``_pending``; False if none did in time."""
+        pending = self._pending
         port = self._conn.port
         deadline = spin_until = -1.0
         while not pending:
@@ -208,14 +215,14 @@ class MavConnection(LinkBase):
                     data, addr = port.recvfrom(UDP_MAX_DATAGRAM, socket.MSG_DONTWAIT)
                 except (BlockingIOError, ConnectionRefusedError):  # refused: an ICMP (udpout)
                     if timeout_s <= 0.0:
-                        return None
+                        return False
             if data is None:
                 now = time.monotonic()
                 if deadline < 0.0:
                     deadline = now + timeout_s
                     spin_until = now + min(self.busy_wait_s, timeout_s)
                 if now >= deadline:
-                    return None
+                    return False
                 if now < spin_until:
                     os.sched_yield()  # the peer may share this CPU: let it run
                     continue
@@ -225,11 +232,14 @@ class MavConnection(LinkBase):
                     continue  # the timeout (or a signal): the deadline decides
             self._learn_peer(addr)
             self._parse_datagram(data)
-        return pending.popleft()
+        return True
 
     def _wait_datagram(self, port: socket.socket, wait_s: float) -> tuple[bytes | None, Any]:
-        """Block in ``recvfrom`` for up to ``wait_s`` (kernel timeout, whole jiffies)."""
-        if wait_s != self._rcvtimeo_s:
+        """Block in ``recvfrom`` for up to ``wait_s`` (kernel timeout, whole jiffies). The
+        timeout set last is kept while it is at most ``RCVTIMEO_SLACK_S`` longer: a wait's
+        remainder differs every call, and a system call each time to tell the kernel a
+        timeout it rounds to the same jiffies anyway is a lockstep step's third."""
+        if not wait_s <= self._rcvtimeo_s <= wait_s + RCVTIMEO_SLACK_S:
             self._rcvtimeo_s = wait_s
             whole = int(wait_s)
             port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
