@@ -153,6 +153,24 @@ def pid_gains_for_vehicle(vehicle: VehicleModel, gains: PidGains = PAPER_PID_GAI
 
 
 @kernel
+def xy_tilt_kernel(
+    vn: float, ve: float, speed: float, v_north: float, v_east: float, vel_p: float,
+    max_speed: float, gravity: float, max_tilt: float, yaw_rad: float,
+) -> tuple[float, float]:
+    """(roll, pitch), FRD, of PX4's x/y cascade below the position loop: the velocity
+    demand (``vn``, ``ve``, of norm ``speed``) limited to ``max_speed``, the velocity P
+    loop, and the tilt whose thrust line gives that acceleration."""
+    if speed > max_speed:
+        vn, ve = vn * max_speed / speed, ve * max_speed / speed
+    an = vel_p * (vn - v_north)
+    ae = vel_p * (ve - v_east)
+    # The SITL's own tilt equation, in the paper's frame: NED -> NWU is west = -east
+    # and psi = -yaw; back to FRD, roll is shared and pitch negated (quadlink/frames.py).
+    phi, theta = tilt_for_acceleration_kernel(an, -ae, -yaw_rad, gravity, max_tilt)
+    return phi, -theta
+
+
+@kernel
 def hosmc_setpoint_kernel(
     altitude_m: float, climb_m_s: float, target_alt_m: float, integral: float,
     lam: float, alpha: float, surface_c: float, u_max: float, saturation_on: int,
@@ -181,14 +199,8 @@ def hosmc_setpoint_kernel(
         tilt = math.cos(roll_rad) * math.cos(pitch_rad)
         thrust += hover_thrust_n / max(tilt, 0.5)
     if hold:
-        if speed > max_speed:
-            vn, ve = vn * max_speed / speed, ve * max_speed / speed
-        an = vel_p * (vn - v_north)
-        ae = vel_p * (ve - v_east)
-        # The SITL's own tilt equation, in the paper's frame: NED -> NWU is west = -east
-        # and psi = -yaw; back to FRD, roll is shared and pitch negated (quadlink/frames.py).
-        phi, theta = tilt_for_acceleration_kernel(an, -ae, -yaw_rad, gravity, max_tilt)
-        roll, pitch = phi, -theta
+        roll, pitch = xy_tilt_kernel(vn, ve, speed, v_north, v_east, vel_p, max_speed,
+                                     gravity, max_tilt, yaw_rad)  # fmt: skip
     else:
         roll, pitch = 0.0, 0.0
     yaw = wrap_angle_kernel(target_yaw)
@@ -243,6 +255,12 @@ class OffboardController:
                               g.max_tilt_rad)  # fmt: skip
         self._feedforward = (z_start == "feedforward", vehicle.hover_thrust_n)
         """The fused kernel's constants, unpacked once (gains and vehicle are frozen)."""
+        # Load (or compile) the kernel now, not at the first setpoint: a cache load takes
+        # tens of milliseconds, a stall the vehicle would see at take-off.
+        if controller == "hosmc":
+            self._update_fused(Estimate(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                               Target(0.0, 0.0, 0.0, 0.0), sample_period_s)
+            self.z_loop.reset()
 
     def reset(self) -> None:
         self.z_loop.reset()
@@ -253,45 +271,22 @@ class OffboardController:
         """The setpoint for this estimate and target, advancing the z loop by ``dt_s``."""
         if self.controller == "pid":
             return self._update_pid(estimate, target, dt_s)
-        if self._started:
-            return self._update_fused(estimate, target, dt_s)
-        altitude = -estimate.down_m
-        climb = -estimate.v_down_m_s
-        sigma = self.z_loop.surface(altitude - target.altitude_m, climb)
         if not self._started:
             self._started = True
             if self.z_start == "bumpless":
+                # The paper's reading (docs/paper.md): the integral starts where the first
+                # thrust is the hover thrust.
+                sigma = self.z_loop.surface(-estimate.down_m - target.altitude_m,
+                                            -estimate.v_down_m_s)  # fmt: skip
                 lam = self.z_loop.gains.lam
                 first = lam * math.sqrt(abs(sigma)) * math.copysign(1.0, sigma)
                 self.z_loop.reset(self.vehicle.hover_thrust_n + first)
-        thrust = self.z_loop.update(sigma, dt_s)
-        if self.z_start == "feedforward":
-            tilt = math.cos(estimate.roll_rad) * math.cos(estimate.pitch_rad)
-            thrust += self.vehicle.hover_thrust_n / max(tilt, 0.5)
-        if target.hold_position and not target.land:
-            roll, pitch = self._tilt_for_position(estimate, target)
-        else:
-            roll, pitch = 0.0, 0.0
-        return Setpoint(
-            roll_rad=roll,
-            pitch_rad=pitch,
-            yaw_rad=wrap_angle(target.yaw_rad),
-            thrust_n=thrust,
-            thrust_norm=min(1.0, max(0.0, thrust / self.vehicle.max_thrust_n)),
-            sigma_z=sigma,
-        )
+        return self._update_fused(estimate, target, dt_s)
 
     def _update_fused(self, est: Estimate, target: Target, dt_s: float) -> Setpoint:
-        """``update`` after the first step, as one kernel call (``hosmc_setpoint_kernel``):
-        the same operations as the step-by-step path, so the same bits."""
+        """The HOSMC step as one kernel call (``hosmc_setpoint_kernel``)."""
         hold = target.hold_position and not target.land
-        if hold:
-            pos_p = self.position_gains.pos_p_per_s
-            vn = pos_p * (target.north_m - est.north_m)
-            ve = pos_p * (target.east_m - est.east_m)
-            speed = math.hypot(vn, ve)
-        else:
-            vn = ve = speed = 0.0
+        vn, ve, speed = self._velocity_demand(est, target) if hold else (0.0, 0.0, 0.0)
         z_loop = self.z_loop
         (roll, pitch, yaw, thrust, thrust_norm, sigma, integral, control,
          qw, qx, qy, qz) = hosmc_setpoint_kernel(
@@ -324,17 +319,15 @@ class OffboardController:
             sigma_z=altitude - target.altitude_m,
         )
 
+    def _velocity_demand(self, est: Estimate, target: Target) -> tuple[float, float, float]:
+        """The position P loop's velocity demand (north, east) and its norm, in Python:
+        ``math.hypot`` here and in a kernel round differently, and the limit reads it."""
+        pos_p = self.position_gains.pos_p_per_s
+        vn = pos_p * (target.north_m - est.north_m)
+        ve = pos_p * (target.east_m - est.east_m)
+        return vn, ve, math.hypot(vn, ve)
+
     def _tilt_for_position(self, est: Estimate, target: Target) -> tuple[float, float]:
-        g = self.position_gains
-        vn = g.pos_p_per_s * (target.north_m - est.north_m)
-        ve = g.pos_p_per_s * (target.east_m - est.east_m)
-        speed = math.hypot(vn, ve)
-        if speed > g.max_speed_m_s:
-            vn, ve = vn * g.max_speed_m_s / speed, ve * g.max_speed_m_s / speed
-        an = g.vel_p_per_s * (vn - est.v_north_m_s)
-        ae = g.vel_p_per_s * (ve - est.v_east_m_s)
-        # The SITL's own tilt equation, in the paper's frame: NED -> NWU is west = -east
-        # and psi = -yaw; back to FRD, roll is shared and pitch negated (quadlink/frames.py).
-        gravity = self.vehicle.gravity_m_s2
-        phi, theta = tilt_for_acceleration_kernel(an, -ae, -est.yaw_rad, gravity, g.max_tilt_rad)
-        return phi, -theta
+        vn, ve, speed = self._velocity_demand(est, target)
+        return xy_tilt_kernel(vn, ve, speed, est.v_north_m_s, est.v_east_m_s,
+                              *self._xy_constants, est.yaw_rad)  # fmt: skip
