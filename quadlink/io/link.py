@@ -62,13 +62,6 @@ class Link(Protocol):
         clock: Callable[[], float] = time.monotonic,
     ) -> Any: ...  # fmt: skip
 
-    def read_light(self, message_ids: frozenset[int]) -> None:
-        """A hint: the client reads only the fields, the type and the sender of these
-        (``get_type``, ``get_srcSystem``, ``get_srcComponent``), so a link may return
-        them as ``quadlink.mavlink.fastunpack.light_class`` tuples instead of message
-        objects (an unsigned, unrecorded UDP link does); a link need not."""
-        self.light = message_ids
-
     def stats(self) -> LinkStats: ...
 
     def close(self) -> None: ...

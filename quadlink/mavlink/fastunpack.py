@@ -39,6 +39,8 @@ Build = Callable[[tuple[Any, ...]], Any]
 _Plan = tuple[struct.Struct, int, bytes, Build]
 #: Marks a message id not yet compared with pymavlink.
 _UNCHECKED: Any = object()
+#: ``collections.namedtuple``, called with names known only at run time.
+_NAMED_TUPLE: Callable[..., Any] = namedtuple
 #: Light decoding: (unpacker, payload size, CRC_EXTRA byte, build(values, sysid, compid)).
 _LightPlan = tuple[struct.Struct, int, bytes, Callable[[tuple[Any, ...], int, int], Any]]
 
@@ -51,11 +53,11 @@ def light_class(cls: type[Any]) -> type[Any] | None:
     a class with arrays or text (only plain numbers are worth it, and safe to compare)."""
     if any(cls.array_lengths) or "char" in cls.fieldtypes:
         return None
-    base = namedtuple(f"Light{cls.msgname.title().replace('_', '')}",  # type: ignore[misc]
-                      [*cls.fieldnames, "src_system", "src_component"])  # fmt: skip
+    base: Any = _NAMED_TUPLE(f"Light{cls.msgname.title().replace('_', '')}",
+                             [*cls.fieldnames, "src_system", "src_component"])  # fmt: skip
     msgname, msg_id = cls.msgname, cls.id
 
-    class Light(base):  # type: ignore[valid-type,misc]
+    class Light(base):  # type: ignore[misc]  # its base is made at run time
         __slots__ = ()
 
         def get_type(self) -> str:
