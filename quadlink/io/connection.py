@@ -307,13 +307,15 @@ class MavConnection(LinkBase):
             else:
                 whole = self._unpacker.decode_frames(mav, data, None)
         messages = whole if whole is not None else (mav.parse_buffer(data) or [])
-        now = time.time()
+        now = -1.0
         pending = self._pending
         signing = self.signing
         for msg in messages:
             if isinstance(msg, tuple):  # a light one: nothing to mark, never BAD_DATA
                 pending.append(msg)
                 continue
+            if now < 0.0:
+                now = time.time()
             msg._posted = True
             msg._timestamp = now
             if msg.get_type() != "BAD_DATA" and (signing is None or not self._refused_v1(msg)):
