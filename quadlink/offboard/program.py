@@ -203,6 +203,11 @@ class OffboardProgram:
         self._in_offboard = False
         self._keepalive_wall_s = 0.0
         self._keepalive_stamp_ms = -1
+        self._extra_setpoints = False
+        """A lockstep setpoint was sent without a step's reply to answer (a resend after
+        a silence): two replies may be in flight, so the loop reads everything waiting
+        again (``pump`` draining), and takes the newest, as before lockstep read one
+        datagram a step."""
         self._start_ms = 0
         self._lost_since: float | None = None
         """Program-clock time the current link loss began, None while the link is up."""
@@ -386,8 +391,11 @@ class OffboardProgram:
         now = self.clock()
         stamp = self.tm.stamp_ms if self.tm.attitude and self.tm.position else -1
         if self.config.lockstep:
-            if stamp <= self._keepalive_stamp_ms and now - self._keepalive_wall_s < 0.2:
-                return
+            if stamp <= self._keepalive_stamp_ms:
+                if now - self._keepalive_wall_s < 0.2:
+                    return
+                if self._last_setpoint is not None:  # it may yet be answered
+                    self._extra_setpoints = True  # one more in flight than awaited
         elif now - self._keepalive_wall_s < 1.0 / self.config.rate_hz:
             return
         self._keepalive_wall_s, self._keepalive_stamp_ms = now, stamp
@@ -529,17 +537,18 @@ class OffboardProgram:
         on_ground_since: float | None = None
         armed_seen = False
         nan_reported = False
-        drain = not cfg.lockstep  # a lockstep step's telemetry is one datagram
         while True:
             att_ms, pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
             # One setpoint per update: both messages newer than the ones last used.
             if att_ms <= used_att_ms or pos_ms <= used_pos_ms:
                 got = self.pump(LOST_POLL_S if self._lost_since is not None else 0.2,
-                                drain=drain)  # fmt: skip
+                                # A lockstep step's telemetry is one datagram.
+                                drain=not cfg.lockstep or self._extra_setpoints)  # fmt: skip
                 self._watch_link(start_ms)
                 if self._lost_since is not None:
                     self._keep_alive()  # the vehicle has setpoints the instant it is back
                 elif not got and cfg.lockstep:
+                    self._extra_setpoints = True
                     self._resend_setpoint()  # a lost datagram must not stall lockstep
                 continue
             stamp_ms = max(att_ms, pos_ms)  # tm.stamp_ms
