@@ -428,6 +428,10 @@ def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
                                        "one 80 B datagram back, as the SITL packs a step's "
                                        "telemetry), the faster of one before and one after, "
                                        "same run; issue 17's target: ratio >= 0.25"),
+        "lockstep_steps_per_s_at_p50": figure(
+            1e6 / loop["p50"], "steps/s", 1e6 / floor_p50,
+            "the same two loops' rates at their median round trips: steadier than the means "
+            "on a shared machine, where a few stalled steps move a whole run's mean"),
         "lockstep_round_trip_p50_us": figure(loop["p50"], "us", floor_p50, "setpoint to setpoint"),
         "lockstep_round_trip_p99_us": figure(loop["p99"], "us", floor_p99, "setpoint to setpoint"),
         "lockstep_real_time_factor": figure(flight["real_time_factor"], "x", math.nan,
