@@ -38,6 +38,10 @@ UDP_MAX_DATAGRAM = 65535
 TCP_READ_BYTES = 65536
 #: ``struct timeval`` for SO_RCVTIMEO / SO_SNDTIMEO (seconds, microseconds; native longs).
 _TIMEVAL = struct.Struct("@ll")
+#: How much longer than asked a kept SO_RCVTIMEO may be (``_wait_datagram``): under a
+#: jiffy (1 ms at HZ=1000, the finest Linux offers), so a wait ends no later than the
+#: kernel's own rounding would have ended it anyway.
+RCVTIMEO_SLACK_S = 0.001
 #: Longest a UDP send may wait for room in the socket's send buffer before the datagram
 #: is dropped: a 250 Hz lockstep step is 4 ms, so a stall stays below one step.
 SEND_TIMEOUT_S = 0.002
@@ -129,13 +133,27 @@ class MavConnection(LinkBase):
         if buf is None:
             self.send(cls(*values))
             return
-        mav.file.write(buf)
+        self._write(buf)
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
         self._sent += 1
         if self._tlog is not None:
             self._tlog.write_frame(buf, time.time())
+
+    def _write(self, buf: bytes) -> None:
+        """``mav.file.write(buf)``; a ``udpin`` link with its one peer sends straight to it
+        (mavutil's write does the same, after a clock read and a set of peers to expire,
+        which it never expires while it has one), errors dropped as mavutil drops them."""
+        conn = self._conn
+        if self._datagrams and conn.udp_server and len(conn.clients) == 1:
+            for address in conn.clients:
+                try:
+                    conn.port.sendto(buf, address)
+                except OSError:
+                    pass
+            return
+        conn.write(buf)
 
     def enable_signing(self, key: SigningKey, *, link_id: int = 0) -> None:
         """As every link; and mavutil's switch to MAVLink 1 on a MAVLink 1 peer is off."""
@@ -152,6 +170,22 @@ class MavConnection(LinkBase):
             return None
         return msg
 
+    def recv_batch(self, timeout_s: float) -> list[mavlink2.MAVLink_message]:
+        """UDP: the messages of one datagram (those parsed earlier first), counted and
+        recorded as ``recv`` does; other links: ``LinkBase.recv_batch``."""
+        if not self._datagrams:
+            return super().recv_batch(timeout_s)
+        pending = self._pending
+        if not pending and not self._read_datagram(timeout_s):
+            return []
+        out = list(pending)
+        pending.clear()
+        self._received += len(out)
+        if self._tlog is not None:
+            for msg in out:
+                self._tlog.write(msg, time.time())
+        return out
+
     def _recv_datagram(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
         """UDP's receive path without ``recv_match``: one read per datagram, a one-frame
         or packed datagram decoded in one go. mavutil's receive loop (a select and a time
@@ -164,8 +198,14 @@ class MavConnection(LinkBase):
         ``post_message`` tables cost as much as decoding and nothing reads them here.
         recv(0) reads what is already waiting instead of returning at once."""
         pending = self._pending
-        if pending:
+        if pending or self._read_datagram(timeout_s):
             return pending.popleft()
+        return None
+
+    def _read_datagram(self, timeout_s: float) -> bool:
+        """Read datagrams (waiting up to ``timeout_s`` in all) until one brings a message
+        for ``_pending``; False if none did in time."""
+        pending = self._pending
         port = self._conn.port
         deadline = spin_until = -1.0
         while not pending:
@@ -175,14 +215,14 @@ class MavConnection(LinkBase):
                     data, addr = port.recvfrom(UDP_MAX_DATAGRAM, socket.MSG_DONTWAIT)
                 except (BlockingIOError, ConnectionRefusedError):  # refused: an ICMP (udpout)
                     if timeout_s <= 0.0:
-                        return None
+                        return False
             if data is None:
                 now = time.monotonic()
                 if deadline < 0.0:
                     deadline = now + timeout_s
                     spin_until = now + min(self.busy_wait_s, timeout_s)
                 if now >= deadline:
-                    return None
+                    return False
                 if now < spin_until:
                     os.sched_yield()  # the peer may share this CPU: let it run
                     continue
@@ -192,11 +232,14 @@ class MavConnection(LinkBase):
                     continue  # the timeout (or a signal): the deadline decides
             self._learn_peer(addr)
             self._parse_datagram(data)
-        return pending.popleft()
+        return True
 
     def _wait_datagram(self, port: socket.socket, wait_s: float) -> tuple[bytes | None, Any]:
-        """Block in ``recvfrom`` for up to ``wait_s`` (kernel timeout, whole jiffies)."""
-        if wait_s != self._rcvtimeo_s:
+        """Block in ``recvfrom`` for up to ``wait_s`` (kernel timeout, whole jiffies). The
+        timeout set last is kept while it is at most ``RCVTIMEO_SLACK_S`` longer: a wait's
+        remainder differs every call, and a system call each time to tell the kernel a
+        timeout it rounds to the same jiffies anyway is a lockstep step's third."""
+        if not wait_s <= self._rcvtimeo_s <= wait_s + RCVTIMEO_SLACK_S:
             self._rcvtimeo_s = wait_s
             whole = int(wait_s)
             port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
@@ -257,13 +300,22 @@ class MavConnection(LinkBase):
         whole = None
         if mav.buf_len() == 0:
             # A recording keeps every message; otherwise frames nobody reads stay undecoded.
-            wanted = self.wanted if self._tlog is None else None
-            whole = self._unpacker.decode_frames(mav, data, wanted)
+            # Light tuples only where nothing needs the frame (a recording, signing checks).
+            if self._tlog is None:
+                light = self.light if self.signing is None else frozenset()
+                whole = self._unpacker.decode_frames(mav, data, self.wanted, light)
+            else:
+                whole = self._unpacker.decode_frames(mav, data, None)
         messages = whole if whole is not None else (mav.parse_buffer(data) or [])
-        now = time.time()
+        now = -1.0
         pending = self._pending
         signing = self.signing
         for msg in messages:
+            if isinstance(msg, tuple):  # a light one: nothing to mark, never BAD_DATA
+                pending.append(msg)
+                continue
+            if now < 0.0:
+                now = time.time()
             msg._posted = True
             msg._timestamp = now
             if msg.get_type() != "BAD_DATA" and (signing is None or not self._refused_v1(msg)):

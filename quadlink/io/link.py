@@ -77,6 +77,8 @@ class LinkBase:
     ``quadlink.io.connection``). 0: sleep at once."""
     wanted: frozenset[int] | None = None
     """Set by ``read_only``: the message ids the client reads (None: all)."""
+    light: frozenset[int] = frozenset()
+    """Set by ``read_light``: ids the client reads as numbers only."""
 
     def __init__(self, endpoint: Any, mav: mavlink2.MAVLink) -> None:
         self.endpoint = endpoint
@@ -140,11 +142,31 @@ class LinkBase:
                 self._tlog.write(msg, time.time())
         return msg
 
+    def recv_batch(self, timeout_s: float) -> list[mavlink2.MAVLink_message]:
+        """What ``recv`` would return, waiting up to ``timeout_s`` for the first, followed
+        by every message already waiting (``recv(0)`` until None); [] if none came. A
+        datagram link returns the messages of one datagram instead (the rest wait for the
+        next call): a lockstep client reads its step's telemetry with one system call."""
+        msg = self.recv(timeout_s)
+        if msg is None:
+            return []
+        out = [msg]
+        while (msg := self.recv(0.0)) is not None:
+            out.append(msg)
+        return out
+
     def read_only(self, message_ids: frozenset[int] | None) -> None:
         """A hint: the client reads only these message ids (None: all), so a link may
         leave the others undecoded and unreturned (and uncounted); a link need not. A
         recording (``record``) still gets every message."""
         self.wanted = message_ids
+
+    def read_light(self, message_ids: frozenset[int]) -> None:
+        """A hint: the client reads only the fields, the type and the sender of these
+        (``get_type``, ``get_srcSystem``, ``get_srcComponent``), so a link may return
+        them as ``quadlink.mavlink.fastunpack.light_class`` tuples instead of message
+        objects (an unsigned, unrecorded UDP link does); a link need not."""
+        self.light = message_ids
 
     def stats(self) -> LinkStats:
         return LinkStats(self._received, self._sent, self._dropped() + self._refused)

@@ -27,6 +27,7 @@ from quadlink.io.link import LinkBase
 from quadlink.links import Link
 from quadlink.mavlink.ardupilot_modes import GUID_OPTIONS_THRUST_AS_THRUST
 from quadlink.mavlink.client import (
+    CLIENT_READ_TYPES,
     CLIENT_READS,
     DEFAULT_POLICY,
     Command,
@@ -91,6 +92,9 @@ PROGRAM_READS = frozenset({
     M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_HEARTBEAT,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, M.MAVLINK_MSG_ID_TIMESYNC, M.MAVLINK_MSG_ID_STATUSTEXT,
 })  # fmt: skip
+#: Of those, the ones read for their numbers alone (``Telemetry.attitude``/``position``:
+#: fields and sender, every step): a link may hand them over as light tuples.
+TELEMETRY_READS = frozenset({M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
 
 
 class FlightError(Exception):
@@ -173,10 +177,6 @@ class Telemetry:
         """Vehicle time of the estimate: the newer of its two messages."""
         return max(self.attitude.time_boot_ms, self.position.time_boot_ms)
 
-    def fresh_since(self, attitude_ms: int, position_ms: int) -> bool:
-        """Both messages are newer than the ones last used: one setpoint per update."""
-        return self.attitude.time_boot_ms > attitude_ms and self.position.time_boot_ms > position_ms
-
 
 class OffboardProgram:
     """Flies one scenario on one vehicle over one connection."""
@@ -203,6 +203,11 @@ class OffboardProgram:
         self._in_offboard = False
         self._keepalive_wall_s = 0.0
         self._keepalive_stamp_ms = -1
+        self._extra_setpoints = False
+        """A lockstep setpoint was sent without a step's reply to answer (a resend after
+        a silence): two replies may be in flight, so the loop reads everything waiting
+        again (``pump`` draining), and takes the newest, as before lockstep read one
+        datagram a step."""
         self._start_ms = 0
         self._lost_since: float | None = None
         """Program-clock time the current link loss began, None while the link is up."""
@@ -230,25 +235,51 @@ class OffboardProgram:
         """``send(cls(*values))``; a real link frames the values without the object."""
         if isinstance(conn, LinkBase):
             conn.read_only(PROGRAM_READS | CLIENT_READS)  # the rest is left undecoded
+            conn.read_light(TELEMETRY_READS)  # numbers only: no message objects
+        self._recv_batch: Callable[[float], list[Any]] = (
+            conn.recv_batch if isinstance(conn, LinkBase) else self._recv_batch_of(conn))
+        """``conn.recv_batch``; a bare ``Link`` (a test double) drained with ``recv``."""
+
+    @staticmethod
+    def _recv_batch_of(conn: Link) -> Callable[[float], list[Any]]:
+        def recv_batch(timeout_s: float) -> list[Any]:
+            msg = conn.recv(timeout_s)
+            if msg is None:
+                return []
+            out = [msg]
+            while (msg := conn.recv(0.0)) is not None:
+                out.append(msg)
+            return out
+
+        return recv_batch
 
     # --- receiving ---------------------------------------------------------------
 
-    def pump(self, timeout_s: float) -> bool:
-        """Read everything waiting (up to ``timeout_s`` for the first); True if any."""
-        got = False
-        msg = self.conn.recv(timeout_s)
-        while msg is not None:
-            got = True
-            self._apply(msg)
-            msg = self.conn.recv(0.0)
-        return got
+    def pump(self, timeout_s: float, *, drain: bool = True) -> bool:
+        """Read everything waiting (up to ``timeout_s`` for the first); True if any.
+        ``drain=False``: only the first batch (a datagram link: one datagram), for a
+        lockstep step, whose telemetry comes in one datagram: the rest, if any, is read
+        by the next call, and the step's read is one system call."""
+        recv_batch = self._recv_batch
+        batch = recv_batch(timeout_s)
+        if not batch:
+            return False
+        apply = self._apply
+        while batch:
+            now = self.clock()
+            for msg in batch:
+                apply(msg, now)
+            if not drain:
+                break
+            batch = recv_batch(0.0)
+        return True
 
-    def _apply(self, msg: Any) -> None:
-        now = self.clock()
-        self.client.on_message(msg, now)
+    def _apply(self, msg: Any, now: float) -> None:
+        kind = msg.get_type()
+        if kind in CLIENT_READ_TYPES:  # the core ignores the rest
+            self.client.on_message(msg, now)
         if msg.get_srcSystem() != self.conn.target_system:
             return
-        kind = msg.get_type()
         tm = self.tm
         if kind == "ATTITUDE":
             tm.attitude, tm.arrived_s = msg, now
@@ -360,8 +391,11 @@ class OffboardProgram:
         now = self.clock()
         stamp = self.tm.stamp_ms if self.tm.attitude and self.tm.position else -1
         if self.config.lockstep:
-            if stamp <= self._keepalive_stamp_ms and now - self._keepalive_wall_s < 0.2:
-                return
+            if stamp <= self._keepalive_stamp_ms:
+                if now - self._keepalive_wall_s < 0.2:
+                    return
+                if self._last_setpoint is not None:  # it may yet be answered
+                    self._extra_setpoints = True  # one more in flight than awaited
         elif now - self._keepalive_wall_s < 1.0 / self.config.rate_hz:
             return
         self._keepalive_wall_s, self._keepalive_stamp_ms = now, stamp
@@ -498,42 +532,48 @@ class OffboardProgram:
         used_ms = -1
         used_att_ms = used_pos_ms = -1
         period_ms = 1000.0 / cfg.rate_hz
-        wall_start = self.clock()
+        wall_start, cpu_start = self.clock(), time.process_time()
         self._timesync()
         on_ground_since: float | None = None
         armed_seen = False
         nan_reported = False
         while True:
-            if not tm.fresh_since(used_att_ms, used_pos_ms):
-                got = self.pump(LOST_POLL_S if self._lost_since is not None else 0.2)
-                self._watch_link((tm.stamp_ms - start_ms) / 1000.0)
+            att_ms, pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
+            # One setpoint per update: both messages newer than the ones last used.
+            if att_ms <= used_att_ms or pos_ms <= used_pos_ms:
+                got = self.pump(LOST_POLL_S if self._lost_since is not None else 0.2,
+                                # A lockstep step's telemetry is one datagram.
+                                drain=not cfg.lockstep or self._extra_setpoints)  # fmt: skip
+                self._watch_link(start_ms)
                 if self._lost_since is not None:
                     self._keep_alive()  # the vehicle has setpoints the instant it is back
                 elif not got and cfg.lockstep:
+                    self._extra_setpoints = True
                     self._resend_setpoint()  # a lost datagram must not stall lockstep
                 continue
-            stamp_ms = tm.stamp_ms
+            stamp_ms = max(att_ms, pos_ms)  # tm.stamp_ms
             t_s = (stamp_ms - start_ms) / 1000.0
             if self._lost_since is not None:
                 self._link_back(t_s)
             if t_s > duration:
                 break
-            armed_seen = armed_seen or tm.armed
+            armed = tm.armed
+            armed_seen = armed_seen or armed
             if not armed_seen and t_s > ARM_CONFIRM_S:
                 raise FlightError("vehicle acknowledged arming but never reported armed")
-            if armed_seen and not tm.armed:
+            if armed_seen and not armed:
                 raise FlightError(f"vehicle disarmed at t = {t_s:.1f} s (in {tm.mode})")
             if tm.mode != self._offboard_mode:
-                if tm.armed and self._failsafe_of_ours(t_s):
+                if armed and self._failsafe_of_ours(t_s):
                     self._reenter_offboard(t_s)
                     used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
                     continue
                 raise FlightError(f"vehicle left OFFBOARD at t = {t_s:.1f} s (now {tm.mode}, "
-                                  f"{'armed' if tm.armed else 'disarmed'})")  # fmt: skip
+                                  f"{'armed' if armed else 'disarmed'})")  # fmt: skip
             self._failsafe_since = None
             dt = (stamp_ms - used_ms) / 1000.0 if used_ms >= 0 else period_ms / 1000.0
             used_ms = stamp_ms
-            used_att_ms, used_pos_ms = tm.attitude.time_boot_ms, tm.position.time_boot_ms
+            used_att_ms, used_pos_ms = att_ms, pos_ms
             est = tm.estimate()
             if not est.is_finite():
                 # A real autopilot sends NaN before its estimator converges: never turn
@@ -562,11 +602,13 @@ class OffboardProgram:
             if int(t_s) != int(t_s - dt):
                 self._timesync()
         self.flight.wall_s = self.clock() - wall_start
+        self.flight.cpu_s = time.process_time() - cpu_start
 
     # --- link loss and recovery ----------------------------------------------------------
 
-    def _watch_link(self, t_s: float) -> None:
-        """Report a link that went silent for ``link_timeout_s``; give up after ``recover_s``."""
+    def _watch_link(self, start_ms: int) -> None:
+        """Report a link that went silent for ``link_timeout_s``; give up after ``recover_s``.
+        ``start_ms``: the vehicle time the scenario started (for the report)."""
         cfg, now = self.config, self.clock()
         silent_s = now - self.tm.arrived_s
         if silent_s > GAP_S:
@@ -574,6 +616,7 @@ class OffboardProgram:
         if self._lost_since is None:
             if silent_s <= cfg.link_timeout_s:
                 return
+            t_s = (self.tm.stamp_ms - start_ms) / 1000.0
             if cfg.recover_s <= 0.0:
                 raise FlightError(f"telemetry stopped for {cfg.link_timeout_s:g} s: link lost")
             self._lost_since = self.tm.arrived_s
