@@ -13,8 +13,8 @@ if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/
     echo "scripts/test.sh: Chromium not found: NOT running tests/processes/test_gcs_serve.py" \
          "(the GCS in a browser); install it with: sudo apt-get install chromium" >&2
 fi
-# Three workers on two cores: most process tests wait on sockets and children, so a third
-# keeps both cores busy (docs/testing.md has the timings). "--dist loadgroup" keeps the
-# tests paced by the wall clock (xdist_group "wall-clock") on one worker, in turn.
-# "-n 0" runs serially.
-python -m pytest -n 3 --dist loadgroup "$@"
+# Four workers on two cores: most process tests wait on sockets, children and READY
+# lines, so with three the cores still idled an eighth of the run (docs/testing.md has the
+# timings). "--dist loadgroup" keeps the tests paced by the wall clock (xdist_group
+# "wall-clock") on one worker, in turn. "-n 0" runs serially.
+python -m pytest -n 4 --dist loadgroup "$@"

@@ -14,6 +14,7 @@ import os
 import re
 import select
 import socket
+import statistics
 import subprocess
 import sys
 import time
@@ -388,14 +389,17 @@ def bench_udp_floor(n: int) -> tuple[float, float, float]:
     return n / wall, rtts[len(rtts) // 2] * 1e6, rtts[int(len(rtts) * 0.99)] * 1e6
 
 
-def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
-    """The lockstep loop as users run it: ``quadlink sitl --lockstep`` with both its links
-    (the GCS link's port bound by a socket that reads nothing: a sender pays the same
-    whoever listens) and ``quadlink offboard`` with no flags (it reads QL_LOCKSTEP_US and
-    flies one setpoint per step), beside a bare two-process UDP ping-pong in the same run."""
-    warm_compile_cache()
-    floor_n = 5_000 if quick else 20_000
-    floor_before = bench_udp_floor(floor_n)
+#: Rounds of the lockstep bench (a ping-pong, a flight, a ping-pong each): the figures are
+#: the rounds' medians. One round's ratio swung 0.17-0.40 within ten minutes on this
+#: 2-core machine (where the two processes land on the cores, and whether one of them
+#: sleeps between steps, moves a whole round); the median of alternated rounds does not.
+LOCKSTEP_ROUNDS_QUICK = 3
+LOCKSTEP_ROUNDS = 5
+
+
+def _lockstep_flight(quick: bool) -> dict[str, Any]:
+    """One ``quadlink offboard`` hover (no flags) against a fresh ``quadlink sitl
+    --lockstep`` with both its links: the program's --json summary."""
     api = free_udp_port()
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
@@ -416,28 +420,73 @@ def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
         raise RuntimeError(proc.stderr.strip().splitlines()[-1])
     if "vehicle runs lockstep" not in proc.stderr:
         raise RuntimeError("offboard did not find the vehicle's lockstep (QL_LOCKSTEP_US)")
-    flight = json.loads(proc.stdout)
-    # The ping-pong before and after the flight, the faster as the baseline: a load that
-    # comes or goes mid-run must not make the floor look slower than the machine offers.
-    floor_rate, floor_p50, floor_p99 = max(floor_before, bench_udp_floor(floor_n))
-    loop = flight["loop_interval_us"]
+    flight: dict[str, Any] = json.loads(proc.stdout)
+    return flight
+
+
+def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
+    """The lockstep loop as users run it: ``quadlink sitl --lockstep`` with both its links
+    (the GCS link's port bound by a socket that reads nothing: a sender pays the same
+    whoever listens) and ``quadlink offboard`` with no flags (it reads QL_LOCKSTEP_US and
+    flies one setpoint per step), beside a bare two-process UDP ping-pong in the same run.
+
+    Each round is a ping-pong, a flight and a ping-pong; the round's baseline is the faster
+    ping-pong (a load that comes or goes mid-round must not make the floor look slower
+    than the machine offers). Every figure is the median over the rounds, and the ratio
+    the median of the rounds' own ratios."""
+    warm_compile_cache()
+    floor_n = 5_000 if quick else 20_000
+    rounds = []
+    for _ in range(LOCKSTEP_ROUNDS_QUICK if quick else LOCKSTEP_ROUNDS):
+        before = bench_udp_floor(floor_n)
+        flight = _lockstep_flight(quick)
+        rounds.append((flight, max(before, bench_udp_floor(floor_n))))
+
+    def med(values: Sequence[float]) -> float:
+        return statistics.median(values)
+
+    def per_round(get: Callable[[dict[str, Any], tuple[float, float, float]], float],
+                  ) -> list[float]:  # fmt: skip
+        return [get(flight, floor) for flight, floor in rounds]
+
+    def median_figure(values: list[float], baselines: list[float], ratios: list[float],
+                      unit: str, note: str) -> Figure:  # fmt: skip
+        fig = figure(med(values), unit, med(baselines), note)
+        fig["ratio"] = med(ratios)
+        fig["rounds"] = [round(r, 3) for r in ratios]
+        return fig
+
+    rates = per_round(lambda f, fl: f["steps_per_s"])
+    floor_rates = per_round(lambda f, fl: fl[0])
+    p50s = per_round(lambda f, fl: f["loop_interval_us"]["p50"])
+    floor_p50s = per_round(lambda f, fl: fl[1])
+    p99s = per_round(lambda f, fl: f["loop_interval_us"]["p99"])
+    floor_p99s = per_round(lambda f, fl: fl[2])
+    n = len(rounds)
     return {
-        "lockstep_steps_per_s": figure(flight["steps_per_s"], "steps/s", floor_rate,
-                                       "quadlink sitl --lockstep (both links) + quadlink "
-                                       "offboard (no flags) vs a bare UDP ping-pong (51 B out, "
-                                       "one 80 B datagram back, as the SITL packs a step's "
-                                       "telemetry), the faster of one before and one after, "
-                                       "same run; issue 17's target: ratio >= 0.25"),
-        "lockstep_steps_per_s_at_p50": figure(
-            1e6 / loop["p50"], "steps/s", 1e6 / floor_p50,
+        "lockstep_steps_per_s": median_figure(
+            rates, floor_rates, [rates[i] / floor_rates[i] for i in range(n)], "steps/s",
+            "quadlink sitl --lockstep (both links) + quadlink offboard (no flags) vs a bare "
+            "UDP ping-pong (51 B out, one 80 B datagram back, as the SITL packs a step's "
+            f"telemetry), same run: medians of {n} rounds (ping-pong, flight, ping-pong; the "
+            "faster ping-pong each round's baseline), ratio the median of the rounds' "
+            "ratios, each in 'rounds'; issue 17's target: ratio >= 0.25"),
+        "lockstep_steps_per_s_at_p50": median_figure(
+            [1e6 / v for v in p50s], [1e6 / v for v in floor_p50s],
+            [floor_p50s[i] / p50s[i] for i in range(n)], "steps/s",
             "the same two loops' rates at their median round trips: steadier than the means "
             "on a shared machine, where a few stalled steps move a whole run's mean"),
-        "lockstep_round_trip_p50_us": figure(loop["p50"], "us", floor_p50, "setpoint to setpoint"),
-        "lockstep_round_trip_p99_us": figure(loop["p99"], "us", floor_p99, "setpoint to setpoint"),
-        "lockstep_real_time_factor": figure(flight["real_time_factor"], "x", math.nan,
-                                            "simulated s per wall s at 4 ms per step"),
+        "lockstep_round_trip_p50_us": median_figure(
+            p50s, floor_p50s, [p50s[i] / floor_p50s[i] for i in range(n)], "us",
+            "setpoint to setpoint"),
+        "lockstep_round_trip_p99_us": median_figure(
+            p99s, floor_p99s, [p99s[i] / floor_p99s[i] for i in range(n)], "us",
+            "setpoint to setpoint"),
+        "lockstep_real_time_factor": figure(
+            med(per_round(lambda f, fl: f["real_time_factor"])), "x", math.nan,
+            "simulated s per wall s at 4 ms per step"),
         "lockstep_offboard_cpu_us_per_step": figure(
-            flight["cpu_us_per_step"], "us", math.nan,
+            med(per_round(lambda f, fl: f["cpu_us_per_step"])), "us", math.nan,
             "quadlink offboard's CPU time over its flight loop per setpoint (its busy wait "
             "for the step's answer included): the figure a shared machine distorts least"),
     }  # fmt: skip
