@@ -25,12 +25,15 @@ pytestmark = pytest.mark.xdist_group("wall-clock")
 
 #: Bytes a FlightLog keeps per setpoint: ten float64 columns (quadlink/offboard/metrics.py).
 FLIGHT_LOG_BYTES_PER_SETPOINT = 10 * 8
-#: 10 simulated minutes in ~50 s of wall time.
-SPEEDUP = 12
+#: 10 simulated minutes in ~100 s of wall time. The soak's three processes do the same
+#: work per simulated second at any speedup, so at 6x they need half the CPU per wall
+#: second they needed at 12x, where a suite on four workers beside a busy core starved
+#: them into a fall once (2026-12-17, 05:08 UTC).
+SPEEDUP = 6
 SIM_S = 600.0
 #: Hover altitude, m. A stale stretch of a starved host holds one chattering thrust
 #: setpoint: at zero thrust the vehicle falls sqrt(2 h / g) s before the ground, 2.9 s
-#: from 40 m (0.7 s from 2.5 m), i.e. a 240 ms wall stall at SPEEDUP 12, not 60 ms.
+#: from 40 m (0.7 s from 2.5 m), i.e. a 480 ms wall stall at SPEEDUP 6, not 120 ms.
 ALTITUDE_M = 40.0
 #: Allowed growth besides that: allocator slack, socket buffers filling, caches.
 SLACK_KB = 4096
