@@ -31,10 +31,11 @@ FLIGHT_LOG_BYTES_PER_SETPOINT = 10 * 8
 #: them into a fall once (2026-12-17, 05:08 UTC).
 SPEEDUP = 6
 SIM_S = 600.0
-#: Hover altitude, m. A stale stretch of a starved host holds one chattering thrust
-#: setpoint: at zero thrust the vehicle falls sqrt(2 h / g) s before the ground, 2.9 s
-#: from 40 m (0.7 s from 2.5 m), i.e. a 480 ms wall stall at SPEEDUP 6, not 120 ms.
-ALTITUDE_M = 40.0
+#: Hover altitude, m (the soak's highest). A stale stretch of a starved host holds one
+#: chattering thrust setpoint: at zero thrust the vehicle falls sqrt(2 h / g) s before the
+#: ground, 4.5 s from 100 m (2.9 s from 40 m, 0.7 s from 2.5 m), i.e. a 750 ms wall stall
+#: at SPEEDUP 6. The climb is over within the first minute, which is not judged.
+ALTITUDE_M = 100.0
 #: Allowed growth besides that: allocator slack, socket buffers filling, caches.
 SLACK_KB = 4096
 #: PX4 leaves OFFBOARD when setpoints come slower than 2 Hz (PX4 user guide, Offboard
