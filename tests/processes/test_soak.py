@@ -23,8 +23,14 @@ from sitl_harness import REPO
 #: such file in turn, so they never starve each other (scripts/test.sh: --dist loadgroup).
 pytestmark = pytest.mark.xdist_group("wall-clock")
 
-#: Bytes a FlightLog keeps per setpoint: ten float64 columns (quadlink/offboard/metrics.py).
-FLIGHT_LOG_BYTES_PER_SETPOINT = 10 * 8
+#: Bytes a FlightLog keeps per setpoint: ten float64 columns and one end-to-end latency
+#: (quadlink/offboard/metrics.py: ``rows`` and ``end_to_end_s``).
+FLIGHT_LOG_BYTES_PER_SETPOINT = 11 * 8
+#: The log's two arrays grow by realloc in turn, so each can leave its previous block in
+#: the heap behind the other (glibc moves a block it cannot extend in place): the process
+#: may hold up to twice the log (8.6 MB for a 4.1 MB log once, 2026-12-17). A leak of one
+#: message object a setpoint (hundreds of bytes) still exceeds that.
+FLIGHT_LOG_HELD_FACTOR = 2
 #: 10 simulated minutes in ~100 s of wall time. The soak's three processes do the same
 #: work per simulated second at any speedup, so at 6x they need half the CPU per wall
 #: second they needed at 12x, where a suite on four workers beside a busy core starved
@@ -64,7 +70,8 @@ def test_ten_simulated_minutes_through_a_lossy_link_grow_nothing() -> None:
         assert memory[name]["samples"] >= 30
         assert memory[name]["growth_kb"] < SLACK_KB / 2, memory[name]
     log_kb = flight["setpoints"] * FLIGHT_LOG_BYTES_PER_SETPOINT / 1024
-    assert memory["offboard"]["growth_kb"] < log_kb + SLACK_KB, (memory["offboard"], log_kb)
+    assert memory["offboard"]["growth_kb"] < FLIGHT_LOG_HELD_FACTOR * log_kb + SLACK_KB, (
+        memory["offboard"], log_kb)
 
     # queues: the proxy's is bounded and never overflowed; the vehicle decoded everything
     for way in ("fwd", "back"):
