@@ -67,6 +67,18 @@ class Link(Protocol):
     def close(self) -> None: ...
 
 
+def recv_all(link: Link, timeout_s: float) -> list[Any]:
+    """``link.recv`` waiting up to ``timeout_s`` for the first message, then every message
+    already waiting (``recv(0)`` until None); [] if none came."""
+    msg = link.recv(timeout_s)
+    if msg is None:
+        return []
+    out = [msg]
+    while (msg := link.recv(0.0)) is not None:
+        out.append(msg)
+    return out
+
+
 class LinkBase:
     """What every real client link does the same way above its transport. A subclass
     sets up its transport, calls ``super().__init__`` with its codec, and implements
@@ -147,13 +159,7 @@ class LinkBase:
         by every message already waiting (``recv(0)`` until None); [] if none came. A
         datagram link returns the messages of one datagram instead (the rest wait for the
         next call): a lockstep client reads its step's telemetry with one system call."""
-        msg = self.recv(timeout_s)
-        if msg is None:
-            return []
-        out = [msg]
-        while (msg := self.recv(0.0)) is not None:
-            out.append(msg)
-        return out
+        return recv_all(self, timeout_s)
 
     def read_only(self, message_ids: frozenset[int] | None) -> None:
         """A hint: the client reads only these message ids (None: all), so a link may

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 from quadlink.io.connection import LinkError
-from quadlink.io.link import LinkBase
+from quadlink.io.link import LinkBase, recv_all
 from quadlink.links import Link
 from quadlink.mavlink.ardupilot_modes import GUID_OPTIONS_THRUST_AS_THRUST
 from quadlink.mavlink.client import (
@@ -242,16 +242,7 @@ class OffboardProgram:
 
     @staticmethod
     def _recv_batch_of(conn: Link) -> Callable[[float], list[Any]]:
-        def recv_batch(timeout_s: float) -> list[Any]:
-            msg = conn.recv(timeout_s)
-            if msg is None:
-                return []
-            out = [msg]
-            while (msg := conn.recv(0.0)) is not None:
-                out.append(msg)
-            return out
-
-        return recv_batch
+        return lambda timeout_s: recv_all(conn, timeout_s)
 
     # --- receiving ---------------------------------------------------------------
 
