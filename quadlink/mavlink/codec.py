@@ -15,7 +15,7 @@ from typing import Any
 from quadlink.mavlink.dialect import MavlinkMessage as MavlinkMessage  # re-exported
 from quadlink.mavlink.dialect import mavlink2 as mavlink2  # re-exported
 from quadlink.mavlink.fastpack import FramePacker, Packed, frame_payload
-from quadlink.mavlink.fastunpack import FrameUnpacker
+from quadlink.mavlink.fastunpack import FrameUnpacker, checked_values
 from quadlink.mavlink.signing import SigningSession
 
 #: Distinct drop reasons kept in ``CodecCounters.reasons`` (the rest count as "other").
@@ -134,16 +134,9 @@ class SingleFrameFields:
             or not self.enabled
         ):
             return None
-        crc_at = n - 2
-        mcrf4xx = self._crc
-        if mcrf4xx(self._crc_extra, mcrf4xx(datagram[1:crc_at])) != (
-            datagram[crc_at] | datagram[crc_at + 1] << 8
-        ):
-            return None
-        payload = datagram[mavlink2.HEADER_LEN_V2 : crc_at]
-        if len(payload) < self._size:
-            payload += bytes(self._size - len(payload))
-        return datagram[5], datagram[6], self._unpacker.unpack(payload)
+        values = checked_values(self._crc, self._unpacker, self._size, self._crc_extra,
+                                datagram, 0, n)  # fmt: skip
+        return None if values is None else (datagram[5], datagram[6], values)
 
 
 def count_frames(datagram: bytes) -> int:

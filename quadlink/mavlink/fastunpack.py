@@ -45,6 +45,23 @@ _NAMED_TUPLE: Callable[..., Any] = namedtuple
 _LightPlan = tuple[struct.Struct, int, bytes, Callable[[tuple[Any, ...], int, int], Any]]
 
 
+def checked_values(crc: Any, unpacker: struct.Struct, size: int, crc_extra: bytes,
+                   data: bytes, start: int, end: int) -> tuple[Any, ...] | None:
+    """The payload values of the MAVLink 2 frame ``data[start:end]`` if its CRC (with
+    CRC_EXTRA, through pymavlink's C ``crc``) holds, else None; a trimmed payload
+    zero-filled and a longer one cut, as pymavlink's decode does. The one check-and-unpack
+    of every fast reader (message objects, light tuples, ``codec.SingleFrameFields``)."""
+    crc_at = end - _CRC_LEN
+    if crc(crc_extra, crc(data[start + 1 : crc_at])) != data[crc_at] | data[crc_at + 1] << 8:
+        return None
+    at = start + _HEADER_LEN
+    if crc_at - at == size:
+        return unpacker.unpack_from(data, at)
+    payload = data[at:crc_at]
+    return unpacker.unpack(payload + bytes(size - len(payload)) if len(payload) < size
+                           else payload[:size])  # fmt: skip
+
+
 def light_class(cls: type[Any]) -> type[Any] | None:
     """A named tuple of ``cls``'s fields and its sender (``src_system``, ``src_component``)
     that answers ``get_type``, ``get_msgId``, ``get_srcSystem`` and ``get_srcComponent``
@@ -237,18 +254,9 @@ class FrameUnpacker:
         """The ``light_class`` tuple of the frame at ``data[start:end]``, or None (a bad
         CRC: the message path then decides, as for any frame)."""
         unpacker, size, crc_extra, build = plan
-        crc_at = end - _CRC_LEN
-        mcrf4xx = self._crc
-        if mcrf4xx(crc_extra, mcrf4xx(data[start + 1:crc_at])) != (data[crc_at] |
-                                                                   data[crc_at + 1] << 8):
+        values = checked_values(self._crc, unpacker, size, crc_extra, data, start, end)
+        if values is None:
             return None
-        at = start + _HEADER_LEN
-        if crc_at - at == size:
-            values = unpacker.unpack_from(data, at)
-        else:  # MAVLink 2 trims trailing zero bytes of a payload; longer: ours is older
-            payload = data[at:crc_at]
-            values = unpacker.unpack(payload + bytes(size - len(payload)) if len(payload) < size
-                                     else payload[:size])  # fmt: skip
         return build(values, data[start + 5], data[start + 6])
 
     def _first_light(self, mav: Any, frame: bytes, msg_id: int) -> _LightPlan | None:
@@ -279,17 +287,13 @@ class FrameUnpacker:
 
     def _decode(self, plan: _Plan, frame: bytes, msg_id: int) -> Any:
         unpacker, size, crc_extra, build = plan
+        values = checked_values(self._crc, unpacker, size, crc_extra, frame, 0, len(frame))
+        if values is None:
+            return None  # pymavlink's decode says why (or ignores it, MAVLINK_IGNORE_CRC)
         crc_at = len(frame) - _CRC_LEN
         crc = frame[crc_at] | frame[crc_at + 1] << 8
-        mcrf4xx = self._crc
-        if mcrf4xx(crc_extra, mcrf4xx(frame[1:crc_at])) != crc:
-            return None  # pymavlink's decode says why (or ignores it, MAVLINK_IGNORE_CRC)
-        payload = frame[_HEADER_LEN:crc_at]
-        n = len(payload)
-        if n != size:
-            payload = payload + bytes(size - n) if n < size else payload[:size]
         try:
-            msg = build(unpacker.unpack(payload))
+            msg = build(values)
         except Exception:  # noqa: BLE001 - a value the constructor refuses: pymavlink's path
             return None
         mlen, incompat, compat, seq, sysid, compid, _, _ = _HEADER.unpack_from(frame, 1)
