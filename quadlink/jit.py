@@ -15,6 +15,12 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numba
+from numba.core.compiler_lock import global_compiler_lock
+
+try:
+    import fcntl
+except ImportError:  # Windows: no flock; processes may then compile a kernel twice
+    fcntl = None  # type: ignore[assignment]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -53,9 +59,49 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 KERNEL_OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy"}
 
 
+def _compile_once_across_processes(dispatcher: Any) -> Any:
+    """Make the processes that need ``dispatcher`` compiled at the same time compile it
+    once: the first takes a file lock beside the cache, compiles and saves; the others
+    wait on the lock, then find the kernel in the cache and load it.
+
+    A fresh cache otherwise costs each process its own compile. The test suite starts
+    four workers and their SITL children together, and they compiled the same kernels
+    side by side: its first run in a fresh clone took 761 CPU-s against 489 warm
+    (docs/testing.md). Waiting costs no CPU, so the two cores run the other tests.
+
+    The lock is taken inside numba's own (in-process) compiler lock, so only one
+    thread per process ever holds or waits on these file locks. A kernel being compiled
+    only waits on the kernels it calls, and calls never form a cycle, so no two
+    processes can wait on each other.
+    """
+    cache_dir = numba.config.CACHE_DIR  # type: ignore[attr-defined]
+    if fcntl is None or not cache_dir:
+        return dispatcher
+    compile_here = dispatcher.compile
+    py_func = dispatcher.py_func
+    lock_path = Path(cache_dir) / "compile-locks" / f"{py_func.__module__}.{py_func.__qualname__}"
+    held = [False]  # this process holds the lock (a kernel compiled for a second type)
+
+    def compile_once(sig: Any) -> Any:
+        with global_compiler_lock:
+            if held[0]:
+                return compile_here(sig)
+            lock_path.parent.mkdir(parents=True, exist_ok=True)
+            with open(lock_path, "a") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+                held[0] = True
+                try:
+                    return compile_here(sig)  # loads from the cache if another compiled
+                finally:
+                    held[0] = False
+
+    dispatcher.compile = compile_once
+    return dispatcher
+
+
 def kernel(function: F) -> F:
     """Compile ``function`` in nopython mode, cached on disk across processes."""
-    return numba.njit(**KERNEL_OPTIONS)(function)  # type: ignore[no-any-return]
+    return _compile_once_across_processes(numba.njit(**KERNEL_OPTIONS)(function))  # type: ignore[no-any-return]
 
 
 def inline_kernel(function: F) -> F:
@@ -67,7 +113,14 @@ def inline_kernel(function: F) -> F:
     batch vehicle-step. Inlining does not change the arithmetic (no fast-math), so
     every caller still computes the same bits.
     """
-    return numba.njit(inline="always", **KERNEL_OPTIONS)(function)  # type: ignore[no-any-return]
+    return _compile_once_across_processes(  # type: ignore[no-any-return]
+        numba.njit(inline="always", **KERNEL_OPTIONS)(function))
+
+
+def parallel_kernel(function: F) -> F:
+    """``kernel`` with numba's ``prange`` loops spread over threads (the batch runs)."""
+    return _compile_once_across_processes(  # type: ignore[no-any-return]
+        numba.njit(parallel=True, **KERNEL_OPTIONS)(function))
 
 
 def is_loaded(function: Callable[..., Any]) -> bool:

@@ -13,6 +13,12 @@ if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/
     echo "scripts/test.sh: Chromium not found: NOT running tests/processes/test_gcs_serve.py" \
          "(the GCS in a browser); install it with: sudo apt-get install chromium" >&2
 fi
+# Let Python cache the bytecode of what it compiles (in __pycache__, git-ignored), even
+# where PYTHONDONTWRITEBYTECODE is set (Debian's and Docker's Python images set it): the
+# suite starts about 250 SITL, offboard and tool processes, and each one compiling the
+# project's sources afresh cost 0.3 CPU-s (1.05 against 0.72 s to import the SITL and the
+# offboard program, measured 2026-12-17), a tenth of the suite's CPU.
+unset PYTHONDONTWRITEBYTECODE
 # Four workers on two cores: most process tests wait on sockets, children and READY
 # lines, so with three the cores still idled an eighth of the run (docs/testing.md has the
 # timings). "--dist loadgroup" keeps the tests paced by the wall clock (xdist_group

@@ -25,7 +25,7 @@ import numpy as np
 from quadlink.control.hosmc import actuator_limited_gains
 from quadlink.control.pid import PID_STATE_SIZE, inner_step, pid_gains_for
 from quadlink.control.select import controller_code
-from quadlink.jit import KERNEL_OPTIONS
+from quadlink.jit import parallel_kernel
 from quadlink.model import (
     PAPER_INITIAL_STATE,
     PAPER_PARAMS,
@@ -140,7 +140,7 @@ class WorldRunResult:
         return {name: getattr(self, name) for name in METRICS}
 
 
-@numba.njit(parallel=True, **KERNEL_OPTIONS)
+@parallel_kernel
 def _runs_kernel(
     controller: int, x0: np.ndarray, p_true: np.ndarray, w_rows: np.ndarray, ws_rows: np.ndarray,
     p_nom: np.ndarray, hosmc_gains: np.ndarray, pid_gains: np.ndarray, outer: np.ndarray,

@@ -134,7 +134,10 @@ class FaultyChannel:
     def pop_due(self, now_s: float) -> list[bytes]:
         """Every datagram due by ``now_s``, in release order. A datagram held when an
         outage starts is lost with it (the outage is the link being gone)."""
-        heap, out = self._heap, []
+        heap = self._heap
+        if not heap or heap[0][0] > now_s:
+            return []  # the common case (polled far more often than a datagram falls due)
+        out = []
         outage = self.in_outage(now_s)
         while heap and heap[0][0] <= now_s:
             _, _, datagram = heapq.heappop(heap)

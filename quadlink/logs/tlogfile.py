@@ -1,16 +1,36 @@
-"""Read a ``.tlog`` back through pymavlink (the reader MAVProxy and mavlogdump use).
+"""Read a ``.tlog`` back as pymavlink reads it (the reader MAVProxy and mavlogdump use).
 
-Every tool here (plot, CSV, replay) wants the same thing: the log's messages in order,
-each with its record stamp and its raw frame, or one line saying why there are none.
+Every tool here (plot, CSV, replay, the demo's report) wants the same thing: the log's
+messages in order, each with its record stamp and its raw frame, or one line saying why
+there are none.
+
+``mavutil`` parses a log a byte at a time in Python: about 45 µs a message, 8 CPU-s of
+the demo's 23 s for its two logs. A log whose every record is whole (the 8-byte
+big-endian microsecond stamp, then one frame: the format MAVProxy writes) is cut by its
+lengths instead and each frame decoded once (``FrameUnpacker``, or pymavlink's own
+``decode`` for signed and MAVLink 1 frames), about ten times faster. Anything else (a
+frame that fails its CRC, an unknown id, a torn or corrupt stretch, where ``mavutil``
+resynchronises byte by byte) is read by ``mavutil`` from the start, so the answer is
+always what ``mavutil`` gives.
 """
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from quadlink.mavlink.dialect import mavutil
+from quadlink.mavlink.dialect import mavlink2, mavutil
+from quadlink.mavlink.fastunpack import FrameUnpacker
+
+#: A record's stamp: microseconds since the epoch, big-endian (MAVProxy's .tlog format).
+_STAMP = struct.Struct(">Q")
+#: Header + CRC bytes around a payload: MAVLink 2 (marker, 9 header bytes, CRC) and 1.
+_V2_OVERHEAD = 12
+_V1_OVERHEAD = 8
+#: A signed MAVLink 2 frame's signature (link id, 6-byte timestamp, 6-byte signature).
+_SIGNATURE_LEN = 13
 
 
 class TlogError(Exception):
@@ -31,6 +51,56 @@ def read_tlog(path: Path) -> list[Record]:
     if not path.is_file():
         raise TlogError(f"{path}: no such file")
     try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise TlogError(f"{path}: {exc.strerror or exc}") from None
+    records = whole_records(data)
+    if records is None:
+        records = _read_with_mavutil(path)
+    if not records:
+        raise TlogError(f"{path}: no MAVLink messages (not a .tlog?)")
+    return records
+
+
+def whole_records(data: bytes) -> list[Record] | None:
+    """The records of a log whose every record is one whole frame that decodes cleanly
+    to a message pymavlink knows, as ``mavutil`` reads them; None for any other log."""
+    mav = mavlink2.MAVLink(None)
+    unpacker = FrameUnpacker(mavlink2)
+    records: list[Record] = []
+    unpack_stamp, n, i = _STAMP.unpack_from, len(data), 0
+    while i < n:
+        j = i + _STAMP.size
+        if j + 3 > n:
+            return None  # a torn stamp or header: mavutil's resync decides
+        marker, length = data[j], data[j + 1]
+        if marker == mavlink2.PROTOCOL_MARKER_V2:
+            signed = bool(data[j + 2] & mavlink2.MAVLINK_IFLAG_SIGNED)
+            end = j + length + _V2_OVERHEAD + (_SIGNATURE_LEN if signed else 0)
+        elif marker == mavlink2.PROTOCOL_MARKER_V1:
+            signed, end = True, j + length + _V1_OVERHEAD  # "signed": not FrameUnpacker's
+        else:
+            return None
+        if end > n:
+            return None
+        frame = data[j:end]
+        msg = None if signed else unpacker.decode(mav, frame)
+        if msg is None:
+            try:
+                msg = mav.decode(bytearray(frame))
+            except Exception:  # noqa: BLE001 - MAVError, struct.error: mavutil skips it
+                return None
+            if msg.get_type().startswith("UNKNOWN_"):
+                return None
+        stamp_s = unpack_stamp(data, i)[0] * 1.0e-6  # as mavutil's mavlogfile computes it
+        msg._timestamp = stamp_s
+        records.append(Record(stamp_s, frame, msg))
+        i = end
+    return records
+
+
+def _read_with_mavutil(path: Path) -> list[Record]:
+    try:
         log = mavutil.mavlink_connection(str(path), dialect="common", notimestamps=False)
     except OSError as exc:
         raise TlogError(f"{path}: {exc.strerror or exc}") from None
@@ -48,8 +118,6 @@ def read_tlog(path: Path) -> list[Record]:
             raise TlogError(f"{path}: {exc}") from None
     finally:
         log.close()
-    if not records:
-        raise TlogError(f"{path}: no MAVLink messages (not a .tlog?)")
     return records
 
 

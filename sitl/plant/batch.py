@@ -16,7 +16,7 @@ import numba
 import numpy as np
 
 from quadlink.control.hosmc import CHANNEL_STATE_INDEX, hosmc_step
-from quadlink.jit import KERNEL_OPTIONS
+from quadlink.jit import parallel_kernel
 from sitl.plant.dynamics import WORK_ROWS, step
 from sitl.plant.mixer import mix_kernel
 
@@ -41,7 +41,7 @@ class BatchResult:
 BATCH_CHUNKS = 256
 
 
-@numba.njit(parallel=True, **KERNEL_OPTIONS)
+@parallel_kernel
 def _batch_kernel(
     states: np.ndarray, integrals: np.ndarray, p: np.ndarray, gains: np.ndarray,
     reference: np.ndarray, bands: np.ndarray, dt_s: float, n_steps: int, integrator: int,
