@@ -167,6 +167,15 @@ class JsonMapper:
     def message_names(self) -> tuple[str, ...]:
         return tuple(self._by_name)
 
+    def field_specs(self, cls: type[Any]) -> tuple[_Field, ...] | None:
+        """``to_json``'s fields of ``cls`` in its order, None for a class of another dialect."""
+        return self._fields.get(cls)
+
+    @property
+    def enum_names(self) -> Mapping[str, Mapping[int, str]]:
+        """Enum name -> {value: entry name}, as ``to_json`` names enum values."""
+        return self._enum_names
+
     # -- out: message -> JSON ------------------------------------------------------------
 
     def to_json(self, msg: MavlinkMessage) -> dict[str, Any]:

@@ -30,6 +30,7 @@ from typing import Any, Generic, TypeVar
 import zenoh
 
 from quadlink.bridge.config import DEFAULT_ENDPOINT, ZenohOptions, zenoh_settings
+from quadlink.bridge.frame_json import FrameJson, FrameValues
 from quadlink.bridge.keys import (
     JsonMapper,
     KeySpace,
@@ -40,14 +41,15 @@ from quadlink.bridge.keys import (
 )
 from quadlink.bridge.vehicles import VehicleTracker
 from quadlink.io.peers import Address, PeerTable
-from quadlink.mavlink.codec import MavlinkCodec
+from quadlink.mavlink.codec import MavlinkCodec, SingleFrameFields
 from quadlink.mavlink.endpoints import Endpoint, parse_endpoint
 from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing_key
 from quadlink.mavlink.tlog import TlogWriter
 
 T = TypeVar("T")
-Datagram = tuple[list[bytes], list[MavlinkMessage]]
-"""What the link read: (raw samples to forward, decoded messages)."""
+Datagram = tuple[list[bytes], list[MavlinkMessage | FrameValues]]
+"""What the link read: (raw samples to forward, decoded messages; a frame of an id in
+``UdpLink.value_fields`` as its values alone)."""
 
 #: Largest UDP payload we read (MAVLink 2 frames are at most 280 bytes; be generous).
 _UDP_MAX = 65535
@@ -212,6 +214,9 @@ class UdpLink:
         self._sock.setblocking(False)  # ``recv`` waits in select, ``send`` never blocks long
         self._codec = MavlinkCodec(255, 190)  # decode only: the ids are never sent
         self.send_errors = 0
+        self.value_fields: dict[int, SingleFrameFields] = {}
+        """Ids whose one-frame unsigned datagrams ``read`` returns as ``FrameValues``
+        (the caller's ``FrameJson.fields``: it writes their JSON from the values)."""
 
     def set_signing(self, session: SigningSession) -> None:
         """Verify what the vehicle sends: only fully verified datagrams go on as raw."""
@@ -221,7 +226,7 @@ class UdpLink:
     def local_port(self) -> int:
         return self._sock.getsockname()[1]
 
-    def read(self, timeout_s: float) -> tuple[list[bytes], list[MavlinkMessage]] | None:
+    def read(self, timeout_s: float) -> Datagram | None:
         """One datagram as (raw samples, decoded messages), or None after ``timeout_s``.
 
         The raw sample is the datagram itself, so frames of unknown ids and signatures pass.
@@ -245,6 +250,18 @@ class UdpLink:
 
     def _decode(self, data: bytes) -> Datagram:
         codec = self._codec
+        if len(data) > 9:
+            msg_id = data[7] | data[8] << 8 | data[9] << 16
+            fields = self.value_fields.get(msg_id)
+            if fields is not None:
+                # One unsigned frame of an id read as values, counted as ``decode`` counts
+                # it; None (signed, several frames, a bad CRC, ...): the general way.
+                found = codec.decode_values(data, fields)
+                if found is not None:
+                    sysid, compid, values = found
+                    if self._last_addr is not None:
+                        self._by_sysid[sysid] = self._last_addr
+                    return [data], [(msg_id, sysid, compid, data[4], values)]
         signed = codec.signing is not None
         dropped = codec.counters.dropped if signed else 0  # a sum of counters: only if read
         messages = codec.decode(data)
@@ -454,6 +471,7 @@ class Bridge:
         self._log = log
         self._clock = clock
         self._mapper = JsonMapper()
+        self._frame_json = FrameJson(self._mapper)
         self.counters = BridgeCounters()
         self._inbound: DropOldestQueue[tuple[str, Any]] = DropOldestQueue(config.queue_size)
         self._tracker = VehicleTracker(config.alive_timeout_s)
@@ -467,6 +485,8 @@ class Bridge:
             raise BridgeError("--url is the MAVLink side: a UDP, TCP or serial link, not zenoh:")
         udp = endpoint.kind in ("udpin", "udpout")
         self._link: UdpLink | StreamLink = UdpLink(endpoint) if udp else StreamLink(endpoint)
+        if isinstance(self._link, UdpLink):
+            self._link.value_fields = self._frame_json.fields  # filled as ids are checked
         self._signing = None if config.signing_key is None else SigningSession(
             config.signing_key, now_unix_s=time.time()
         )  # fmt: skip
@@ -569,7 +589,10 @@ class Bridge:
                             if self._tlog is not None:
                                 self._tlog.write_frame(data, time.time())
                         for msg in messages:
-                            self._decoded(puts, born, msg, now)
+                            if type(msg) is tuple:  # FrameValues
+                                self._from_values(puts, msg)
+                            else:
+                                self._decoded(puts, born, msg, now)
                     for put, payload in puts:
                         put(payload)
                     for sysid in born:
@@ -609,6 +632,27 @@ class Bridge:
         sysid = self._tracker.observe(msg, now)
         if sysid is not None:
             born.append(sysid)
+        self._frame_json.learn(msg)
+
+    def _from_values(self, puts: list[tuple[Callable[[bytes], Any], bytes]],
+                     item: FrameValues) -> None:  # fmt: skip
+        """``_decoded`` for a frame read as values: the same samples, the same counts
+        (never a HEARTBEAT: ``frame_json.OBJECT_IDS``, so the tracker has nothing to see)."""
+        self.counters.messages_up += 1
+        msg_id, sysid, compid, seq, values = item
+        writer, name = self._frame_json.writers[msg_id]
+        ids = (sysid, compid, name)
+        route = self._routes.get(ids)
+        if route is None:
+            route = self._route(ids)
+        own_put, own_flag = route
+        to_out = self._out_flag[0]
+        if to_out or own_flag[0]:
+            payload = writer(values, sysid, compid, seq).encode()
+            if to_out:
+                puts.append((self._out_put, payload))
+            if own_flag[0]:
+                puts.append((own_put, payload))
 
     def _route(self, ids: tuple[int, int, str]) -> tuple[Callable[[bytes], Any], list[bool]]:
         """How a message of (sysid, compid, name) is put on its own key, and whether

@@ -62,6 +62,21 @@ def checked_values(crc: Any, unpacker: struct.Struct, size: int, crc_extra: byte
                            else payload[:size])  # fmt: skip
 
 
+def wire_slices(cls: type[Any]) -> tuple[tuple[int, int, bool], ...]:
+    """Where each field of ``cls`` (in ``fieldnames`` order, as the constructor takes them)
+    sits in the tuple its ``unpacker`` returns: (first index, item count, text), as
+    ``_build_function`` reads them; for a reader that writes from the values with no
+    message object (the bridge's JSON). Text (``char`` arrays) is one bytes item."""
+    order_map, len_map = cls.orders, cls.lengths
+    codes = _struct_codes(cls.unpacker.format)
+    no_arrays = sum(len_map) == len(len_map)
+    out = []
+    for order in order_map:
+        tip, count = (order, 1) if no_arrays else (sum(len_map[:order]), len_map[order])
+        out.append((tip, count, codes[tip] in "sc"))
+    return tuple(out)
+
+
 def light_class(cls: type[Any]) -> type[Any] | None:
     """A named tuple of ``cls``'s fields and its sender (``src_system``, ``src_component``)
     that answers ``get_type``, ``get_msgId``, ``get_srcSystem`` and ``get_srcComponent``
