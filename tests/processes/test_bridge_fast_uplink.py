@@ -1,0 +1,132 @@
+"""The bridge's UDP link with its fast uplink on and off, fed the same datagrams over
+loopback: the same raw samples, the same JSON, the same counts, for good frames and for
+every kind of datagram the fast path leaves to the general one (signed, MAVLink 1,
+several frames, a bad CRC, an unknown id, a truncated frame), on an unsigned link and on
+a signing one."""
+
+from __future__ import annotations
+
+import socket
+import time
+from typing import Any
+
+from quadlink.bridge.frame_json import FrameJson
+from quadlink.bridge.keys import JsonMapper
+from quadlink.bridge.transport import UdpLink
+from quadlink.io.process import free_udp_port
+from quadlink.mavlink.codec import MavlinkCodec
+from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.endpoints import parse_endpoint
+from quadlink.mavlink.fastpack import frame_payload
+from quadlink.mavlink.signing import SigningKey, SigningSession
+
+KEY = SigningKey.from_passphrase("fast uplink test")
+
+
+def _timesync(i: int) -> Any:
+    return mavlink2.MAVLink_timesync_message(1000 + i, -(2**40) - i)
+
+
+def _datagrams() -> list[tuple[str, bytes]]:
+    """(what it is, the datagram): a good one-frame datagram between each odd one."""
+    plain = MavlinkCodec(7, 1)
+    signer = MavlinkCodec(7, 1)
+    signer.set_signing(SigningSession(KEY, now_unix_s=time.time()))
+    v1 = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
+    bad_crc = bytearray(plain.encode(_timesync(90)))
+    bad_crc[-1] ^= 0xFF
+    cls = mavlink2.MAVLink_timesync_message
+    unknown = frame_payload(0xABCDE, 0, bytes(8), 1, 7, 1)  # an id common.xml lacks
+    odd = [
+        ("signed", signer.encode(_timesync(91))),
+        ("mavlink1", _timesync(92).pack(v1, force_mavlink1=True)),
+        ("two frames", plain.encode(_timesync(93)) + plain.encode(_timesync(94))),
+        ("bad crc", bytes(bad_crc)),
+        ("unknown id", unknown),
+        ("truncated", plain.encode(_timesync(95))[:-3]),
+        ("attitude", plain.encode(mavlink2.MAVLink_attitude_message(5, 0.5, float("nan"),
+                                                                    float("inf"), 0, 0, 0))),
+        ("long payload", frame_payload(cls.id, cls.crc_extra, bytes(range(1, 25)), 2, 7, 1)),
+    ]  # fmt: skip
+    out: list[tuple[str, bytes]] = []
+    for i, item in enumerate(odd):
+        out += [("good", plain.encode(_timesync(i))), item]
+    return out + [("good", plain.encode(_timesync(99)))]
+
+
+def _learned_fast(link: UdpLink, mapper: JsonMapper) -> FrameJson:
+    """A FrameJson that has checked TIMESYNC and ATTITUDE, as the bridge's does after the
+    first frame of each (decoded the general way)."""
+    fast = FrameJson(mapper)
+    codec = MavlinkCodec(9, 9)
+    for msg in (_timesync(0), mavlink2.MAVLink_attitude_message(1, 0, 0, 0, 0, 0, 0)):
+        (decoded,) = MavlinkCodec(255, 190).decode(codec.encode(msg))
+        fast.learn(decoded)
+    link.value_fields = fast.fields
+    return fast
+
+
+def _through(links: list[UdpLink], datagrams: list[tuple[str, bytes]]) -> list[list[Any]]:
+    """Each link's ``read_many`` of each datagram, sent one at a time."""
+    got: list[list[Any]] = [[] for _ in links]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+        for _, data in datagrams:
+            for link, out in zip(links, got, strict=True):
+                vehicle.sendto(data, ("127.0.0.1", link.local_port))
+                (read,) = link.read_many(5.0, 1)
+                out.append(read)
+    return got
+
+
+def _json(mapper: JsonMapper, fast: FrameJson, messages: list[Any]) -> list[bytes]:
+    return [fast.dumps(m) if type(m) is tuple else mapper.dumps(m) for m in messages]
+
+
+def _compare(signing: bool) -> None:
+    mapper = JsonMapper()
+    links = [UdpLink(parse_endpoint(f"udpin:127.0.0.1:{free_udp_port()}")) for _ in range(2)]
+    try:
+        if signing:
+            for link in links:
+                link.set_signing(SigningSession(KEY, now_unix_s=time.time()))
+        fast = _learned_fast(links[0], mapper)
+        general = FrameJson(mapper)  # never learns: links[1] stays on the general path
+        datagrams = _datagrams()
+        quick, slow = _through(links, datagrams)
+        for (what, _), (q_raw, q_msgs), (s_raw, s_msgs) in zip(datagrams, quick, slow,
+                                                                strict=True):  # fmt: skip
+            assert q_raw == s_raw, what
+            assert _json(mapper, fast, q_msgs) == _json(mapper, general, s_msgs), what
+            took_fast = [type(m) is tuple for m in q_msgs]
+            assert not any(type(m) is tuple for m in s_msgs)
+            one_frame = what in ("good", "attitude")
+            assert took_fast == ([True] if one_frame and not signing else
+                                 [False] * len(s_msgs)), what  # fmt: skip
+        assert links[0]._codec.counters == links[1]._codec.counters
+        assert links[0]._by_sysid == links[1]._by_sysid == {7: ("127.0.0.1", _sender_port(
+            links[1]))}  # fmt: skip
+        counters = links[1]._codec.counters
+        if signing:
+            assert counters.messages == 1  # the signed frame alone
+            # every unsigned frame that parses: 9 good, MAVLink 1, two, attitude, long
+            assert counters.signature_rejected == 9 + 1 + 2 + 1 + 1
+        else:
+            assert counters.bad_crc >= 1 and counters.unknown_id == 1 and counters.truncated == 1
+            assert counters.messages == 9 + 1 + 1 + 2 + 1 + 1  # goods, signed, v1, two, att, long
+    finally:
+        for link in links:
+            link.close()
+
+
+def _sender_port(link: UdpLink) -> int:
+    addr = link._last_addr
+    assert addr is not None
+    return addr[1]
+
+
+def test_fast_and_general_links_agree_on_every_datagram() -> None:
+    _compare(signing=False)
+
+
+def test_a_signing_link_never_takes_the_fast_path_and_counts_the_same() -> None:
+    _compare(signing=True)
