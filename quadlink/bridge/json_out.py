@@ -162,8 +162,9 @@ def _fast_ints(values: tuple[int, ...]) -> str:
     return ",".join(map(int.__repr__, values))
 
 
-def build_values_writer(cls: type[Any], fields: Sequence[FieldSpec],
-                        enum_names: Mapping[str, Mapping[int, str]]) -> ValuesWriter | None:
+def build_values_writer(
+    cls: type[Any], fields: Sequence[FieldSpec], enum_names: Mapping[str, Mapping[int, str]]
+) -> ValuesWriter | None:
     """``build_writer`` for a frame's unpacked values with no message object: the
     function ``write(t, system_id, component_id, sequence)`` whose text is ``build_writer``'s
     for the message pymavlink decodes from the same frame (``t``: ``cls.unpacker``'s
@@ -182,7 +183,7 @@ def build_values_writer(cls: type[Any], fields: Sequence[FieldSpec],
                                  "_finite": math.isfinite, "_floats": _fast_floats,
                                  "_ints": _fast_ints, "_null": "null"}  # fmt: skip
     text = ['{{"header":{{"system_id":{s},"component_id":{c},"sequence":{q}}},'
-            '"message":{{"type":' + encode_basestring_ascii(cls.msgname)]
+            '"message":{{"type":' + encode_basestring_ascii(cls.msgname)]  # fmt: skip
     for i, ((tip, count, is_text), f) in enumerate(zip(slices, fields, strict=True)):
         if is_text != (f.wire_type == "char"):
             return None

@@ -66,7 +66,7 @@ def test_text_with_bytes_after_the_first_nul_and_invalid_utf8() -> None:
     fast = FrameJson(mapper)
     cls = mavlink2.MAVLink_statustext_message
     sender = MavlinkCodec(1, 1)
-    for text in (b"abc\0hidden", b"\xff\xfe bad utf8", b"", b"x" * 50, b"\"quote\" \\"):
+    for text in (b"abc\0hidden", b"\xff\xfe bad utf8", b"", b"x" * 50, b'"quote" \\'):
         frame = sender.encode(cls(6, text, 0, 0))
         msg = _general(frame)
         fast.learn(msg)
