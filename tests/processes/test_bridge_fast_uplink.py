@@ -6,9 +6,14 @@ a signing one."""
 
 from __future__ import annotations
 
+import json
+import re
 import socket
 import time
 from typing import Any
+
+import pytest
+from test_bridge_process import Samples, open_peer, start_bridge
 
 from quadlink.bridge.frame_json import FrameJson
 from quadlink.bridge.keys import JsonMapper
@@ -21,6 +26,7 @@ from quadlink.mavlink.fastpack import frame_payload
 from quadlink.mavlink.signing import SigningKey, SigningSession
 
 KEY = SigningKey.from_passphrase("fast uplink test")
+_REFERENCE = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
 def _timesync(i: int) -> Any:
@@ -130,3 +136,67 @@ def test_fast_and_general_links_agree_on_every_datagram() -> None:
 
 def test_a_signing_link_never_takes_the_fast_path_and_counts_the_same() -> None:
     _compare(signing=True)
+
+
+def _not_probe(sample: Any) -> bool:
+    """Not the JSON of a probe (TIMESYNC tc1 = -1, sent until the subscriptions met)."""
+    return b'"tc1":-1,' not in sample.payload.to_bytes()
+
+
+def _not_raw_probe(sample: Any) -> bool:
+    msgs = MavlinkCodec(255, 190).decode(sample.payload.to_bytes())
+    return not (len(msgs) == 1 and msgs[0].get_type() == "TIMESYNC" and msgs[0].tc1 == -1)
+
+
+@pytest.mark.timeout(60)
+def test_bridge_process_publishes_the_general_paths_json_for_fast_frames() -> None:
+    """A ``quadlink bridge`` process fed one-frame datagrams (fast after each id's first)
+    and a packed one (general): every JSON sample on ``<prefix>/out`` and on the message's
+    own key is ``json``'s text for the frame decoded the general way, in order; the raw
+    samples are the datagrams; the summary counts every message once."""
+    bridge = start_bridge()
+    peer = open_peer(bridge.endpoint)
+    try:
+        out, own, raw = (Samples(peer, key) for key in
+                         ("mavlink/out", "mavlink/1/1/TIMESYNC", "mavlink/raw/out"))  # fmt: skip
+        codec = MavlinkCodec(1, 1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+            to = ("127.0.0.1", bridge.udp_port)
+            probe = codec.encode(mavlink2.MAVLink_timesync_message(-1, 0))
+            deadline = time.monotonic() + 20.0
+            while own.queue.empty() or out.queue.empty():  # the subscriptions have met
+                assert time.monotonic() < deadline, "the bridge never published"
+                vehicle.sendto(probe, to)
+                time.sleep(0.05)
+            nan, inf = float("nan"), float("inf")
+            datagrams = [codec.encode(_timesync(i)) for i in range(20)]
+            datagrams += [codec.encode(mavlink2.MAVLink_attitude_message(i, nan, inf, -0.0,
+                                                                         1e-30, -inf, 2.5))
+                          for i in range(5)]  # fmt: skip
+            datagrams.append(codec.encode(_timesync(30)) + codec.encode(_timesync(31)))
+            datagrams.append(codec.encode(mavlink2.MAVLink_statustext_message(
+                4, b"caf\xc3\xa9 \"x\"\0rest", 0, 0)))  # fmt: skip
+            datagrams += [codec.encode(_timesync(40 + i)) for i in range(5)]
+            for data in datagrams:
+                vehicle.sendto(data, to)
+        decoded = [m for data in datagrams for m in MavlinkCodec(255, 190).decode(data)]
+        expected = [_REFERENCE.encode(JsonMapper().to_json(m)).encode() for m in decoded]
+        got_out = [out.wait(_not_probe, 10.0, f"JSON {i}").payload.to_bytes()
+                   for i in range(len(expected))]  # fmt: skip
+        assert got_out == expected
+        timesync = [e for m, e in zip(decoded, expected, strict=True)
+                    if m.get_type() == "TIMESYNC"]  # fmt: skip
+        assert [own.wait(_not_probe, 10.0, "TIMESYNC").payload.to_bytes()
+                for _ in timesync] == timesync  # fmt: skip
+        assert [raw.wait(_not_raw_probe, 10.0, "raw").payload.to_bytes()
+                for _ in datagrams] == datagrams  # fmt: skip
+        assert json.loads(expected[20])["message"]["pitch"] is None  # NaN is null
+    finally:
+        peer.close()
+        status, err = bridge.stop()
+    assert status == 0, err
+    match = re.search(r"bridge: (\d+) raw samples / (\d+) messages up", err)
+    assert match is not None, err
+    probes = int(match.group(1)) - len(datagrams)
+    assert probes >= 1 and int(match.group(2)) == probes + len(decoded), err
+    assert "0 undecodable" in err, err
