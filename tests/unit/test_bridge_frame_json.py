@@ -21,6 +21,7 @@ from quadlink.bridge.json_out import build_values_writer
 from quadlink.bridge.keys import JsonMapper
 from quadlink.mavlink.codec import MavlinkCodec, SingleFrameFields
 from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.fastunpack import wire_slices
 
 _REFERENCE = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
@@ -120,3 +121,26 @@ def test_the_values_writer_refuses_fields_that_are_not_the_constructors() -> Non
     assert fields is not None
     assert build_values_writer(cls, fields[::-1], mapper.enum_names) is None
     assert build_values_writer(cls, fields, mapper.enum_names) is not None
+
+
+def test_wire_slices_find_every_field_pymavlink_decodes() -> None:
+    """``fastunpack.wire_slices`` against pymavlink's own decode: each field's items in the
+    unpacked tuple are the message's value (text: its bytes before the first NUL)."""
+    rng = random.Random(17)
+    sender = MavlinkCodec(3, 4)
+    for cls in mavlink2.mavlink_map.values():
+        frame = sender.encode(_random_message(rng, cls))
+        msg = mavlink2.MAVLink(None).decode(bytearray(frame))
+        payload = frame[10:-2]
+        values = cls.unpacker.unpack(payload + bytes(cls.unpacker.size - len(payload)))
+        for name, (tip, count, text) in zip(cls.fieldnames, wire_slices(cls), strict=True):
+            got = getattr(msg, name)
+            if text:
+                assert values[tip].split(b"\0", 1)[0] == msg.__dict__[f"_{name}_raw"].split(
+                    b"\0", 1)[0], (cls.msgname, name)  # fmt: skip
+            elif count > 1 or isinstance(got, list):
+                assert list(values[tip : tip + count]) == got or all(
+                    a == b or a != a for a, b in zip(values[tip : tip + count], got, strict=True)
+                ), (cls.msgname, name)  # NaN equals NaN
+            else:
+                assert values[tip] == got or (values[tip] != values[tip] and got != got), name
