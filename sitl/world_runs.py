@@ -331,7 +331,8 @@ def simulate_world_runs(
         ]
     )
     rec_n = n_steps if record_run is not None else 1
-    rec = [np.zeros((rec_n, c)) for c in (12, 12, 4, 4, 4, 4, 3)]
+    rec_x, rec_est, rec_u, rec_speed, rec_aux, rec_int, rec_wind = (
+        np.zeros((rec_n, c)) for c in (12, 12, 4, 4, 4, 4, 3))
     out = np.full((n, 8), np.nan)
     flags = np.zeros((n, 2), dtype=np.bool_)
     _runs_kernel(code, np.array(PAPER_INITIAL_STATE), p_true, w_rows, ws_rows,
@@ -339,10 +340,12 @@ def simulate_world_runs(
                  pid_gains_for(nominal).as_array(), outer, outer_gains.climb_speed_m_s,
                  outer_gains.descent_speed_m_s, nominal.hover_thrust_n, limits, dt_s, n_steps,
                  EULER if integrator == "euler" else 1, False, True,
-                 -1 if record_run is None else record_run, *rec, out, flags)  # fmt: skip
+                 -1 if record_run is None else record_run, rec_x, rec_est, rec_u,
+                 rec_speed, rec_aux, rec_int, rec_wind, out, flags)  # fmt: skip
     trajectory = None
     if record_run is not None:
-        trajectory = WorldTrajectory(dt_s * np.arange(1, n_steps + 1), *rec)
+        trajectory = WorldTrajectory(dt_s * np.arange(1, n_steps + 1), rec_x, rec_est, rec_u,
+                                     rec_speed, rec_aux, rec_int, rec_wind)
     metrics = {name: out[:, i].copy() for i, name in enumerate(METRICS)}  # kernel's columns
     return WorldRunResult(world=world.name, controller=controller, seeds=seeds.copy(),
                           duration_s=duration_s, dt_s=dt_s, ground_contact=flags[:, 0].copy(),

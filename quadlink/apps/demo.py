@@ -177,7 +177,8 @@ class Session:
             "sitl", "--sysid", "2", "--speedup", str(demo_mission.SPEEDUP), "--bind", "127.0.0.1",
             "--api", f"127.0.0.1:{port}", "--api-local-port", "0",
             "--gcs", gcs, "--gcs-local-port", "0",
-            "--out", f"udpout:127.0.0.1:{self.mission_recorder.port}", "--out-mode", "onboard"])  # fmt: skip
+            "--out", f"udpout:127.0.0.1:{self.mission_recorder.port}",
+            "--out-mode", "onboard"])  # fmt: skip
         return sitl, port
 
     def fly_mission(self, sitl: Child, port: int) -> None:

@@ -215,7 +215,8 @@ class UdpLink:
         self._codec = MavlinkCodec(255, 190)  # decode only: the ids are never sent
         self.send_errors = 0
         self.value_fields: dict[int, SingleFrameFields] = {}
-        """Ids whose one-frame unsigned datagrams ``read`` returns as ``FrameValues``
+        """Ids whose unsigned frames ``read`` returns as ``FrameValues`` (a datagram whose
+        frames are all of these ids)
         (the caller's ``FrameJson.fields``: it writes their JSON from the values)."""
 
     def set_signing(self, session: SigningSession) -> None:
@@ -250,18 +251,18 @@ class UdpLink:
 
     def _decode(self, data: bytes) -> Datagram:
         codec = self._codec
-        if len(data) > 9:
-            msg_id = data[7] | data[8] << 8 | data[9] << 16
-            fields = self.value_fields.get(msg_id)
-            if fields is not None:
-                # One unsigned frame of an id read as values, counted as ``decode`` counts
-                # it; None (signed, several frames, a bad CRC, ...): the general way.
-                found = codec.decode_values(data, fields)
-                if found is not None:
-                    sysid, compid, values = found
-                    if self._last_addr is not None:
-                        self._by_sysid[sysid] = self._last_addr
-                    return [data], [(msg_id, sysid, compid, data[4], values)]
+        value_fields = self.value_fields
+        if len(data) > 9 and (data[7] | data[8] << 8 | data[9] << 16) in value_fields:
+            # Whole unsigned frames, every one of an id read as values (one frame, or a
+            # packing sender's several), counted as ``decode`` counts them; None (signed,
+            # another id among them, a bad CRC, ...): the general way.
+            found = codec.decode_frames_values(data, value_fields)
+            if found is not None:
+                addr = self._last_addr
+                if addr is not None:
+                    for item in found:
+                        self._by_sysid[item[1]] = addr
+                return [data], list(found)  # each a FrameValues
         signed = codec.signing is not None
         dropped = codec.counters.dropped if signed else 0  # a sum of counters: only if read
         messages = codec.decode(data)

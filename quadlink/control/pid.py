@@ -44,7 +44,7 @@ import numpy as np
 from quadlink.control.hosmc import hosmc_step
 from quadlink.control.select import CONTROLLER_HOSMC, CONTROLLER_NAMES, CONTROLLER_PID
 from quadlink.frames import euler_to_quaternion, wrap_angle_kernel
-from quadlink.jit import inline_kernel, kernel
+from quadlink.jit import kernel
 from quadlink.model import PAPER_PARAMS, PHI, PSI, STATE_SIZE, THETA, VZ, QuadParams, Z
 
 __all__ = [

@@ -9,6 +9,7 @@ noisy link can be inspected but never stops the owner. No sockets, no clocks.
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -284,6 +285,40 @@ class MavlinkCodec:
         mav.total_packets_received += 1
         mav.total_bytes_received += len(datagram)
         return found
+
+    def decode_frames_values(
+        self, datagram: bytes, fields: Mapping[int, SingleFrameFields]
+    ) -> list[tuple[int, int, int, int, tuple[Any, ...]]] | None:
+        """``decode_values`` for a datagram of one or more whole unsigned frames (a
+        packing sender's), each of an id in ``fields``: per frame (message id, source
+        system, source component, sequence, the payload's values in wire order), counted
+        as ``decode`` counts those messages. None (nothing counted) for anything else: a
+        frame of another id, a bad or partial frame, a signing link; then ``decode``."""
+        mav = self._mav
+        if mav.signing.secret_key is not None or mav.callback is not None or not datagram:
+            return None
+        n, i = len(datagram), 0
+        out: list[tuple[int, int, int, int, tuple[Any, ...]]] = []
+        while i < n:
+            if n - i < _V2_OVERHEAD:
+                return None
+            msg_id = datagram[i + 7] | datagram[i + 8] << 8 | datagram[i + 9] << 16
+            frame_fields = fields.get(msg_id)
+            if frame_fields is None:
+                return None
+            end = i + datagram[i + 1] + _V2_OVERHEAD
+            # values() checks the marker, flags, length (a short tail fails it), id, CRC
+            found = frame_fields.values(datagram if i == 0 and end == n else datagram[i:end])
+            if found is None:
+                return None
+            out.append((msg_id, found[0], found[1], datagram[i + 4], found[2]))
+            i = end
+        c = self.counters
+        c.datagrams += 1
+        c.messages += len(out)
+        mav.total_packets_received += len(out)
+        mav.total_bytes_received += n
+        return out
 
     def decode(self, datagram: bytes) -> list[MavlinkMessage]:
         """The valid messages in one datagram; everything else is counted and dropped."""

@@ -1,8 +1,9 @@
 """The bridge's UDP link with its fast uplink on and off, fed the same datagrams over
-loopback: the same raw samples, the same JSON, the same counts, for good frames and for
-every kind of datagram the fast path leaves to the general one (signed, MAVLink 1,
-several frames, a bad CRC, an unknown id, a truncated frame), on an unsigned link and on
-a signing one."""
+loopback: the same raw samples, the same JSON, the same counts, for good frames (one, or
+several packed, as ``quadlink sitl`` sends them) and for every kind of datagram the fast
+path leaves to the general one (signed, MAVLink 1, frames of an id not checked among
+them, a bad CRC, an unknown id, a truncated frame), on an unsigned link and on a signing
+one."""
 
 from __future__ import annotations
 
@@ -47,6 +48,11 @@ def _datagrams() -> list[tuple[str, bytes]]:
         ("signed", signer.encode(_timesync(91))),
         ("mavlink1", _timesync(92).pack(v1, force_mavlink1=True)),
         ("two frames", plain.encode(_timesync(93)) + plain.encode(_timesync(94))),
+        ("packed", plain.encode(_timesync(96)) + plain.encode(mavlink2.MAVLink_attitude_message(
+            6, 0.1, 0.2, 0.3, 0, 0, 0)) + plain.encode(_timesync(97))),
+        ("packed with a heartbeat", plain.encode(_timesync(98)) + plain.encode(
+            mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3))),
+        ("packed, torn tail", plain.encode(_timesync(89)) + plain.encode(_timesync(88))[:-4]),
         ("bad crc", bytes(bad_crc)),
         ("unknown id", unknown),
         ("truncated", plain.encode(_timesync(95))[:-3]),
@@ -105,20 +111,25 @@ def _compare(signing: bool) -> None:
             assert _json(mapper, fast, q_msgs) == _json(mapper, general, s_msgs), what
             took_fast = [type(m) is tuple for m in q_msgs]
             assert not any(type(m) is tuple for m in s_msgs)
-            one_frame = what in ("good", "attitude")
-            assert took_fast == ([True] if one_frame and not signing else
+            fast_frames = {"good": 1, "attitude": 1, "two frames": 2, "packed": 3}.get(what)
+            assert took_fast == ([True] * fast_frames if fast_frames and not signing else
                                  [False] * len(s_msgs)), what  # fmt: skip
         assert links[0]._codec.counters == links[1]._codec.counters
         assert links[0]._by_sysid == links[1]._by_sysid == {7: ("127.0.0.1", _sender_port(
             links[1]))}  # fmt: skip
         counters = links[1]._codec.counters
         if signing:
-            assert counters.messages == 1  # the signed frame alone
-            # every unsigned frame that parses: 9 good, MAVLink 1, two, attitude, long
-            assert counters.signature_rejected == 9 + 1 + 2 + 1 + 1
+            # the signed frame, and the HEARTBEAT that PX4's allowlist lets in unsigned
+            # (quadlink/mavlink/signing.py: ALLOWED_UNSIGNED_IDS)
+            assert counters.messages == 2
+            # every other unsigned frame that parses: 12 good, MAVLink 1, two, attitude,
+            # long, three packed, the TIMESYNC packed with the heartbeat, the torn pair's first
+            assert counters.signature_rejected == 12 + 1 + 2 + 1 + 1 + 3 + 1 + 1
         else:
-            assert counters.bad_crc >= 1 and counters.unknown_id == 1 and counters.truncated == 1
-            assert counters.messages == 9 + 1 + 1 + 2 + 1 + 1  # goods, signed, v1, two, att, long
+            assert counters.bad_crc >= 1 and counters.unknown_id == 1 and counters.truncated == 2
+            # goods, signed, v1, two, attitude, long, packed, packed with the heartbeat,
+            # the torn pair's first
+            assert counters.messages == 12 + 1 + 1 + 2 + 1 + 1 + 3 + 2 + 1
     finally:
         for link in links:
             link.close()

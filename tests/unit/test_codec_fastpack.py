@@ -7,8 +7,8 @@ import random
 
 import pytest
 
-from quadlink.mavlink.codec import MavlinkCodec, mavlink2
 from quadlink.mavlink import px4_modes as modes
+from quadlink.mavlink.codec import MavlinkCodec, mavlink2
 from quadlink.mavlink.fastpack import FramePacker, Packed, PayloadPacker
 from sitl.autopilot.vehicle import Vehicle
 

@@ -59,8 +59,8 @@ def test_px4_gcs_link_gets_normal_rates_and_api_link_onboard_rates() -> None:
 def test_set_message_interval_acts_on_the_link_it_came_on() -> None:
     vehicle = Vehicle()
     vehicle.name_links(["gcs", "api"])
-    msg = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                         M.MAVLINK_MSG_ID_ATTITUDE, 4000.0, 0, 0, 0, 0, 0)  # fmt: skip
+    msg = M.MAVLink_command_long_message(
+        1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 4000.0, 0, 0, 0, 0, 0)
     msg._header.srcSystem, msg._header.srcComponent = 255, 190
     vehicle.receive(msg, "api")
     acks = [(m, link) for m, link in vehicle.drain() if m.get_type() == "COMMAND_ACK"]
@@ -69,8 +69,8 @@ def test_set_message_interval_acts_on_the_link_it_came_on() -> None:
     assert counts["api"]["ATTITUDE"] == pytest.approx(4 * 250, abs=1)
     assert counts["gcs"]["ATTITUDE"] == pytest.approx(4 * 15, abs=1)  # untouched
     for link, expected_us in (("api", 4000), ("gcs", round(1e6 / 15))):
-        get = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0,
-                                             M.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)  # fmt: skip
+        get = M.MAVLink_command_long_message(
+            1, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
         get._header.srcSystem, get._header.srcComponent = 255, 190
         vehicle.receive(get, link)
         answers = [(m, to) for m, to in vehicle.drain() if m.get_type() == "MESSAGE_INTERVAL"]

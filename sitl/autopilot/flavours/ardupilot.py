@@ -43,10 +43,10 @@ from sitl.autopilot.flavours.ardupilot_params import (
     stream_param,
 )  # fmt: skip
 from sitl.autopilot.flavours.face import AutopilotFace
-from sitl.autopilot.telemetry import DEFAULT_RATES_HZ
 from sitl.autopilot.mission_executor import ARDUCOPTER_EXECUTION, ExecutionRules
 from sitl.autopilot.missions import ARDUCOPTER_RULES, MissionRules
 from sitl.autopilot.setpoints import AttitudeSetpoint, PositionSetpoint
+from sitl.autopilot.telemetry import DEFAULT_RATES_HZ
 
 if TYPE_CHECKING:
     from sitl.autopilot.commands import Command
