@@ -20,8 +20,16 @@ from pathlib import Path
 from typing import Literal
 
 from quadlink.logs.tlogfile import vehicle_time_s
+from quadlink.mavlink.codec import decode_whole_frames
 from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.fastunpack import FrameUnpacker
 from quadlink.mavlink.tlog import TlogWriter
+
+#: Receive buffer asked for (the kernel caps it at net.core.rmem_max). The default
+#: (208 KiB, about 200 small datagrams) overflowed while the recorder's thread waited
+#: for a core on a loaded host (the test suite on six workers), with the demo's mission
+#: vehicle at 20x: a 1.2 simulated-second hole in its track, 2026-12-17.
+RECEIVE_BUFFER_BYTES = 4 << 20
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,12 +47,14 @@ class Recorder:
     def __init__(self, config: RecorderConfig) -> None:
         self.config = config
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self._sock.bind((config.host, config.port))
         self._sock.settimeout(0.2)
         self.port: int = self._sock.getsockname()[1]
         self._writer = TlogWriter(config.path)
         self._parser = mavlink2.MAVLink(None)
         self._parser.robust_parsing = True
+        self._unpacker = FrameUnpacker(mavlink2)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="tlog-recorder", daemon=True)
         self._t0_s = time.time()
@@ -83,7 +93,12 @@ class Recorder:
                 return
 
     def _record(self, data: bytes) -> None:
-        for msg in self._parser.parse_buffer(data) or ():
+        # Whole frames (what a packing sender sends) are cut by their lengths and decoded
+        # at once; anything else, unknown ids included (recorded, as MAVProxy does), and a
+        # frame split across datagrams go through pymavlink's parser.
+        parser = self._parser
+        whole = None if parser.buf_len() else decode_whole_frames(parser, data, self._unpacker)
+        for msg in whole if whole is not None else (parser.parse_buffer(data) or ()):
             if msg.get_type() == "BAD_DATA":
                 continue
             self._writer.write(msg, self._stamp(msg))
