@@ -14,6 +14,11 @@ import pytest
 from sitl_harness import REPO, start_sitl
 from test_bridge_process import start_bridge
 
+#: The setpoint rate is judged on the wall clock (a free-running vehicle at 1x, the
+#: program's 100 Hz loop): one xdist worker runs such files in turn, at full priority
+#: (scripts/test.sh). On a host running at half speed it kept 466 of 480 (2026-12-17).
+pytestmark = pytest.mark.xdist_group("wall-clock")
+
 
 @pytest.mark.timeout(90)
 def test_offboard_flies_the_paper_scenario_through_the_bridge() -> None:
