@@ -4,11 +4,11 @@ Every tool here (plot, CSV, replay, the demo's report) wants the same thing: the
 messages in order, each with its record stamp and its raw frame, or one line saying why
 there are none.
 
-``mavutil`` parses a log a byte at a time in Python: about 45 µs a message, 8 CPU-s of
-the demo's 23 s for its two logs. A log whose every record is whole (the 8-byte
-big-endian microsecond stamp, then one frame: the format MAVProxy writes) is cut by its
-lengths instead and each frame decoded once (``FrameUnpacker``, or pymavlink's own
-``decode`` for signed and MAVLink 1 frames), about ten times faster. Anything else (a
+``mavutil`` parses a log a byte at a time in Python: about 45 µs a message, 6 CPU-s for
+the demo's two logs. A log whose every record is whole (the 8-byte big-endian
+microsecond stamp, then one frame: the format MAVProxy writes) is cut by its lengths
+instead and each frame decoded once (``FrameUnpacker``, or pymavlink's own ``decode``
+for signed and MAVLink 1 frames): the demo's flight.tlog in 0.93 s against 3.71 s. Anything else (a
 frame that fails its CRC, an unknown id, a torn or corrupt stretch, where ``mavutil``
 resynchronises byte by byte) is read by ``mavutil`` from the start, so the answer is
 always what ``mavutil`` gives.
@@ -77,14 +77,15 @@ def whole_records(data: bytes) -> list[Record] | None:
         if marker == mavlink2.PROTOCOL_MARKER_V2:
             signed = bool(data[j + 2] & mavlink2.MAVLINK_IFLAG_SIGNED)
             end = j + length + _V2_OVERHEAD + (_SIGNATURE_LEN if signed else 0)
+            unsigned_v2 = not signed
         elif marker == mavlink2.PROTOCOL_MARKER_V1:
-            signed, end = True, j + length + _V1_OVERHEAD  # "signed": not FrameUnpacker's
+            end, unsigned_v2 = j + length + _V1_OVERHEAD, False
         else:
             return None
         if end > n:
             return None
         frame = data[j:end]
-        msg = None if signed else unpacker.decode(mav, frame)
+        msg = unpacker.decode(mav, frame) if unsigned_v2 else None  # what FrameUnpacker takes
         if msg is None:
             try:
                 msg = mav.decode(bytearray(frame))
