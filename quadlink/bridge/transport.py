@@ -215,9 +215,9 @@ class UdpLink:
         self._codec = MavlinkCodec(255, 190)  # decode only: the ids are never sent
         self.send_errors = 0
         self.value_fields: dict[int, SingleFrameFields] = {}
-        """Ids whose unsigned frames ``read`` returns as ``FrameValues`` (a datagram whose
-        frames are all of these ids)
-        (the caller's ``FrameJson.fields``: it writes their JSON from the values)."""
+        """Ids whose unsigned frames ``read`` returns as ``FrameValues``, in a datagram whose
+        frames are all of these ids: the caller's ``FrameJson.fields`` (it writes their
+        JSON from the values)."""
 
     def set_signing(self, session: SigningSession) -> None:
         """Verify what the vehicle sends: only fully verified datagrams go on as raw."""
