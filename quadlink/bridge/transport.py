@@ -617,19 +617,11 @@ class Bridge:
         """Queue a decoded message's JSON on ``puts`` (if anyone subscribes to it), and
         note on ``born`` a vehicle it makes alive."""
         self.counters.messages_up += 1
-        ids = (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
-        route = self._routes.get(ids)
-        if route is None:
-            route = self._route(ids)
-        own_put, own_flag = route
+        own_put, to_out = self._json_targets(
+            (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type()))
         # JSON costs as much as decoding; skip it when nobody subscribes (raw-only clients).
-        to_out = self._out_flag[0]
-        if to_out or own_flag[0]:
-            payload = self._mapper.dumps(msg)
-            if to_out:
-                puts.append((self._out_put, payload))
-            if own_flag[0]:
-                puts.append((own_put, payload))
+        if to_out or own_put is not None:
+            self._queue_json(puts, self._mapper.dumps(msg), own_put, to_out)
         sysid = self._tracker.observe(msg, now)
         if sysid is not None:
             born.append(sysid)
@@ -642,18 +634,26 @@ class Bridge:
         self.counters.messages_up += 1
         msg_id, sysid, compid, seq, values = item
         writer, name = self._frame_json.writers[msg_id]
-        ids = (sysid, compid, name)
+        own_put, to_out = self._json_targets((sysid, compid, name))
+        if to_out or own_put is not None:
+            self._queue_json(puts, writer(values, sysid, compid, seq).encode(), own_put, to_out)
+
+    def _json_targets(self, ids: tuple[int, int, str]
+                      ) -> tuple[Callable[[bytes], Any] | None, bool]:  # fmt: skip
+        """Where a message of (sysid, compid, name) goes as JSON: its own key's put (None
+        while nobody subscribes there) and whether anyone subscribes to ``out``."""
         route = self._routes.get(ids)
         if route is None:
             route = self._route(ids)
         own_put, own_flag = route
-        to_out = self._out_flag[0]
-        if to_out or own_flag[0]:
-            payload = writer(values, sysid, compid, seq).encode()
-            if to_out:
-                puts.append((self._out_put, payload))
-            if own_flag[0]:
-                puts.append((own_put, payload))
+        return (own_put if own_flag[0] else None), self._out_flag[0]
+
+    def _queue_json(self, puts: list[tuple[Callable[[bytes], Any], bytes]], payload: bytes,
+                    own_put: Callable[[bytes], Any] | None, to_out: bool) -> None:  # fmt: skip
+        if to_out:
+            puts.append((self._out_put, payload))
+        if own_put is not None:
+            puts.append((own_put, payload))
 
     def _route(self, ids: tuple[int, int, str]) -> tuple[Callable[[bytes], Any], list[bool]]:
         """How a message of (sysid, compid, name) is put on its own key, and whether
