@@ -1,45 +1,32 @@
 """A ``.tlog`` read for what a test asks, decoded by pymavlink, without the rest.
 
-``quadlink.logs.tlogfile.read_tlog`` decodes every record through ``mavutil`` (about
-45 µs a message: 8 CPU-seconds for the demo's two logs). A test that needs the message
-kinds, the span and one message type splits the records itself (the layout is the
-.tlog format's, MAVProxy's: an 8-byte big-endian microsecond stamp, then one frame) and
-has pymavlink decode, CRC checked, only the frames it reads: one of each kind, the
-first and the last, and every frame of the types it wants.
+``quadlink.logs.tlogfile.read_tlog`` decodes every record (about 2 CPU-seconds for the
+demo's two logs). A test that needs the message kinds, the span and one message type
+splits the records with ``tlogfile.record_bounds`` and has pymavlink decode, CRC
+checked, only the frames it reads: one of each kind, the first and the last, and every
+frame of the types it wants.
 """
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from quadlink.logs.tlogfile import record_bounds, record_stamp_s
 from quadlink.mavlink.dialect import mavlink2
-
-_STAMP = struct.Struct(">Q")
 
 
 def records(data: bytes) -> Iterator[tuple[float, int, bytes]]:
     """(stamp s, message id, whole frame) of each record; a torn tail or a byte that
-    starts no frame ends the scan."""
-    i, n = 0, len(data)
-    while i + 8 + 12 <= n:
-        stamp = _STAMP.unpack_from(data, i)[0] * 1e-6
-        j = i + 8
-        magic, length = data[j], data[j + 1]
-        if magic == mavlink2.PROTOCOL_MARKER_V2:  # 10-byte header, CRC, signature if flagged
-            msgid = data[j + 7] | data[j + 8] << 8 | data[j + 9] << 16
-            size = 12 + length + (13 if data[j + 2] & mavlink2.MAVLINK_IFLAG_SIGNED else 0)
-        elif magic == mavlink2.PROTOCOL_MARKER_V1:  # 6-byte header, CRC
-            msgid, size = data[j + 5], 8 + length
-        else:
-            return
-        if j + size > n:
-            return
-        yield stamp, msgid, data[j : j + size]
-        i = j + size
+    starts no frame ends the scan (``record_bounds``)."""
+    for start, end in record_bounds(data):
+        if data[start] == mavlink2.PROTOCOL_MARKER_V2:
+            msgid = data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16
+        else:  # MAVLink 1: a one-byte id after the 6-byte header's sequence and ids
+            msgid = data[start + 5]
+        yield record_stamp_s(data, start), msgid, data[start:end]
 
 
 @dataclass

@@ -17,6 +17,7 @@ always what ``mavutil`` gives.
 from __future__ import annotations
 
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,29 +63,45 @@ def read_tlog(path: Path) -> list[Record]:
     return records
 
 
+def record_bounds(data: bytes) -> Iterator[tuple[int, int]]:
+    """Where each record's frame starts and ends in a log's bytes, in order (its 8-byte
+    stamp lies just before it: ``record_stamp_s``). Stops at a torn tail or a byte that
+    starts no MAVLink frame: a caller that must know compares the last end with
+    ``len(data)``."""
+    n, i = len(data), 0
+    while i + _STAMP.size + 3 <= n:
+        j = i + _STAMP.size
+        marker, length = data[j], data[j + 1]
+        if marker == mavlink2.PROTOCOL_MARKER_V2:
+            signed = data[j + 2] & mavlink2.MAVLINK_IFLAG_SIGNED
+            end = j + length + _V2_OVERHEAD + (_SIGNATURE_LEN if signed else 0)
+        elif marker == mavlink2.PROTOCOL_MARKER_V1:
+            end = j + length + _V1_OVERHEAD
+        else:
+            return
+        if end > n:
+            return
+        yield j, end
+        i = end
+
+
+def record_stamp_s(data: bytes, frame_start: int) -> float:
+    """The stamp of the record whose frame starts at ``frame_start``, in seconds since
+    the epoch, as mavutil's mavlogfile computes it."""
+    return float(_STAMP.unpack_from(data, frame_start - _STAMP.size)[0] * 1.0e-6)
+
+
 def whole_records(data: bytes) -> list[Record] | None:
     """The records of a log whose every record is one whole frame that decodes cleanly
     to a message pymavlink knows, as ``mavutil`` reads them; None for any other log."""
     mav = mavlink2.MAVLink(None)
     unpacker = FrameUnpacker(mavlink2)
     records: list[Record] = []
-    unpack_stamp, n, i = _STAMP.unpack_from, len(data), 0
-    while i < n:
-        j = i + _STAMP.size
-        if j + 3 > n:
-            return None  # a torn stamp or header: mavutil's resync decides
-        marker, length = data[j], data[j + 1]
-        if marker == mavlink2.PROTOCOL_MARKER_V2:
-            signed = bool(data[j + 2] & mavlink2.MAVLINK_IFLAG_SIGNED)
-            end = j + length + _V2_OVERHEAD + (_SIGNATURE_LEN if signed else 0)
-            unsigned_v2 = not signed
-        elif marker == mavlink2.PROTOCOL_MARKER_V1:
-            end, unsigned_v2 = j + length + _V1_OVERHEAD, False
-        else:
-            return None
-        if end > n:
-            return None
-        frame = data[j:end]
+    covered = 0
+    for start, covered in record_bounds(data):
+        frame = data[start:covered]
+        unsigned_v2 = (frame[0] == mavlink2.PROTOCOL_MARKER_V2
+                       and not frame[2] & mavlink2.MAVLINK_IFLAG_SIGNED)  # fmt: skip
         msg = unpacker.decode(mav, frame) if unsigned_v2 else None  # what FrameUnpacker takes
         if msg is None:
             try:
@@ -93,11 +110,10 @@ def whole_records(data: bytes) -> list[Record] | None:
                 return None
             if msg.get_type().startswith("UNKNOWN_"):
                 return None
-        stamp_s = unpack_stamp(data, i)[0] * 1.0e-6  # as mavutil's mavlogfile computes it
+        stamp_s = record_stamp_s(data, start)
         msg._timestamp = stamp_s
         records.append(Record(stamp_s, frame, msg))
-        i = end
-    return records
+    return records if covered == len(data) else None  # else torn or corrupt: mavutil's
 
 
 def _read_with_mavutil(path: Path) -> list[Record]:
