@@ -442,17 +442,14 @@ def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
         flight = _lockstep_flight(quick)
         rounds.append((flight, max(before, bench_udp_floor(floor_n))))
 
-    def med(values: Sequence[float]) -> float:
-        return statistics.median(values)
-
     def per_round(get: Callable[[dict[str, Any], tuple[float, float, float]], float],
                   ) -> list[float]:  # fmt: skip
         return [get(flight, floor) for flight, floor in rounds]
 
     def median_figure(values: list[float], baselines: list[float], ratios: list[float],
                       unit: str, note: str) -> Figure:  # fmt: skip
-        fig = figure(med(values), unit, med(baselines), note)
-        fig["ratio"] = med(ratios)
+        fig = figure(statistics.median(values), unit, statistics.median(baselines), note)
+        fig["ratio"] = statistics.median(ratios)
         fig["rounds"] = [round(r, 3) for r in ratios]
         return fig
 
@@ -483,10 +480,10 @@ def bench_lockstep_loop(quick: bool) -> dict[str, Figure]:
             p99s, floor_p99s, [p99s[i] / floor_p99s[i] for i in range(n)], "us",
             "setpoint to setpoint"),
         "lockstep_real_time_factor": figure(
-            med(per_round(lambda f, fl: f["real_time_factor"])), "x", math.nan,
+            statistics.median(per_round(lambda f, fl: f["real_time_factor"])), "x", math.nan,
             "simulated s per wall s at 4 ms per step"),
         "lockstep_offboard_cpu_us_per_step": figure(
-            med(per_round(lambda f, fl: f["cpu_us_per_step"])), "us", math.nan,
+            statistics.median(per_round(lambda f, fl: f["cpu_us_per_step"])), "us", math.nan,
             "quadlink offboard's CPU time over its flight loop per setpoint (its busy wait "
             "for the step's answer included): the figure a shared machine distorts least"),
     }  # fmt: skip

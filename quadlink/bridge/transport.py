@@ -47,7 +47,7 @@ from quadlink.mavlink.signing import SigningKey, SigningSession, carries_signing
 from quadlink.mavlink.tlog import TlogWriter
 
 T = TypeVar("T")
-Datagram = tuple[list[bytes], list[MavlinkMessage | FrameValues]]
+Datagram = tuple[list[bytes], Sequence[MavlinkMessage | FrameValues]]
 """What the link read: (raw samples to forward, decoded messages; a frame of an id in
 ``UdpLink.value_fields`` as its values alone)."""
 
@@ -262,7 +262,7 @@ class UdpLink:
                 if addr is not None:
                     for item in found:
                         self._by_sysid[item[1]] = addr
-                return [data], list(found)  # each a FrameValues
+                return [data], found  # each a FrameValues
         signed = codec.signing is not None
         dropped = codec.counters.dropped if signed else 0  # a sum of counters: only if read
         messages = codec.decode(data)
@@ -617,8 +617,8 @@ class Bridge:
         """Queue a decoded message's JSON on ``puts`` (if anyone subscribes to it), and
         note on ``born`` a vehicle it makes alive."""
         self.counters.messages_up += 1
-        own_put, to_out = self._json_targets(
-            (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type()))
+        ids = (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
+        own_put, to_out = self._json_targets(ids)
         # JSON costs as much as decoding; skip it when nobody subscribes (raw-only clients).
         if to_out or own_put is not None:
             self._queue_json(puts, self._mapper.dumps(msg), own_put, to_out)
