@@ -101,6 +101,12 @@ def _namespace() -> dict[str, Any]:
             "_frepr": float.__repr__, "_finite": math.isfinite}  # fmt: skip
 
 
+def _enum_json(enum_names: Mapping[str, Mapping[int, str]], enum: str) -> dict[int, str]:
+    """Each named value of ``enum`` as its JSON text, ``{"type":"NAME"}``."""
+    return {n: '{"type":' + encode_basestring_ascii(name) + "}"
+            for n, name in enum_names.get(enum, {}).items()}  # fmt: skip
+
+
 def _body_parts(fields: Sequence[FieldSpec], enum_names: Mapping[str, Mapping[int, str]],
                 value: Callable[[int, FieldSpec], str], text: Callable[[int, FieldSpec], str],
                 namespace: dict[str, Any]) -> list[str]:  # fmt: skip
@@ -121,9 +127,7 @@ def _body_parts(fields: Sequence[FieldSpec], enum_names: Mapping[str, Mapping[in
         elif f.bitmask:
             parts.append(repr('{"bits":') + f" + _int({v}) + '}}'")
         elif f.enum is not None:
-            names = {n: '{"type":' + encode_basestring_ascii(name) + "}"
-                     for n, name in enum_names.get(f.enum, {}).items()}  # fmt: skip
-            namespace[f"_names{i}"] = names
+            namespace[f"_names{i}"] = _enum_json(enum_names, f.enum)
             parts.append(f"(_names{i}.get({v}) or _int({v}))")
         else:
             parts.append(_inline_int(v))
@@ -199,9 +203,7 @@ def build_values_writer(
         elif f.bitmask:
             text.append(f'{{{{"bits":{{{v}}}}}}}')
         elif f.enum is not None:
-            names = {n: '{"type":' + encode_basestring_ascii(name) + "}"
-                     for n, name in enum_names.get(f.enum, {}).items()}  # fmt: skip
-            namespace[f"_names{i}"] = names
+            namespace[f"_names{i}"] = _enum_json(enum_names, f.enum)
             text.append(f"{{_names{i}.get({v}) or {v}}}")
         else:
             text.append(f"{{{v}}}")
