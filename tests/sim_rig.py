@@ -21,7 +21,7 @@ from typing import Any
 
 from quadlink.io.faults import FaultyChannel, LinkFaults
 from quadlink.io.link import LinkBase
-from quadlink.mavlink.codec import MavlinkCodec, decode_whole_frames
+from quadlink.mavlink.codec import MavlinkCodec
 from quadlink.mavlink.dialect import mavlink2
 from sitl.autopilot.config import VehicleConfig
 from sitl.autopilot.vehicle import Vehicle
@@ -153,10 +153,10 @@ class SimLink(LinkBase):
                     observer.messages.append((now, out.message))
         mav = self.mav
         for data in self.down.pop_due(now):
-            whole = decode_whole_frames(mav, data) if mav.buf_len() == 0 else None
+            whole = self._whole_frames(data)  # as a UDP link decodes (LinkBase)
             for message in whole if whole is not None else (mav.parse_buffer(data) or []):
-                if message.get_type() != "BAD_DATA":
-                    self._pending.append(message)
+                if isinstance(message, tuple) or message.get_type() != "BAD_DATA":
+                    self._pending.append(message)  # a light tuple is never BAD_DATA
 
     def _advance(self, deadline: float) -> None:
         """Run the vehicle to its next event: a telemetry deadline, a datagram due, a

@@ -24,7 +24,6 @@ from quadlink.io.link import ConnectionStringError, LinkBase, LinkError
 from quadlink.mavlink.dialect import mavlink2, mavutil
 from quadlink.mavlink.endpoints import Endpoint
 from quadlink.mavlink.fastpack import FramePacker, PayloadPacker
-from quadlink.mavlink.fastunpack import FrameUnpacker
 from quadlink.mavlink.framing import StreamFramer
 from quadlink.mavlink.signing import SigningKey
 
@@ -96,7 +95,6 @@ class MavConnection(LinkBase):
         self._framer = StreamFramer() if isinstance(self._conn, mavutil.mavtcp) else None
         """TCP: whole frames cut out of the byte stream ourselves (see ``_recv_stream``)."""
         self._pending: deque[mavlink2.MAVLink_message] = deque()
-        self._unpacker = FrameUnpacker(mavlink2)
         self._packer = FramePacker(mavlink2)
         self._value_packer = PayloadPacker()
         self._pymavlink_send = self.mav.send
@@ -297,15 +295,7 @@ class MavConnection(LinkBase):
         if conn.first_byte:
             conn.auto_mavlink_version(data)
         mav = conn.mav
-        whole = None
-        if mav.buf_len() == 0:
-            # A recording keeps every message; otherwise frames nobody reads stay undecoded.
-            # Light tuples only where nothing needs the frame (a recording, signing checks).
-            if self._tlog is None:
-                light = self.light if self.signing is None else frozenset()
-                whole = self._unpacker.decode_frames(mav, data, self.wanted, light)
-            else:
-                whole = self._unpacker.decode_frames(mav, data, None)
+        whole = self._whole_frames(data)
         messages = whole if whole is not None else (mav.parse_buffer(data) or [])
         now = -1.0
         pending = self._pending

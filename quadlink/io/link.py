@@ -18,6 +18,7 @@ from typing import Any, Protocol
 
 from quadlink.mavlink.client import is_vehicle_heartbeat
 from quadlink.mavlink.dialect import mavlink2
+from quadlink.mavlink.fastunpack import FrameUnpacker
 from quadlink.mavlink.signing import SigningKey, SigningSession, frame_is_signed
 from quadlink.mavlink.tlog import TlogWriter
 
@@ -104,6 +105,7 @@ class LinkBase:
         """The heartbeat ``wait_vehicle`` found was signed: without a key of our own, the
         vehicle will refuse our commands (programs warn about it)."""
         self._tlog: TlogWriter | None = None
+        self._unpacker = FrameUnpacker(mavlink2)
         self._received = 0
         self._sent = 0
         self._refused = 0
@@ -136,6 +138,19 @@ class LinkBase:
         refused = self.signing is not None and msg.get_msgbuf()[0] == mavlink2.PROTOCOL_MARKER_V1
         self._refused += refused
         return refused
+
+    def _whole_frames(self, data: bytes) -> list[Any] | None:
+        """The messages of a datagram of whole unsigned MAVLink 2 frames, decoded as the
+        client asked (``read_only``, ``read_light``), or None: then the transport gives
+        ``data`` to pymavlink's parser. A recording keeps every message, and light tuples
+        go only where nothing needs the frame (a recording, signing checks)."""
+        mav = self.mav
+        if mav.buf_len():
+            return None  # a frame split across datagrams is still being parsed
+        if self._tlog is not None:
+            return self._unpacker.decode_frames(mav, data, None)
+        light = self.light if self.signing is None else frozenset()
+        return self._unpacker.decode_frames(mav, data, self.wanted, light)
 
     def send(self, message: mavlink2.MAVLink_message) -> None:
         self.mav.send(message)

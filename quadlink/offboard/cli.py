@@ -26,8 +26,7 @@ from quadlink.cliutil import (
 from quadlink.control.select import CONTROLLER_NAMES
 from quadlink.links import ConnectionStringError, LinkError, open_connection
 from quadlink.offboard import scenarios
-from quadlink.offboard.controller import VehicleModel
-from quadlink.offboard.program import FlightError, OffboardProgram, ProgramConfig
+from quadlink.offboard.errors import FlightError
 
 SCENARIOS = ("paper", "hover", "step", "waypoints")
 
@@ -119,6 +118,11 @@ def _main(argv: Sequence[str] | None) -> int:
     except UsageError as exc:
         parser.error(str(exc))
     scenario = _scenario(args, parser)
+    # The compiled controller after the usage checks: a refused command line is 0.3 CPU-s,
+    # not 1.1 (numba's import and kernel loads, 2026-12-17).
+    from quadlink.offboard.controller import VehicleModel
+    from quadlink.offboard.program import OffboardProgram, ProgramConfig
+
     vehicle = None
     if args.max_thrust is not None:
         try:

@@ -39,6 +39,7 @@ from quadlink.mavlink.client import (
 from quadlink.mavlink.dialect import mavlink2
 from quadlink.mavlink.flavours import Flavour
 from quadlink.offboard.controller import Estimate, OffboardController, Setpoint, VehicleModel
+from quadlink.offboard.errors import FlightError, ModeRefused
 from quadlink.offboard.metrics import FlightLog
 from quadlink.offboard.scenarios import Scenario
 
@@ -95,14 +96,6 @@ PROGRAM_READS = frozenset({
 #: Of those, the ones read for their numbers alone (``Telemetry.attitude``/``position``:
 #: fields and sender, every step): a link may hand them over as light tuples.
 TELEMETRY_READS = frozenset({M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED})
-
-
-class FlightError(Exception):
-    """The vehicle refused or never confirmed a step; str() is one line for the user."""
-
-
-class ModeRefused(FlightError):
-    """The vehicle answered a mode change with a refusal (its COMMAND_ACK result)."""
 
 
 @dataclass(frozen=True, slots=True)

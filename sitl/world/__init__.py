@@ -21,6 +21,11 @@ controllers and the autopilot's outer loops, is ``sitl.world_runs`` (beside this
 not in it: the autopilot builds on the world).
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from sitl.world.latency import DelayLine
 from sitl.world.model import (
     Actuators,
@@ -42,16 +47,38 @@ from sitl.world.named import (
     with_constant_wind,
     world_from_arg,
 )
-from sitl.world.pack import (
-    W_SIZE,
-    WS_ROTOR,
-    WS_WIND,
-    new_world_state,
-    pack_world,
-    true_params,
-)
-from sitl.world.plant import world_plant_step
-from sitl.world.sensors import world_measure
+
+if TYPE_CHECKING:
+    from sitl.world.pack import (
+        W_SIZE,
+        WS_ROTOR,
+        WS_WIND,
+        new_world_state,
+        pack_world,
+        true_params,
+    )
+    from sitl.world.plant import world_plant_step
+    from sitl.world.sensors import world_measure
+
+#: The compiled half of the API and its module, imported on first use (PEP 562): a
+#: command that only reads or refuses a world (``quadlink sitl --world BAD``, the
+#: robustness study's argument checks) then never loads numba, 0.8 of the 1.0 CPU-s such
+#: a refusal took (2026-12-17).
+_COMPILED = {
+    "W_SIZE": "pack", "WS_ROTOR": "pack", "WS_WIND": "pack", "new_world_state": "pack",
+    "pack_world": "pack", "true_params": "pack", "world_plant_step": "plant",
+    "world_measure": "sensors",
+}  # fmt: skip
+
+
+def __getattr__(name: str) -> object:
+    module = _COMPILED.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"sitl.world.{module}"), name)
+    globals()[name] = value  # later lookups skip this hook
+    return value
+
 
 __all__ = [
     "WORLD_NAMES", "WS_ROTOR", "WS_WIND", "W_SIZE", "Actuators", "DelayLine", "Gust", "Latency",

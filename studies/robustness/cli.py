@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import importlib.util
 import json
 import math
 import sys
@@ -132,10 +133,12 @@ def _resolve(args: Any) -> dict[str, Any]:
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must be between 1 and 256, got {args.workers}")
     try:
-        world_mod = importlib.import_module(engine.WORLD_MODULE)
-        importlib.import_module(engine.LOOP_MODULE)
+        world_mod = importlib.import_module(engine.WORLD_MODULE)  # light: descriptions only
+        loop_found = importlib.util.find_spec(engine.LOOP_MODULE) is not None  # not compiled yet
     except ImportError as exc:
         raise UsageError(f"the world model is not available ({exc})") from None
+    if not loop_found:
+        raise UsageError(f"the world model is not available (no {engine.LOOP_MODULE})")
     names = (_names(args.worlds, "worlds") if args.worlds is not None
              else list(world_mod.WORLD_NAMES))  # fmt: skip
     worlds = []

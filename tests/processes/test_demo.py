@@ -21,6 +21,8 @@ from pathlib import Path
 import pytest
 from tlog_scan import scan
 
+from studies.paper.paper import VARIANTS, run_variant
+
 # Not in the "wall-clock" xdist group: the demo's flights are lockstep (the SITL steps on
 # setpoints) and the mission vehicle flies its own mission, so no assertion here depends
 # on the host keeping pace; waits are on lines, exits and the process table.
@@ -97,6 +99,17 @@ def test_headless_demo_passes_and_leaves_log_plots_summary(demo) -> None:  # typ
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ok"] and not summary["errors"]
     assert 128.7 <= summary["flights"]["paper"]["settle_2pct_s"]["z"] <= 157.3
+    # The demo's paper flight is `quadlink offboard --scenario paper` against `quadlink sitl
+    # --lockstep --initial paper`: over MAVLink it matches the in-process run of the same
+    # reading and vehicle model, the z loop at 250 Hz instead of 1 kHz (docs/offboard.md).
+    paper = summary["flights"]["paper"]
+    in_process = run_variant(VARIANTS["paper-realizable"]).metrics
+    assert paper["settle_2pct_s"]["z"] == pytest.approx(in_process["settle_2pct_s"]["z"], rel=0.02)
+    for angle in ("phi", "theta", "psi"):
+        assert paper["settle_2pct_s"][angle] < 2.0
+    assert paper["peak_abs"]["U1"] < 12.0
+    assert paper["handback"] == "AUTO.LAND"
+    assert paper["final"]["z_m"] < 0.01
     assert summary["hold"]["altitude_m"] <= 0.05
     for stem in ("altitude", "attitude", "controls"):
         assert (out / f"{stem}.png").stat().st_size > 10_000

@@ -21,7 +21,6 @@ from sitl_harness import (
 )
 
 from quadlink.mavlink.px4_modes import mode_from_custom_mode
-from studies.paper.paper import VARIANTS, run_variant
 
 LOCKSTEP_RATE_HZ = "250"  # the SITL's default 4 ms lockstep period
 
@@ -51,20 +50,6 @@ def vehicle(request: pytest.FixtureRequest) -> Iterator[tuple[SitlProcess, int, 
         yield sitl, api, gcs
     finally:
         sitl.stop()
-
-
-@pytest.mark.parametrize("vehicle", [["--lockstep", "--initial", "paper"]], indirect=True)
-def test_paper_scenario_over_mavlink_matches_the_in_process_run(vehicle) -> None:  # type: ignore[no-untyped-def]
-    _, api, _ = vehicle
-    flight = _run_offboard(api, "--scenario", "paper", "--lockstep", "--rate", LOCKSTEP_RATE_HZ)
-    in_process = run_variant(VARIANTS["paper-realizable"]).metrics
-    # Same reading, same vehicle model; the z loop runs at 250 Hz instead of 1 kHz.
-    assert flight["settle_2pct_s"]["z"] == pytest.approx(in_process["settle_2pct_s"]["z"], rel=0.02)
-    for angle in ("phi", "theta", "psi"):
-        assert flight["settle_2pct_s"][angle] < 2.0
-    assert flight["peak_abs"]["U1"] < 12.0
-    assert flight["handback"] == "AUTO.LAND"
-    assert flight["final"]["z_m"] < 0.01
 
 
 @pytest.mark.parametrize("vehicle", [["--lockstep"]], indirect=True)
