@@ -11,7 +11,6 @@ each failure as one line on stderr, never a traceback: a usage error is exit sta
 from __future__ import annotations
 
 import argparse
-import asyncio
 import sys
 from collections.abc import Callable, Coroutine, Mapping
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -73,7 +72,11 @@ def run_main(
     """
     try:
         result = body()
-        return asyncio.run(result) if isinstance(result, Coroutine) else int(result)
+        if isinstance(result, Coroutine):
+            import asyncio  # here, not at the top: a program that never awaits skips its 0.1 s
+
+            return asyncio.run(result)
+        return int(result)
     except SystemExit as exc:  # argparse's --help (0)
         if isinstance(exc.code, str):
             print(exc.code, file=sys.stderr)
