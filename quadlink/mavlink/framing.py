@@ -13,9 +13,37 @@ from __future__ import annotations
 from quadlink.mavlink.dialect import mavlink2
 
 _V1, _V2 = 0xFE, mavlink2.PROTOCOL_MARKER_V2
-_V1_OVERHEAD = mavlink2.HEADER_LEN_V1 + 2
-_V2_OVERHEAD = mavlink2.HEADER_LEN_V2 + 2
-_SIGNATURE = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
+_V1_OVERHEAD: int = mavlink2.HEADER_LEN_V1 + 2
+_V2_OVERHEAD: int = mavlink2.HEADER_LEN_V2 + 2
+_SIGNATURE: int = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
+
+
+def frame_length(data: bytes | bytearray, i: int) -> int:
+    """The length of the frame that starts at ``data[i]`` (header, payload, CRC and any
+    signature), 0 while too few bytes are there to tell, -1 where no frame starts."""
+    marker = data[i]
+    if marker == _V2:
+        if len(data) - i < 3:
+            return 0
+        length = data[i + 1] + _V2_OVERHEAD
+        return length + _SIGNATURE if data[i + 2] & mavlink2.MAVLINK_IFLAG_SIGNED else length
+    if marker == _V1:
+        return data[i + 1] + _V1_OVERHEAD if len(data) - i >= 2 else 0
+    return -1
+
+
+def split_frames(data: bytes) -> list[bytes] | None:
+    """The frames of ``data`` if it is whole frames back to back (a packing sender's
+    datagram: ``quadlink sitl`` puts several in one), else None."""
+    n, i = len(data), 0
+    frames: list[bytes] = []
+    while i < n:
+        length = frame_length(data, i)
+        if length <= 0 or n - i < length:
+            return None
+        frames.append(data[i : i + length])
+        i += length
+    return frames
 
 
 class StreamFramer:
@@ -30,25 +58,15 @@ class StreamFramer:
         n, i = len(buf), 0
         out = bytearray()
         while i < n:
-            marker = buf[i]
-            if marker == _V2:
-                if n - i < 3:
-                    break
-                length = buf[i + 1] + _V2_OVERHEAD
-                if buf[i + 2] & mavlink2.MAVLINK_IFLAG_SIGNED:
-                    length += _SIGNATURE
-            elif marker == _V1:
-                if n - i < 2:
-                    break
-                length = buf[i + 1] + _V1_OVERHEAD
-            else:  # garbage up to the next marker
+            length = frame_length(buf, i)
+            if length < 0:  # garbage up to the next marker
                 j = i + 1
                 while j < n and buf[j] not in (_V1, _V2):
                     j += 1
                 out += buf[i:j]
                 i = j
                 continue
-            if n - i < length:
+            if length == 0 or n - i < length:
                 break
             out += buf[i : i + length]
             i += length

@@ -14,6 +14,7 @@ import threading
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from quadlink.mavlink.framing import split_frames
 from quadlink.mavlink.signing import carries_signing_key
 
 _STAMP = struct.Struct(">Q")
@@ -32,17 +33,24 @@ class TlogWriter:
         """Record one message (received, or sent after packing) stamped ``wall_time_s``."""
         buf = msg.get_msgbuf()
         if buf:
-            self.write_frame(bytes(buf), wall_time_s)
+            self._write_records([bytes(buf)], wall_time_s)  # one message: one frame
 
     def write_frame(self, frame: bytes, wall_time_s: float) -> None:
-        """Record one raw MAVLink frame (what a bridge forwards without decoding)."""
-        if carries_signing_key(frame):
+        """Record raw MAVLink bytes as they crossed a link (what a bridge forwards without
+        decoding): a record a frame, so a packing sender's datagram of several frames
+        becomes several records, as mavutil reads a log. Bytes that are not whole frames
+        stay one record (mavutil skips what it cannot parse)."""
+        self._write_records(split_frames(frame) or [frame], wall_time_s)
+
+    def _write_records(self, frames: list[bytes], wall_time_s: float) -> None:
+        stamp = _STAMP.pack(int(wall_time_s * 1e6))
+        records = [stamp + f for f in frames if not carries_signing_key(f)]
+        if not records:
             return
-        record = _STAMP.pack(int(wall_time_s * 1e6)) + frame
         with self._lock:
             if not self._file.closed:
-                self._file.write(record)
-                self.frames += 1
+                self._file.write(b"".join(records))
+                self.frames += len(records)
 
     def close(self) -> None:
         with self._lock:

@@ -112,3 +112,21 @@ def test_a_file_that_is_not_a_log_is_one_line(tmp_path: Path) -> None:
     path.write_bytes(b"these are not MAVLink frames\n" * 20)
     with pytest.raises(TlogError, match="no MAVLink messages"):
         read_tlog(path)
+
+
+def test_a_packed_datagram_is_one_record_a_frame(tmp_path: Path) -> None:
+    """A bridge records datagrams as they cross it, and ``quadlink sitl`` packs several
+    frames into one: each becomes its own record (a record holds one frame, the .tlog
+    format), so mavutil reads every message back; a SETUP_SIGNING among them is left out."""
+    frames = _frames(5)[:12]
+    keyed = m.MAVLink_setup_signing_message(1, 1, bytes(32), 1).pack(m.MAVLink(None))
+    packed = b"".join(frames[:6]) + keyed + b"".join(frames[6:])
+    path = tmp_path / "bridge.tlog"
+    writer = TlogWriter(path)
+    writer.write_frame(packed, T0_S)
+    writer.write_frame(frames[0][:-3], T0_S + 1.0)  # not a whole frame: kept as it came
+    writer.close()
+    assert writer.frames == len(frames) + 1
+    read = _read_with_mavutil(path)
+    assert [r.frame for r in read] == frames  # the torn one is skipped, as mavutil skips it
+    assert all(r.stamp_s == pytest.approx(T0_S) for r in read)
