@@ -118,7 +118,7 @@ def _main(argv: Sequence[str] | None) -> int:
     except UsageError as exc:
         parser.error(str(exc))
     scenario = _scenario(args, parser)
-    # The compiled controller after the usage checks: a refused command line is 0.3 CPU-s,
+    # The compiled controller after the usage checks: a refused command line is 0.5 CPU-s,
     # not 1.1 (numba's import and kernel loads, 2026-12-17).
     from quadlink.offboard.controller import VehicleModel
     from quadlink.offboard.program import OffboardProgram, ProgramConfig
