@@ -8,4 +8,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 . .venv/bin/activate
 extras="${QUADLINK_EXTRAS:+[$QUADLINK_EXTRAS]}"
-python -m pip install --quiet --disable-pip-version-check -e ".${extras}"
+# QUADLINK_NO_COMPILE=1: leave the bytecode to the first import of each module instead of
+# pip compiling every file of every package (51 500 files against the 1 800 the suite
+# imports: 37 s against 20 s for this install on 2026-12-17); only where bytecode may be
+# written (scripts/test.sh unsets PYTHONDONTWRITEBYTECODE).
+python -m pip install --quiet --disable-pip-version-check \
+    ${QUADLINK_NO_COMPILE:+--no-compile} -e ".${extras}"
