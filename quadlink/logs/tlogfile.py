@@ -24,14 +24,10 @@ from typing import Any
 
 from quadlink.mavlink.dialect import mavlink2, mavutil
 from quadlink.mavlink.fastunpack import FrameUnpacker
+from quadlink.mavlink.framing import frame_length
 
 #: A record's stamp: microseconds since the epoch, big-endian (MAVProxy's .tlog format).
 _STAMP = struct.Struct(">Q")
-#: Header + CRC bytes around a payload: MAVLink 2 (marker, 9 header bytes, CRC) and 1.
-_V2_OVERHEAD = 12
-_V1_OVERHEAD = 8
-#: A signed MAVLink 2 frame's signature (link id, 6-byte timestamp, 6-byte signature).
-_SIGNATURE_LEN = 13
 
 
 class TlogError(Exception):
@@ -71,18 +67,11 @@ def record_bounds(data: bytes) -> Iterator[tuple[int, int]]:
     n, i = len(data), 0
     while i + _STAMP.size + 3 <= n:
         j = i + _STAMP.size
-        marker, length = data[j], data[j + 1]
-        if marker == mavlink2.PROTOCOL_MARKER_V2:
-            signed = data[j + 2] & mavlink2.MAVLINK_IFLAG_SIGNED
-            end = j + length + _V2_OVERHEAD + (_SIGNATURE_LEN if signed else 0)
-        elif marker == mavlink2.PROTOCOL_MARKER_V1:
-            end = j + length + _V1_OVERHEAD
-        else:
+        length = frame_length(data, j)  # > 0 here: three header bytes are there
+        if length < 0 or j + length > n:
             return
-        if end > n:
-            return
-        yield j, end
-        i = end
+        yield j, j + length
+        i = j + length
 
 
 def record_stamp_s(data: bytes, frame_start: int) -> float:

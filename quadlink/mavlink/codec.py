@@ -17,6 +17,7 @@ from quadlink.mavlink.dialect import MavlinkMessage as MavlinkMessage  # re-expo
 from quadlink.mavlink.dialect import mavlink2 as mavlink2  # re-exported
 from quadlink.mavlink.fastpack import FramePacker, Packed, frame_payload
 from quadlink.mavlink.fastunpack import FrameUnpacker, checked_values
+from quadlink.mavlink.framing import frame_length
 from quadlink.mavlink.signing import SigningSession
 
 #: Distinct drop reasons kept in ``CodecCounters.reasons`` (the rest count as "other").
@@ -146,20 +147,10 @@ def count_frames(datagram: bytes) -> int:
     datagrams carry several). Stops at the first byte that does not start a frame."""
     n, i, count = len(datagram), 0, 0
     while i < n:
-        marker = datagram[i]
-        if marker == mavlink2.PROTOCOL_MARKER_V2 and i + 2 < n:
-            signed = datagram[i + 2] & mavlink2.MAVLINK_IFLAG_SIGNED
-            i += (
-                datagram[i + 1]
-                + _V2_OVERHEAD
-                + (mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
-            )
-        elif marker == MAVLINK1_MARKER and i + 1 < n:
-            i += datagram[i + 1] + mavlink2.HEADER_LEN_V1 + 2
-        else:
+        length = frame_length(datagram, i)
+        if length <= 0 or i + length > n:  # no frame starts here, or a torn one
             break
-        if i > n:
-            break
+        i += length
         count += 1
     return count
 
