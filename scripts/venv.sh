@@ -5,6 +5,12 @@ if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))' \
         || { echo "quadlink needs Python 3.11 or newer; set PYTHON=python3.11" >&2; exit 1; }
     "$PYTHON" -m venv .venv
+    # The pip that Python 3.11 bundles (23.2) spends most of the install judging the
+    # index's ~63 000 files against the platform's tags; a current pip does that about
+    # five times faster: the whole install below took 15.5 s against 23.8 s, and this
+    # upgrade 1.3 s (2026-12-17, same hour). Once, when the venv is made.
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile \
+        --upgrade "pip>=25"
 fi
 . .venv/bin/activate
 extras="${QUADLINK_EXTRAS:+[$QUADLINK_EXTRAS]}"
