@@ -28,6 +28,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "mission": ("quadlink.mission.cli", "upload, download, clear or start a vehicle's mission"),
     "lossy": ("quadlink.lossy", "lossy UDP proxy between components (drop, delay, outages)"),
     "soak": ("quadlink.apps.soak", "long headless flight through a lossy link: memory, queues"),
+    "precompile": ("quadlink.apps.precompile", "compile the numeric kernels into the cache now"),
 }
 
 

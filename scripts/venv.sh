@@ -11,6 +11,18 @@ if [ ! -x .venv/bin/python ]; then
     # upgrade 1.3 s (2026-12-17, same hour). Once, when the venv is made.
     .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile \
         --upgrade "pip>=25"
+    # The kernels' own dependencies first (the project's pins), then compile the kernels
+    # (quadlink/apps/precompile.py) on the core pip leaves idle while it installs the rest:
+    # a fresh machine's first test run or demo otherwise pays it inside the run. A step
+    # that fails costs nothing: whatever it did not compile compiles on first use.
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check \
+        ${QUADLINK_NO_COMPILE:+--no-compile} $(.venv/bin/python -c 'import tomllib
+deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]
+print(" ".join(d for d in deps if d.startswith(("numpy", "numba", "pymavlink"))))')
+    .venv/bin/python -m quadlink.apps.precompile > .venv/precompile.log 2>&1 &
+    # It dies with the script that sourced this (die_with_parent); the trap stops it
+    # when that script ends first.
+    trap "kill $! 2>/dev/null || true" EXIT
 fi
 . .venv/bin/activate
 extras="${QUADLINK_EXTRAS:+[$QUADLINK_EXTRAS]}"

@@ -4,7 +4,8 @@
 - Every process a test starts dies with the test process, however that ends (a killed
   run included): each ``subprocess.Popen`` without a ``preexec_fn`` of its own gets
   ``quadlink.io.process.die_with_parent`` (the kernel's parent-death signal), so no
-  SITL, proxy or bridge is left holding ports after a CI job is cut short.
+  SITL, proxy or bridge is left holding ports after a CI job is cut short; and SIGINT
+  and SIGHUP at their defaults, however the suite was started.
 - The longest tests start first (``tests/slow_tests.py``), so no long test starts last
   and holds the run's end on one core.
 - Under xdist, a worker runs the tests outside the ``wall-clock`` group (the ones judged
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import os
 import resource
+import signal
 import subprocess
 import time
 from typing import Any
@@ -34,8 +36,19 @@ from quadlink.io.process import die_with_parent  # noqa: E402
 _popen_init = subprocess.Popen.__init__
 
 
+def _child_set_up() -> None:
+    """In each child before exec: die with the test process, and take Ctrl-C (SIGINT) and
+    a closed terminal (SIGHUP) as a program started from a terminal does. A suite started
+    in the background (``cmd &`` in a script, ``nohup``) has them ignored, and an ignored
+    signal stays ignored across fork and exec: the tests that send them then waited for
+    children that never stopped (three of them, 2026-12-17)."""
+    die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
 def _popen_dying_with_the_tests(self: subprocess.Popen[Any], *args: Any, **kwargs: Any) -> None:
-    kwargs.setdefault("preexec_fn", die_with_parent)
+    kwargs.setdefault("preexec_fn", _child_set_up)
     _popen_init(self, *args, **kwargs)
 
 
