@@ -111,13 +111,14 @@ def _paper_and_batch() -> None:
                    bands=np.full((1, 4), 0.01), dt_s=0.001, n_steps=2)  # fmt: skip
 
 
-#: The steps, costliest first (CPU-s on a cold cache, 2026-12-17): the world loop
-#: (~25), the two vehicles (~20), the paper and batch kernels, the controllers.
+#: The steps, what every first program needs first (a SITL's READY, the demo's flights,
+#: the offboard program) and the robustness study's world loop last (CPU-s on a cold
+#: cache, 2026-12-17: vehicles 10, paper and batch 5, controllers 0.4, world loop 32).
 STEPS: tuple[tuple[str, Callable[[], None]], ...] = (
-    ("world loop", _world_loop),
     ("vehicles", _vehicles),
     ("paper and batch", _paper_and_batch),
     ("offboard controllers", _offboard_controllers),
+    ("world loop", _world_loop),
 )
 
 

@@ -47,5 +47,5 @@ def test_precompile_loads_the_kernels_the_programs_compile_first() -> None:
     report = json.loads(proc.stdout.splitlines()[-1])
     assert report["before"] == []  # importing loads nothing: precompile's calls do
     steps = [line.split(" ")[1] for line in report["steps"]]
-    assert steps == ["world", "vehicles", "paper", "offboard"]
+    assert steps == ["vehicles", "paper", "offboard", "world"]
     assert report["not_loaded"] == []
