@@ -6,9 +6,9 @@ if [ ! -x .venv/bin/python ]; then
         || { echo "quadlink needs Python 3.11 or newer; set PYTHON=python3.11" >&2; exit 1; }
     "$PYTHON" -m venv .venv
     # The pip that Python 3.11 bundles (23.2) spends most of the install judging the
-    # index's ~63 000 files against the platform's tags; a current pip does that about
-    # five times faster: the whole install below took 15.5 s against 23.8 s, and this
-    # upgrade 1.3 s (2026-12-17, same hour). Once, when the venv is made.
+    # index's ~63 600 files against the platform's tags (20 of 50 profiled seconds,
+    # against 3 for pip 26.3): the whole install below took 23.8 s with it, 15.5 s after
+    # this 1.3 s upgrade (2026-12-17, same hour). Once, when the venv is made.
     .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile \
         --upgrade "pip>=25"
     # The kernels' own dependencies first (the project's pins), then compile the kernels
