@@ -4,13 +4,15 @@ Each kernel compiles on its first call on a machine (``quadlink.jit`` then keeps
 disk), and that first call is costly: a fresh install's first test run compiled about
 65 CPU-s of kernels (docs/testing.md), the first SITL waits for its share before READY,
 the first robustness study for the world loop (22 CPU-s alone). This makes the calls
-that compile the costly ones, with the argument types the programs use: the robustness
-world loop, a vehicle flying Hold and OFFBOARD in calm air and in a windy, noisy world,
-the offboard controller (both inner loops), the paper's closed loop and the batch kernel.
+that compile the costly ones, with the argument types the programs use: a vehicle
+flying Hold and OFFBOARD in calm air and in a world with sensors, the paper's closed loop
+and the batch kernel, the offboard controller (both inner loops), the robustness world
+loop.
 
 It needs numpy, numba and pymavlink only, and quadlink's sources importable, so
-scripts/test.sh and scripts/demo.sh run it (``python -m quadlink.apps.precompile``) on the
-core that pip leaves idle while it installs the rest. Processes that need a kernel it is
+scripts/venv.sh (for demo.sh, test.sh and .ci/run) runs it
+(``python -m quadlink.apps.precompile``) when it makes the venv, on the core that pip
+leaves idle while it installs the rest. Processes that need a kernel it is
 compiling wait for it and load it (``quadlink.jit``'s lock); nothing waits for this
 command itself, and it dies with the script that started it.
 """
@@ -113,7 +115,8 @@ def _paper_and_batch() -> None:
 
 #: The steps, what every first program needs first (a SITL's READY, the demo's flights,
 #: the offboard program) and the robustness study's world loop last (CPU-s on a cold
-#: cache, 2026-12-17: vehicles 10, paper and batch 5, controllers 0.4, world loop 32).
+#: cache, 2026-12-17, the machine at two thirds of its best speed: vehicles 33, paper
+#: and batch 6.5, controllers 0.4, world loop 32).
 STEPS: tuple[tuple[str, Callable[[], None]], ...] = (
     ("vehicles", _vehicles),
     ("paper and batch", _paper_and_batch),
