@@ -13,8 +13,9 @@ if [ ! -x .venv/bin/python ]; then
         --upgrade "pip>=25"
     # The kernels' own dependencies first (the project's pins), then compile the kernels
     # (quadlink/apps/precompile.py) on the core pip leaves idle while it installs the rest:
-    # a fresh machine's first test run or demo otherwise pays it inside the run. A step
-    # that fails costs nothing: whatever it did not compile compiles on first use.
+    # a fresh machine's first test run or demo otherwise pays it inside the run. If
+    # precompile fails or is cut short, nothing is lost: a kernel it did not compile
+    # compiles on first use.
     .venv/bin/python -m pip install --quiet --disable-pip-version-check \
         ${QUADLINK_NO_COMPILE:+--no-compile} $(.venv/bin/python -c 'import tomllib
 deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]

@@ -67,7 +67,7 @@ def record_bounds(data: bytes) -> Iterator[tuple[int, int]]:
     n, i = len(data), 0
     while i + _STAMP.size + 3 <= n:
         j = i + _STAMP.size
-        length = frame_length(data, j)  # > 0 here: three header bytes are there
+        length = frame_length(data, j)  # never 0 here: three header bytes are there
         if length < 0 or j + length > n:
             return
         yield j, j + length
